@@ -1,0 +1,1181 @@
+//! Statistics of a run: honest error bars for correlated time series, a drift
+//! test for stationarity, and the transverse velocity correlation g(x) with the
+//! correlation length xi (Olsson & Teitel, PRL 99, 178001 (2007), Fig. 4).
+//!
+//! This module owns:
+//!
+//! - [`Blocking`], a streaming Flyvbjerg–Petersen blocking accumulator with
+//!   O(log n) memory whose plateau is chosen by the criterion of Wolff (2004)
+//!   and Lee et al. (2011) as implemented in pyblock's `find_optimal_block`,
+//!   and the slice helper [`blocking_error`];
+//! - [`stationarity`], a first-quarter-versus-last-quarter drift test that
+//!   warns when a time series is not stationary;
+//! - [`Gx`], the accumulator of g(x) = <v_y(r_i) v_y(r_i + x xhat)> under
+//!   Lees–Edwards boundaries, with jackknife error bars and the position of
+//!   its minimum, xi.
+//!
+//! Every accumulator is `Serialize + Deserialize + Clone + PartialEq` and holds
+//! only integers and finite `f64`s, so a checkpoint written in the middle of a
+//! run and read back continues bit for bit as if never interrupted — provided
+//! the format round-trips `f64` exactly (with `serde_json` that needs its
+//! `float_roundtrip` feature; without it the parser may be one ulp off).
+
+use serde::{Deserialize, Serialize};
+
+// ---------------------------------------------------------------------------
+// Blocking
+// ---------------------------------------------------------------------------
+
+/// Fewest blocks the chosen blocking level must hold for the estimate to be
+/// called converged.
+///
+/// With `n_b` blocks the error bar itself is uncertain by about
+/// `1 / sqrt(2 (n_b - 1))`, 18% at 16 blocks. Under the plateau criterion (see
+/// [`Blocking::error`]) the chosen level has `n_b ~ (n / (sqrt(8) tau_int))^(2/3)`
+/// blocks, so 16 blocks need a series of at least about `180 tau_int` samples.
+pub const MIN_BLOCKS: u64 = 16;
+
+/// One level of the blocking pyramid: the completed blocks of `2^k` samples.
+///
+/// The blocks' means are accumulated with Welford's update (running mean and
+/// sum of squared deviations), which carries the same information as a running
+/// sum and sum of squares but does not cancel catastrophically when the mean is
+/// much larger than the spread (an energy per particle, a pressure).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, Default)]
+struct Level {
+    /// Completed blocks at this level.
+    n: u64,
+    /// Mean of the completed blocks' means.
+    mean: f64,
+    /// Sum of squared deviations of the blocks' means from `mean`.
+    m2: f64,
+    /// A completed block waiting for its partner to form a block of the next
+    /// level.
+    pending: Option<f64>,
+}
+
+impl Level {
+    fn add(&mut self, x: f64) {
+        self.n += 1;
+        let d = x - self.mean;
+        self.mean += d / self.n as f64;
+        self.m2 += d * (x - self.mean);
+    }
+}
+
+/// Streaming Flyvbjerg–Petersen blocking analysis of one time series.
+///
+/// Level `k` holds the blocks of `2^k` consecutive samples, starting at the
+/// first sample; a trailing incomplete block is left out, exactly as in
+/// pyblock's `reblock` (which drops the odd point at each halving). Memory is
+/// O(log2 n): per level a block count, the Welford mean and squared-deviation
+/// sum of the block means, and the pending half of the next level's block.
+/// Each push costs amortised O(1).
+///
+/// Non-finite samples poison the estimate (it becomes NaN); the caller decides
+/// what to feed it.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, Default)]
+pub struct Blocking {
+    levels: Vec<Level>,
+}
+
+/// The statistics of one blocking level, as shown in a blocking plot.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct BlockLevel {
+    /// The level k.
+    pub level: u32,
+    /// Samples per block, 2^k.
+    pub block_size: u64,
+    /// Completed blocks at this level, floor(n / 2^k).
+    pub n_blocks: u64,
+    /// Standard error of the mean estimated from the blocks' means:
+    /// sqrt(s^2 / n_blocks) with s^2 the unbiased (n_blocks - 1) variance of
+    /// the block means.
+    pub error: f64,
+    /// Uncertainty of `error` for Gaussian block means:
+    /// `error / sqrt(2 (n_blocks - 1))`.
+    pub error_of_error: f64,
+}
+
+/// The result of a blocking analysis.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct BlockingEstimate {
+    /// Mean of all samples.
+    pub mean: f64,
+    /// Standard error of the mean at the chosen level.
+    pub error: f64,
+    /// Uncertainty of `error` (Gaussian estimate at the chosen level).
+    pub error_of_error: f64,
+    /// Integrated autocorrelation time in samples, in the convention where
+    /// `var(mean) = 2 tau_int var(x) / n` (white noise: 1/2; AR(1) with
+    /// coefficient a: (1 + a) / (2 (1 - a))). Estimated as
+    /// `(error / naive_error)^2 / 2` with `naive_error` the level-0 error.
+    pub tau_int: f64,
+    /// Effective number of independent samples, `n / (2 tau_int)`.
+    pub n_eff: f64,
+    /// The chosen level k.
+    pub level: u32,
+    /// Samples per block at the chosen level, 2^k.
+    pub block_size: u64,
+    /// Completed blocks at the chosen level.
+    pub n_blocks: u64,
+    /// Whether a plateau was reached: the criterion of [`Blocking::error`] holds
+    /// at a level with at least [`MIN_BLOCKS`] blocks. When false, `error` is a
+    /// lower bound (the largest error among the levels with at least
+    /// [`MIN_BLOCKS`] blocks, or the naive error if there are none) and more
+    /// data are needed.
+    pub converged: bool,
+}
+
+impl Blocking {
+    /// An empty accumulator.
+    pub fn new() -> Self {
+        Self::default()
+    }
+
+    /// Adds one sample.
+    pub fn push(&mut self, x: f64) {
+        let mut v = x;
+        let mut k = 0;
+        loop {
+            if k == self.levels.len() {
+                self.levels.push(Level::default());
+            }
+            let lvl = &mut self.levels[k];
+            lvl.add(v);
+            match lvl.pending.take() {
+                None => {
+                    lvl.pending = Some(v);
+                    return;
+                }
+                Some(p) => {
+                    v = 0.5 * (p + v);
+                    k += 1;
+                }
+            }
+        }
+    }
+
+    /// Number of samples pushed.
+    pub fn count(&self) -> u64 {
+        self.levels.first().map_or(0, |l| l.n)
+    }
+
+    /// Mean of the samples pushed, `None` when there are none.
+    pub fn mean(&self) -> Option<f64> {
+        self.levels.first().map(|l| l.mean)
+    }
+
+    /// The statistics of every level with at least two blocks, from level 0 up.
+    pub fn levels(&self) -> Vec<BlockLevel> {
+        self.levels
+            .iter()
+            .enumerate()
+            .take_while(|(_, l)| l.n >= 2)
+            .map(|(k, l)| {
+                let nb = l.n as f64;
+                let error = (l.m2 / (nb - 1.0) / nb).sqrt();
+                BlockLevel {
+                    level: k as u32,
+                    block_size: 1u64 << k,
+                    n_blocks: l.n,
+                    error,
+                    error_of_error: error / (2.0 * (nb - 1.0)).sqrt(),
+                }
+            })
+            .collect()
+    }
+
+    /// The blocking estimate of the mean and its error; `None` with fewer than
+    /// two samples.
+    ///
+    /// The level is chosen by pyblock's `find_optimal_block` (Wolff, Comput.
+    /// Phys. Commun. 156, 143 (2004), Eq. 47; Lee et al., Phys. Rev. E 83,
+    /// 066706 (2011), Eq. 14): with `n` the number of samples, `SE(k)` the
+    /// standard error at level k (blocks of `B = 2^k` samples) and `SE(0)` the
+    /// naive one, the chosen level is the **smallest** k among the levels with
+    /// at least two blocks such that
+    ///
+    /// `B^3 > 2 n (SE(k) / SE(0))^4`,
+    ///
+    /// i.e. `B^3 > 2 n (2 tau_int)^2`, the block length that balances the bias
+    /// of too short blocks against the noise of too few. The estimate is
+    /// `converged` when that level exists and holds at least [`MIN_BLOCKS`]
+    /// blocks; otherwise see [`BlockingEstimate::converged`]. A constant series
+    /// has zero error and is converged once it has [`MIN_BLOCKS`] samples.
+    pub fn error(&self) -> Option<BlockingEstimate> {
+        let n = self.count();
+        if n < 2 {
+            return None;
+        }
+        let stats = self.levels();
+        let mean = self.levels[0].mean;
+        let nf = n as f64;
+        let se0 = stats[0].error;
+        let make = |l: &BlockLevel, converged: bool| {
+            let tau_int = if se0 > 0.0 {
+                0.5 * (l.error / se0).powi(2)
+            } else {
+                0.5
+            };
+            BlockingEstimate {
+                mean,
+                error: l.error,
+                error_of_error: l.error_of_error,
+                tau_int,
+                n_eff: nf / (2.0 * tau_int),
+                level: l.level,
+                block_size: l.block_size,
+                n_blocks: l.n_blocks,
+                converged,
+            }
+        };
+        if se0 == 0.0 {
+            return Some(make(&stats[0], n >= MIN_BLOCKS));
+        }
+        let wanted = stats.iter().find(|l| {
+            let b = l.block_size as f64;
+            b * b * b > 2.0 * nf * (l.error / se0).powi(4)
+        });
+        if let Some(l) = wanted.filter(|l| l.n_blocks >= MIN_BLOCKS) {
+            return Some(make(l, true));
+        }
+        let fallback = stats
+            .iter()
+            .filter(|l| l.n_blocks >= MIN_BLOCKS)
+            .fold(None::<&BlockLevel>, |best, l| match best {
+                Some(b) if b.error >= l.error => Some(b),
+                _ => Some(l),
+            })
+            .unwrap_or(&stats[0]);
+        Some(make(fallback, false))
+    }
+}
+
+/// Blocking analysis of a whole series: the same as pushing every element into
+/// a [`Blocking`] and calling [`Blocking::error`].
+pub fn blocking_error(series: &[f64]) -> Option<BlockingEstimate> {
+    let mut b = Blocking::new();
+    for &x in series {
+        b.push(x);
+    }
+    b.error()
+}
+
+// ---------------------------------------------------------------------------
+// Stationarity
+// ---------------------------------------------------------------------------
+
+/// Drift, in combined standard errors, above which [`stationarity`] calls a
+/// series not stationary.
+pub const DRIFT_THRESHOLD: f64 = 3.0;
+
+/// The result of the drift test [`stationarity`].
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+pub struct Stationarity {
+    /// `(mean_4 - mean_1) / sqrt(err_1^2 + err_4^2)`: the difference of the last
+    /// and first quarter means in units of their combined blocking error
+    /// (0 when the two means are equal, infinite when they differ with zero
+    /// errors, NaN for a series shorter than 8 samples).
+    pub drift_sigma: f64,
+    /// `|drift_sigma| < DRIFT_THRESHOLD`; false for a series too short to tell.
+    pub stationary: bool,
+    /// Means of the four quarters, in order.
+    pub quarter_means: [f64; 4],
+    /// Blocking errors of the four quarter means.
+    pub quarter_errors: [f64; 4],
+    /// Whether the blocking errors of the first and last quarters both
+    /// converged; when false they are lower bounds and the drift is overstated.
+    pub converged: bool,
+}
+
+/// Tests a time series for drift, to warn that it is not stationary.
+///
+/// The caller passes the series *after* discarding its transient. It is cut
+/// into four equal quarters of `floor(n / 4)` samples (the first and the last
+/// quarter are aligned with the ends of the series; any remainder of up to
+/// three samples falls between the middle quarters' ends and is dropped), each
+/// quarter is blocked on its own with [`blocking_error`], and the drift is the
+/// difference of the last and the first quarter means over their combined
+/// error. The first and last quarters are half a series apart, so for a series
+/// much longer than its correlation time their errors are independent and, for
+/// a stationary Gaussian series, `drift_sigma` is standard normal: the
+/// threshold 3 gives a false alarm rate of about 0.3% (more when the quarter
+/// errors are not converged). A linear trend of total size `D` gives
+/// `drift ~ 0.75 D / (sqrt(2) err_quarter)`.
+pub fn stationarity(series: &[f64]) -> Stationarity {
+    let n = series.len();
+    let q = n / 4;
+    if q < 2 {
+        return Stationarity {
+            drift_sigma: f64::NAN,
+            stationary: false,
+            quarter_means: [f64::NAN; 4],
+            quarter_errors: [f64::NAN; 4],
+            converged: false,
+        };
+    }
+    let starts = [0, q, n - 2 * q, n - q];
+    let mut means = [0.0; 4];
+    let mut errors = [0.0; 4];
+    let mut conv = [false; 4];
+    for (i, &s) in starts.iter().enumerate() {
+        // q >= 2, so the estimate exists.
+        let e = blocking_error(&series[s..s + q]).unwrap_or(BlockingEstimate {
+            mean: f64::NAN,
+            error: f64::NAN,
+            error_of_error: f64::NAN,
+            tau_int: f64::NAN,
+            n_eff: f64::NAN,
+            level: 0,
+            block_size: 1,
+            n_blocks: 0,
+            converged: false,
+        });
+        means[i] = e.mean;
+        errors[i] = e.error;
+        conv[i] = e.converged;
+    }
+    let diff = means[3] - means[0];
+    let comb = errors[0].hypot(errors[3]);
+    let drift_sigma = if diff == 0.0 { 0.0 } else { diff / comb };
+    Stationarity {
+        drift_sigma,
+        stationary: drift_sigma.abs() < DRIFT_THRESHOLD,
+        quarter_means: means,
+        quarter_errors: errors,
+        converged: conv[0] && conv[3],
+    }
+}
+
+// ---------------------------------------------------------------------------
+// g(x) and xi
+// ---------------------------------------------------------------------------
+
+/// Number of complete sample blocks [`Gx`] keeps at least (once it has that many
+/// samples); it merges neighbouring blocks in pairs when it reaches twice this
+/// many, so it always holds between 32 and 63 complete blocks.
+pub const GX_MIN_BLOCKS: usize = 32;
+
+/// Periodic difference into (-l/2, l/2].
+#[inline]
+fn wrap(d: f64, l: f64) -> f64 {
+    d - l * (d / l - 0.5).ceil()
+}
+
+/// The sums of one block of consecutive samples.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+struct GxBlock {
+    /// Samples in this block.
+    samples: u64,
+    /// Sum of v_y^2 over particles and samples.
+    self_sum: f64,
+    /// Particles summed in `self_sum`.
+    self_count: u64,
+    /// Per bin: sum of v_y,i v_y,j over the pairs (each unordered pair once).
+    pair_sum: Vec<f64>,
+    /// Per bin: pairs counted.
+    pair_count: Vec<u64>,
+}
+
+impl GxBlock {
+    fn new(n_bins: usize) -> Self {
+        Self {
+            samples: 0,
+            self_sum: 0.0,
+            self_count: 0,
+            pair_sum: vec![0.0; n_bins],
+            pair_count: vec![0; n_bins],
+        }
+    }
+
+    fn add(&mut self, other: &GxBlock) {
+        self.samples += other.samples;
+        self.self_sum += other.self_sum;
+        self.self_count += other.self_count;
+        for (a, b) in self.pair_sum.iter_mut().zip(&other.pair_sum) {
+            *a += b;
+        }
+        for (a, b) in self.pair_count.iter_mut().zip(&other.pair_count) {
+            *a += b;
+        }
+    }
+
+    /// g(x)/g(0) per bin: (pair_sum / pair_count) / (self_sum / self_count);
+    /// `None` for a bin without pairs or when g(0) is not positive.
+    fn curve(&self) -> Vec<Option<f64>> {
+        let g0 = self.self_sum / self.self_count as f64;
+        self.pair_sum
+            .iter()
+            .zip(&self.pair_count)
+            .map(|(&s, &c)| {
+                let g = (s / c as f64) / g0;
+                (c > 0 && g0 > 0.0 && g.is_finite()).then_some(g)
+            })
+            .collect()
+    }
+}
+
+/// One point of the normalised transverse velocity correlation.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+pub struct GxPoint {
+    /// Bin centre, `(b + 1/2) * bin_width`.
+    pub x: f64,
+    /// g(x)/g(0); NaN for a bin without pairs.
+    pub g: f64,
+    /// Jackknife error of `g` over the sample blocks; infinite with fewer than
+    /// two complete blocks or when a jackknife replica has no pairs in the bin,
+    /// NaN for a bin without pairs.
+    pub err: f64,
+    /// Pairs counted in the bin over all samples.
+    pub pairs: u64,
+}
+
+/// Accumulator of the transverse velocity correlation
+/// `g(x) = <v_y(r_i) v_y(r_i + x xhat)>` along the flow direction, averaged
+/// over particles and samples (the paper's Fig. 4 inset), and of the
+/// correlation length xi, the position of the minimum of g(x)/g(0).
+///
+/// A pair (i, j) enters when its Lees–Edwards minimum-image height difference
+/// `dy = [y_j - y_i]_Ly` satisfies `|dy| < slab / 2`; its lab separation along
+/// the flow is `dx = [x_j - x_i + gamma dy]_Lx`, both wrapped into (-L/2, L/2],
+/// and it is binned by `|dx|` into `n_bins` bins of width `(Lx/2) / n_bins`
+/// covering [0, Lx/2] (|dx| = Lx/2 exactly goes to the last bin). Each bin
+/// holds the sum of v_y,i v_y,j and the pair count; g(0) = <v_y^2> is the self
+/// term. The estimator is the ratio of sums over all samples,
+/// `g_b / g(0) = (S_b / C_b) / (S_0 / N_0)`.
+///
+/// Error bars: the samples are grouped into consecutive blocks of equal length
+/// (a power of two); whenever 64 complete blocks exist they are merged in
+/// pairs, so there are always between [`GX_MIN_BLOCKS`] and 63 of them once
+/// there are 32 samples (memory O(64 n_bins)). Errors of g and of xi are
+/// delete-one-block jackknife errors over the complete blocks (the incomplete
+/// newest block, fewer samples than one block and so at most 1/33 of the data,
+/// counts in the central values only),
+/// which are honest as long as one block — at least 1/64 of the run — is much
+/// longer than the correlation time of the samples.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Gx {
+    lx: f64,
+    n_bins: usize,
+    slab: f64,
+    /// Samples per complete block.
+    block_len: u64,
+    /// Complete blocks, oldest first.
+    blocks: Vec<GxBlock>,
+    /// The block being filled.
+    current: GxBlock,
+}
+
+impl Gx {
+    /// An empty accumulator for a box of width `lx`, with `n_bins` bins over
+    /// separations 0..lx/2 and pairs within a height window `slab`.
+    ///
+    /// # Panics
+    ///
+    /// If `lx` or `slab` is not positive and finite, or `n_bins < 3` (a
+    /// minimum needs two neighbours).
+    pub fn new(lx: f64, n_bins: usize, slab: f64) -> Self {
+        assert!(lx.is_finite() && lx > 0.0, "Gx: lx must be positive");
+        assert!(slab.is_finite() && slab > 0.0, "Gx: slab must be positive");
+        assert!(n_bins >= 3, "Gx: need at least 3 bins");
+        Self {
+            lx,
+            n_bins,
+            slab,
+            block_len: 1,
+            blocks: Vec::new(),
+            current: GxBlock::new(n_bins),
+        }
+    }
+
+    /// Box width the bins were laid out for.
+    pub fn lx(&self) -> f64 {
+        self.lx
+    }
+
+    /// Number of bins.
+    pub fn n_bins(&self) -> usize {
+        self.n_bins
+    }
+
+    /// Height window of the pairs.
+    pub fn slab(&self) -> f64 {
+        self.slab
+    }
+
+    /// Bin width, `(lx / 2) / n_bins`.
+    pub fn bin_width(&self) -> f64 {
+        0.5 * self.lx / self.n_bins as f64
+    }
+
+    /// Samples added so far.
+    pub fn samples(&self) -> u64 {
+        self.blocks.iter().map(|b| b.samples).sum::<u64>() + self.current.samples
+    }
+
+    /// Adds one configuration: reduced coordinates `x` in [0, lx), `y` in
+    /// [0, ly), strain `gamma`, transverse velocities `vy`.
+    ///
+    /// Cost O(N * N_slab), with N_slab ~ N * slab / ly the particles in a
+    /// particle's height window: the particles are sorted into horizontal
+    /// strips of height `ly / floor(ly / slab) >= slab`, and only pairs in the
+    /// same or adjacent strips (periodically in y) are examined. With fewer
+    /// than three strips every pair is examined.
+    ///
+    /// # Panics
+    ///
+    /// If the slices differ in length, `ly` is not positive, or `lx` differs
+    /// from the width given to [`Gx::new`] (beyond a relative 1e-12).
+    pub fn add_sample(&mut self, lx: f64, ly: f64, gamma: f64, x: &[f64], y: &[f64], vy: &[f64]) {
+        assert!(
+            (lx - self.lx).abs() <= 1e-12 * self.lx,
+            "Gx: lx changed from {} to {}",
+            self.lx,
+            lx
+        );
+        assert!(ly.is_finite() && ly > 0.0, "Gx: ly must be positive");
+        assert!(
+            x.len() == y.len() && y.len() == vy.len(),
+            "Gx: x, y and vy differ in length"
+        );
+        let n = x.len();
+        let lx = self.lx;
+        let inv_h = self.n_bins as f64 / (0.5 * lx);
+        let n_bins = self.n_bins;
+        let half_slab = 0.5 * self.slab;
+        let blk = &mut self.current;
+
+        for &v in vy {
+            blk.self_sum += v * v;
+        }
+        blk.self_count += n as u64;
+
+        let mut pair = |a: usize, b: usize| {
+            let (i, j) = if a < b { (a, b) } else { (b, a) };
+            let dy = wrap(y[j] - y[i], ly);
+            if dy.abs() < half_slab {
+                let dx = wrap(x[j] - x[i] + gamma * dy, lx);
+                let bin = ((dx.abs() * inv_h) as usize).min(n_bins - 1);
+                blk.pair_sum[bin] += vy[i] * vy[j];
+                blk.pair_count[bin] += 1;
+            }
+        };
+
+        let n_strips = (ly / self.slab).floor() as usize;
+        if n_strips < 3 {
+            for i in 0..n {
+                for j in i + 1..n {
+                    pair(i, j);
+                }
+            }
+        } else {
+            // Counting sort of the particles by strip.
+            let inv_hs = n_strips as f64 / ly;
+            let strip: Vec<usize> = y
+                .iter()
+                .map(|&yi| ((yi.rem_euclid(ly) * inv_hs) as usize).min(n_strips - 1))
+                .collect();
+            let mut start = vec![0usize; n_strips + 1];
+            for &s in &strip {
+                start[s + 1] += 1;
+            }
+            for s in 0..n_strips {
+                start[s + 1] += start[s];
+            }
+            let mut fill = start.clone();
+            let mut order = vec![0usize; n];
+            for (i, &s) in strip.iter().enumerate() {
+                order[fill[s]] = i;
+                fill[s] += 1;
+            }
+            for s in 0..n_strips {
+                let here = &order[start[s]..start[s + 1]];
+                let up = (s + 1) % n_strips;
+                let above = &order[start[up]..start[up + 1]];
+                for (a, &i) in here.iter().enumerate() {
+                    for &j in &here[a + 1..] {
+                        pair(i, j);
+                    }
+                    for &j in above {
+                        pair(i, j);
+                    }
+                }
+            }
+        }
+
+        self.current.samples += 1;
+        if self.current.samples == self.block_len {
+            let full = std::mem::replace(&mut self.current, GxBlock::new(self.n_bins));
+            self.blocks.push(full);
+            if self.blocks.len() == 2 * GX_MIN_BLOCKS {
+                let old = std::mem::take(&mut self.blocks);
+                for pair in old.chunks_exact(2) {
+                    let mut b = pair[0].clone();
+                    b.add(&pair[1]);
+                    self.blocks.push(b);
+                }
+                self.block_len *= 2;
+            }
+        }
+    }
+
+    /// Sum of all samples' data.
+    fn total(&self) -> GxBlock {
+        let mut t = GxBlock::new(self.n_bins);
+        for b in &self.blocks {
+            t.add(b);
+        }
+        t.add(&self.current);
+        t
+    }
+
+    /// The delete-one-block jackknife replicas over the complete blocks (empty
+    /// with fewer than two).
+    fn replicas(&self) -> Vec<GxBlock> {
+        let k = self.blocks.len();
+        if k < 2 {
+            return Vec::new();
+        }
+        (0..k)
+            .map(|skip| {
+                let mut t = GxBlock::new(self.n_bins);
+                for (i, b) in self.blocks.iter().enumerate() {
+                    if i != skip {
+                        t.add(b);
+                    }
+                }
+                t
+            })
+            .collect()
+    }
+
+    /// The normalised correlation g(x)/g(0), one point per bin, with jackknife
+    /// errors (see [`Gx`]). Empty before the first sample.
+    pub fn result(&self) -> Vec<GxPoint> {
+        if self.samples() == 0 {
+            return Vec::new();
+        }
+        let total = self.total();
+        let g = total.curve();
+        let reps: Vec<Vec<Option<f64>>> = self.replicas().iter().map(GxBlock::curve).collect();
+        let h = self.bin_width();
+        (0..self.n_bins)
+            .map(|b| {
+                let err = match g[b] {
+                    None => f64::NAN,
+                    Some(_) => {
+                        let vals: Option<Vec<f64>> = reps.iter().map(|r| r[b]).collect();
+                        match vals {
+                            Some(v) if v.len() >= 2 => jackknife_error(&v),
+                            _ => f64::INFINITY,
+                        }
+                    }
+                };
+                GxPoint {
+                    x: (b as f64 + 0.5) * h,
+                    g: g[b].unwrap_or(f64::NAN),
+                    err,
+                    pairs: total.pair_count[b],
+                }
+            })
+            .collect()
+    }
+
+    /// The correlation length xi and its error, `None` when g(x)/g(0) has no
+    /// interior minimum (or no samples).
+    ///
+    /// The minimum is the lowest bin m among the bins with pairs; it is
+    /// interior when bins m-1 and m+1 both exist and have pairs (a monotone
+    /// curve has its lowest bin at an end). xi is refined from the bin centre
+    /// by the vertex of the parabola through bins m-1, m, m+1, clamped to
+    /// [x_{m-1}, x_{m+1}]. The error is the delete-one-block jackknife error
+    /// of the same minimum position computed on each replica (a replica whose
+    /// lowest bin is not interior contributes that bin's centre); it is
+    /// infinite with fewer than two complete blocks.
+    pub fn xi(&self) -> Option<(f64, f64)> {
+        if self.samples() == 0 {
+            return None;
+        }
+        let h = self.bin_width();
+        let (xi, interior) = min_position(&self.total().curve(), h)?;
+        if !interior {
+            return None;
+        }
+        let reps: Vec<f64> = self
+            .replicas()
+            .iter()
+            .filter_map(|r| min_position(&r.curve(), h).map(|p| p.0))
+            .collect();
+        let err = if reps.len() >= 2 && reps.len() == self.blocks.len() {
+            jackknife_error(&reps)
+        } else {
+            f64::INFINITY
+        };
+        Some((xi, err))
+    }
+}
+
+/// Delete-one jackknife standard error from the replica estimates:
+/// `sqrt((K - 1) / K * sum (v_k - mean)^2)`.
+fn jackknife_error(v: &[f64]) -> f64 {
+    let k = v.len() as f64;
+    let mean = v.iter().sum::<f64>() / k;
+    let ss: f64 = v.iter().map(|x| (x - mean).powi(2)).sum();
+    ((k - 1.0) / k * ss).sqrt()
+}
+
+/// Position of the lowest valid bin of a curve, refined by a parabola when it
+/// is interior, and whether it is interior; `None` when no bin is valid.
+fn min_position(g: &[Option<f64>], h: f64) -> Option<(f64, bool)> {
+    let mut best: Option<(usize, f64)> = None;
+    for (b, v) in g.iter().enumerate().filter_map(|(b, v)| v.map(|v| (b, v))) {
+        if best.is_none_or(|(_, bv)| v < bv) {
+            best = Some((b, v));
+        }
+    }
+    let (m, gm) = best?;
+    let centre = (m as f64 + 0.5) * h;
+    let neighbours = (m > 0 && m + 1 < g.len())
+        .then(|| g[m - 1].zip(g[m + 1]))
+        .flatten();
+    match neighbours {
+        None => Some((centre, false)),
+        Some((gl, gr)) => {
+            let curv = gl - 2.0 * gm + gr;
+            let delta = if curv > 0.0 {
+                (0.5 * h * (gl - gr) / curv).clamp(-h, h)
+            } else {
+                0.0
+            };
+            Some((centre + delta, true))
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use rand_core::{Rng, SeedableRng};
+    use rand_pcg::Pcg64;
+
+    /// Uniform in [0, 1) from the top 53 bits.
+    fn unif(rng: &mut Pcg64) -> f64 {
+        (rng.next_u64() >> 11) as f64 * (1.0 / (1u64 << 53) as f64)
+    }
+
+    fn gauss(rng: &mut Pcg64) -> f64 {
+        // Box–Muller; 1 - u in (0, 1].
+        let u: f64 = 1.0 - unif(rng);
+        let v: f64 = unif(rng);
+        (-2.0 * u.ln()).sqrt() * (std::f64::consts::TAU * v).cos()
+    }
+
+    /// AR(1) x_t = a x_{t-1} + e_t, unit innovations, started in equilibrium.
+    fn ar1(a: f64, n: usize, seed: u64) -> Vec<f64> {
+        let mut rng = Pcg64::seed_from_u64(seed);
+        let mut x = gauss(&mut rng) / (1.0 - a * a).sqrt();
+        (0..n)
+            .map(|_| {
+                x = a * x + gauss(&mut rng);
+                x
+            })
+            .collect()
+    }
+
+    #[test]
+    fn blocking_ar1_error_and_tau() {
+        let a = 0.9;
+        let n = 1usize << 17;
+        let true_err = 1.0 / (1.0 - a) / (n as f64).sqrt();
+        let true_tau = (1.0 + a) / (2.0 * (1.0 - a));
+        let seeds = 8;
+        let (mut sum_err, mut sum_tau) = (0.0, 0.0);
+        for seed in 0..seeds {
+            let e = blocking_error(&ar1(a, n, 100 + seed)).unwrap();
+            println!(
+                "AR(1) seed {seed}: error {:.5} (true {true_err:.5}), tau {:.2} (true {true_tau}), \
+                 level {} ({} blocks), converged {}",
+                e.error, e.tau_int, e.level, e.n_blocks, e.converged
+            );
+            assert!(e.converged);
+            assert!((e.error / true_err - 1.0).abs() < 0.3);
+            sum_err += e.error;
+            sum_tau += e.tau_int;
+        }
+        let mean_err = sum_err / seeds as f64;
+        let mean_tau = sum_tau / seeds as f64;
+        println!(
+            "AR(1) mean over {seeds} seeds: error {mean_err:.5} vs {true_err:.5}, tau {mean_tau:.3} vs {true_tau}"
+        );
+        assert!((mean_err / true_err - 1.0).abs() < 0.15);
+        assert!((mean_tau / true_tau - 1.0).abs() < 0.15);
+    }
+
+    #[test]
+    fn blocking_white_noise() {
+        let n = 1usize << 16;
+        let true_err = 1.0 / (n as f64).sqrt();
+        for seed in 0..4 {
+            let e = blocking_error(&ar1(0.0, n, 7 + seed)).unwrap();
+            println!(
+                "white seed {seed}: error {:.6} (true {true_err:.6}), tau {:.3}, level {}, converged {}",
+                e.error, e.tau_int, e.level, e.converged
+            );
+            assert!(e.converged);
+            assert!((e.error / true_err - 1.0).abs() < 0.10);
+            assert!((e.mean).abs() < 5.0 * true_err);
+        }
+    }
+
+    #[test]
+    fn blocking_streaming_matches_pyblock_levels() {
+        // Level k must hold floor(n / 2^k) blocks whose means are those of the
+        // consecutive 2^k-sample blocks from the start.
+        let data = ar1(0.5, 1000, 3);
+        let mut b = Blocking::new();
+        for &x in &data {
+            b.push(x);
+        }
+        assert_eq!(b.count(), 1000);
+        for l in b.levels() {
+            let bs = l.block_size as usize;
+            assert_eq!(l.n_blocks as usize, 1000 / bs);
+            let means: Vec<f64> = data
+                .chunks_exact(bs)
+                .map(|c| c.iter().sum::<f64>() / bs as f64)
+                .collect();
+            let m = means.iter().sum::<f64>() / means.len() as f64;
+            let var = means.iter().map(|v| (v - m).powi(2)).sum::<f64>() / (means.len() - 1) as f64;
+            let se = (var / means.len() as f64).sqrt();
+            assert!((l.error - se).abs() < 1e-12 * se, "level {}", l.level);
+        }
+        let mean = data.iter().sum::<f64>() / 1000.0;
+        assert!((b.mean().unwrap() - mean).abs() < 1e-14);
+    }
+
+    #[test]
+    fn blocking_too_short_not_converged() {
+        let e = blocking_error(&ar1(0.99, 2000, 11)).unwrap();
+        println!("AR(1) a=0.99 n=2000: {e:?}");
+        assert!(!e.converged);
+        let e = blocking_error(&[1.0, 2.0, 4.0, 3.0, 5.0]).unwrap();
+        assert!(!e.converged);
+        assert!(blocking_error(&[1.0]).is_none());
+        assert!(Blocking::new().mean().is_none());
+        let c = blocking_error(&[2.5; 64]).unwrap();
+        assert_eq!(c.error, 0.0);
+        assert_eq!(c.mean, 2.5);
+        assert!(c.converged);
+    }
+
+    #[test]
+    fn blocking_serde_roundtrip_bit_exact() {
+        let data = ar1(0.9, 50_000, 5);
+        let mut straight = Blocking::new();
+        for &x in &data {
+            straight.push(x);
+        }
+        let mut first = Blocking::new();
+        for &x in &data[..12_345] {
+            first.push(x);
+        }
+        let json = serde_json::to_string(&first).unwrap();
+        let mut resumed: Blocking = serde_json::from_str(&json).unwrap();
+        assert_eq!(resumed, first);
+        for &x in &data[12_345..] {
+            resumed.push(x);
+        }
+        assert_eq!(resumed, straight);
+        let (a, b) = (resumed.error().unwrap(), straight.error().unwrap());
+        assert_eq!(a.error.to_bits(), b.error.to_bits());
+        assert_eq!(a.mean.to_bits(), b.mean.to_bits());
+        assert_eq!(a, b);
+    }
+
+    #[test]
+    fn stationarity_ar1() {
+        let n = 1usize << 16;
+        let mut pass = 0;
+        for seed in 0..20 {
+            let s = stationarity(&ar1(0.9, n, 1000 + seed));
+            println!(
+                "stationary AR(1) seed {seed}: drift {:.2} sigma",
+                s.drift_sigma
+            );
+            if s.stationary {
+                pass += 1;
+            }
+        }
+        println!("{pass}/20 stationary");
+        assert!(pass >= 17);
+    }
+
+    #[test]
+    fn stationarity_trend() {
+        let n = 1usize << 16;
+        for seed in 0..5 {
+            let mut s = ar1(0.9, n, 2000 + seed);
+            // Total rise 1.0, half the stationary spread of the AR(1) (2.29).
+            for (t, v) in s.iter_mut().enumerate() {
+                *v += t as f64 / n as f64;
+            }
+            let r = stationarity(&s);
+            println!(
+                "trended AR(1) seed {seed}: drift {:.2} sigma",
+                r.drift_sigma
+            );
+            assert!(!r.stationary);
+            assert!(r.drift_sigma > DRIFT_THRESHOLD);
+        }
+        let short = stationarity(&[1.0; 5]);
+        assert!(!short.stationary && short.drift_sigma.is_nan());
+        assert!(stationarity(&[1.0; 40]).stationary);
+    }
+
+    // ---- g(x) ----
+
+    /// O(N^2) reference: every pair once, i < j.
+    fn brute(
+        gx: &Gx,
+        ly: f64,
+        gamma: f64,
+        x: &[f64],
+        y: &[f64],
+        vy: &[f64],
+    ) -> (Vec<f64>, Vec<u64>) {
+        let nb = gx.n_bins();
+        let mut s = vec![0.0; nb];
+        let mut c = vec![0u64; nb];
+        let lx = gx.lx();
+        let h = gx.bin_width();
+        for i in 0..x.len() {
+            for j in i + 1..x.len() {
+                let dy = wrap(y[j] - y[i], ly);
+                if dy.abs() < gx.slab() / 2.0 {
+                    let dx = wrap(x[j] - x[i] + gamma * dy, lx);
+                    assert!(dx.abs() <= lx / 2.0);
+                    let b = ((dx.abs() / h) as usize).min(nb - 1);
+                    s[b] += vy[i] * vy[j];
+                    c[b] += 1;
+                }
+            }
+        }
+        (s, c)
+    }
+
+    fn random_config(
+        rng: &mut Pcg64,
+        n: usize,
+        lx: f64,
+        ly: f64,
+    ) -> (Vec<f64>, Vec<f64>, Vec<f64>) {
+        let mut x = Vec::new();
+        let mut y = Vec::new();
+        let mut v = Vec::new();
+        for k in 0..n {
+            x.push(unif(rng) * lx);
+            // A third of the particles hug y = 0 or y = ly.
+            let yy = match k % 6 {
+                0 => unif(rng) * 0.3,
+                1 => ly - unif(rng) * 0.3,
+                _ => unif(rng) * ly,
+            };
+            y.push(yy.min(ly * (1.0 - f64::EPSILON)));
+            v.push(gauss(rng));
+        }
+        (x, y, v)
+    }
+
+    #[test]
+    fn gx_matches_brute_force() {
+        let mut rng = Pcg64::seed_from_u64(42);
+        let cases = [
+            (12.0, 10.0, 0.8, 25),
+            (9.0, 9.0, 1.0, 10),
+            (10.0, 7.0, 3.0, 16),
+            (8.0, 11.0, 0.35, 40),
+        ];
+        for &(lx, ly, slab, nb) in &cases {
+            for trial in 0..6 {
+                let gamma = if trial < 5 {
+                    unif(&mut rng) - 0.5
+                } else {
+                    1.7 * (unif(&mut rng) - 0.5) * 2.0
+                };
+                let (x, y, v) = random_config(&mut rng, 400, lx, ly);
+                let mut gx = Gx::new(lx, nb, slab);
+                gx.add_sample(lx, ly, gamma, &x, &y, &v);
+                let (s, c) = brute(&gx, ly, gamma, &x, &y, &v);
+                let blk = &gx.blocks[0];
+                assert_eq!(
+                    blk.pair_count, c,
+                    "counts, case {lx} {ly} {slab} gamma {gamma}"
+                );
+                let scale: f64 = v.iter().map(|a| a * a).sum();
+                for (got, want) in blk.pair_sum.iter().zip(&s) {
+                    assert!((got - want).abs() <= 1e-12 * scale);
+                }
+                assert!(c.iter().sum::<u64>() > 0);
+                assert_eq!(blk.self_count, 400);
+            }
+        }
+    }
+
+    /// Random particles, v_y = f(lab x), several samples at random strains.
+    fn synthetic(f: impl Fn(f64) -> f64, n_samples: usize, seed: u64) -> Gx {
+        let (lx, ly, n) = (40.0, 40.0, 4000);
+        let mut rng = Pcg64::seed_from_u64(seed);
+        let mut gx = Gx::new(lx, 40, 0.5);
+        for _ in 0..n_samples {
+            let gamma = unif(&mut rng) - 0.5;
+            let x: Vec<f64> = (0..n).map(|_| unif(&mut rng) * lx).collect();
+            let y: Vec<f64> = (0..n).map(|_| unif(&mut rng) * ly).collect();
+            let v: Vec<f64> = x
+                .iter()
+                .zip(&y)
+                .map(|(&xi, &yi)| f(xi + gamma * yi))
+                .collect();
+            gx.add_sample(lx, ly, gamma, &x, &y, &v);
+        }
+        gx
+    }
+
+    #[test]
+    fn gx_cosine_field() {
+        let lx = 40.0;
+        let lambda = lx / 2.0;
+        let k = std::f64::consts::TAU / lambda;
+        let gx = synthetic(|x| (k * x).cos(), 40, 9);
+        let res = gx.result();
+        let mut worst: f64 = 0.0;
+        for p in &res {
+            worst = worst.max((p.g - (k * p.x).cos()).abs());
+            assert!(p.err.is_finite());
+        }
+        let (xi, err) = gx.xi().unwrap();
+        println!(
+            "cosine field: max |g - cos| = {worst:.4}, xi = {xi:.4} +- {err:.4} (expected {}), bin {}",
+            lambda / 2.0,
+            gx.bin_width()
+        );
+        assert!(worst < 0.05);
+        assert!((xi - lambda / 2.0).abs() < gx.bin_width());
+        assert!(err < gx.bin_width());
+        assert_eq!(gx.samples(), 40);
+        assert_eq!(gx.blocks.len(), 40);
+    }
+
+    #[test]
+    fn gx_jackknife_error_is_honest() {
+        // Independent Gaussian velocities on uniform random particles: g(x) = 0
+        // in every bin, the bins are uncorrelated, and g_b / err_b must be
+        // close to standard normal; the error must also match the exact
+        // 1 / sqrt(pairs) (unit variance of v_i v_j, g(0) ~ 1).
+        let (lx, ly, n) = (20.0, 20.0, 600);
+        let (mut zz, mut th, mut count) = (0.0, 0.0, 0.0);
+        for seed in 0..4 {
+            let mut rng = Pcg64::seed_from_u64(500 + seed);
+            let mut gx = Gx::new(lx, 40, 1.0);
+            for _ in 0..200 {
+                let gamma = unif(&mut rng) - 0.5;
+                let x: Vec<f64> = (0..n).map(|_| unif(&mut rng) * lx).collect();
+                let y: Vec<f64> = (0..n).map(|_| unif(&mut rng) * ly).collect();
+                let v: Vec<f64> = (0..n).map(|_| gauss(&mut rng)).collect();
+                gx.add_sample(lx, ly, gamma, &x, &y, &v);
+            }
+            assert_eq!((gx.blocks.len(), gx.block_len), (50, 4));
+            for p in gx.result() {
+                zz += (p.g / p.err).powi(2);
+                th += p.err * (p.pairs as f64).sqrt();
+                count += 1.0;
+            }
+        }
+        let rms_z = (zz / count).sqrt();
+        let ratio = th / count;
+        println!("white velocities: rms(g/err) = {rms_z:.3}, err*sqrt(pairs) = {ratio:.3}");
+        assert!((rms_z - 1.0).abs() < 0.2);
+        assert!((ratio - 1.0).abs() < 0.1);
+    }
+
+    #[test]
+    fn gx_monotone_has_no_xi() {
+        let lx = 40.0;
+        // Square wave of period lx: g(x)/g(0) = 1 - 4x/lx, strictly decreasing.
+        let gx = synthetic(|x| (std::f64::consts::TAU * x / lx).cos().signum(), 8, 3);
+        let res = gx.result();
+        for p in &res {
+            assert!((p.g - (1.0 - 4.0 * p.x / lx)).abs() < 0.06, "{p:?}");
+        }
+        assert!(gx.xi().is_none());
+        let flat = synthetic(|_| 1.0, 2, 4);
+        assert!(flat.xi().is_none());
+        assert!(Gx::new(10.0, 5, 1.0).xi().is_none());
+        assert!(Gx::new(10.0, 5, 1.0).result().is_empty());
+    }
+
+    #[test]
+    fn gx_block_merging_and_serde_roundtrip() {
+        let (lx, ly, n) = (10.0, 10.0, 200);
+        let mut rng = Pcg64::seed_from_u64(77);
+        let mut configs = Vec::new();
+        for _ in 0..150 {
+            let gamma = unif(&mut rng) - 0.5;
+            let (x, y, v) = random_config(&mut rng, n, lx, ly);
+            configs.push((gamma, x, y, v));
+        }
+        let mut straight = Gx::new(lx, 20, 1.0);
+        for (g, x, y, v) in &configs {
+            straight.add_sample(lx, ly, *g, x, y, v);
+        }
+        // 150 samples: 37 blocks of 4 and 2 samples pending.
+        assert_eq!(straight.block_len, 4);
+        assert_eq!(straight.blocks.len(), 37);
+        assert_eq!(straight.current.samples, 2);
+        assert_eq!(straight.samples(), 150);
+
+        let mut first = Gx::new(lx, 20, 1.0);
+        for (g, x, y, v) in &configs[..67] {
+            first.add_sample(lx, ly, *g, x, y, v);
+        }
+        let json = serde_json::to_string(&first).unwrap();
+        let mut resumed: Gx = serde_json::from_str(&json).unwrap();
+        assert_eq!(resumed, first);
+        for (g, x, y, v) in &configs[67..] {
+            resumed.add_sample(lx, ly, *g, x, y, v);
+        }
+        assert_eq!(resumed, straight);
+        let (a, b) = (resumed.result(), straight.result());
+        for (p, q) in a.iter().zip(&b) {
+            assert_eq!(p.g.to_bits(), q.g.to_bits());
+            assert_eq!(p.err.to_bits(), q.err.to_bits());
+        }
+        assert_eq!(
+            resumed.xi().map(|(x, e)| (x.to_bits(), e.to_bits())),
+            straight.xi().map(|(x, e)| (x.to_bits(), e.to_bits()))
+        );
+    }
+
+    #[test]
+    fn parabola_vertex() {
+        // Samples of (x - 2.3)^2 at bin centres 0.5, 1.5, ...: vertex exact.
+        let h = 1.0;
+        let g: Vec<Option<f64>> = (0..6)
+            .map(|b| Some((b as f64 + 0.5 - 2.3).powi(2)))
+            .collect();
+        let (p, interior) = min_position(&g, h).unwrap();
+        assert!(interior);
+        assert!((p - 2.3).abs() < 1e-12);
+        let g = vec![None, Some(-1.0), Some(0.0), Some(1.0)];
+        assert_eq!(min_position(&g, h), Some((1.5, false)));
+    }
+
+    #[test]
+    fn wrap_range() {
+        assert_eq!(wrap(5.0, 10.0), 5.0);
+        assert_eq!(wrap(-5.0, 10.0), 5.0);
+        assert!((wrap(14.0, 10.0) - 4.0).abs() < 1e-12);
+        assert!((wrap(-16.0, 10.0) - 4.0).abs() < 1e-12);
+        assert_eq!(wrap(0.0, 10.0), 0.0);
+    }
+}

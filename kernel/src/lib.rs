@@ -1,0 +1,62 @@
+//! # shearjam-kernel
+//!
+//! The `no_std`, allocation-free core of shearjam: 2D bidisperse soft disks
+//! (Olsson & Teitel, PRL 99, 178001 (2007)) under Lees-Edwards shear at fixed
+//! stress or fixed strain rate, integrated by Heun's method.
+//!
+//! - [`Scalar`]: one code path for `f64`, `f32` and the fixed-point [`Fix`].
+//! - [`LeesEdwards`]: reduced-coordinate geometry, the strain remap and the
+//!   exact total strain.
+//! - [`Neighbours`]: [`CellList`] (fixed capacity, correct at any strain) and
+//!   [`BruteForce`].
+//! - [`System`]: forces, energy, pressure, shear stress, contacts,
+//!   `d2U/dgamma2`, the Heun [`System::step`] and the [`System::stiffness`]
+//!   estimate that bounds a stable time step.
+//!
+//! ```
+//! use shearjam_kernel::{
+//!     bidisperse_disk_area, bidisperse_radii, box_for_density, random_positions,
+//!     CellList, LeesEdwards, Params, System, WORK_PER_PARTICLE,
+//! };
+//! use rand_pcg::Pcg64;
+//! use rand_core::SeedableRng;
+//!
+//! const N: usize = 64;
+//! let (lx, ly) = box_for_density(bidisperse_disk_area(N), 0.80, 1.0);
+//! let geom = LeesEdwards::new(lx, ly, 0.0).unwrap();
+//! let (mut x, mut y, mut r) = ([0.0f64; N], [0.0f64; N], [0.0f64; N]);
+//! random_positions(&mut Pcg64::seed_from_u64(1), &geom, &mut x, &mut y);
+//! bidisperse_radii(&mut r);
+//! let mut work = [0.0f64; WORK_PER_PARTICLE * N];
+//! // Any storage that derefs to a slice works: arrays, `Vec`s, `&mut [S]`.
+//! let (x, y, r, work) = (&mut x[..], &mut y[..], &mut r[..], &mut work[..]);
+//! let mut sys = System::new(geom, Params::stress(1e-3), x, y, r, work).unwrap();
+//! let mut cells: CellList<64, 16> = CellList::new();
+//! let dt = 0.5 * sys.stiffness(&mut cells, 50).unwrap().stable_dt().min(0.1);
+//! for _ in 0..100 {
+//!     let report = sys.step(&mut cells, dt).unwrap();
+//!     assert!(report.energy.is_finite());
+//! }
+//! assert!(sys.geometry().total_strain() > 0.0);
+//! ```
+#![no_std]
+#![deny(unsafe_code)]
+#![deny(missing_docs)]
+
+mod error;
+mod geometry;
+mod init;
+mod neighbours;
+mod potential;
+mod scalar;
+mod system;
+
+pub use error::KernelError;
+pub use geometry::{box_for_density, periodic_difference, wrap_into_box, LeesEdwards};
+pub use init::{bidisperse_disk_area, bidisperse_radii, random_positions, uniform01};
+pub use neighbours::{BruteForce, CellList, Neighbours};
+pub use potential::{pair_terms, PairTerms, Potential, Species};
+pub use scalar::{Fix, Scalar};
+pub use system::{
+    Ensemble, Measurement, Params, StepReport, Stiffness, System, WORK_PER_PARTICLE,
+};

@@ -1,0 +1,272 @@
+//! Finding the interacting pairs: a cell list for sheared boxes, and brute force.
+//!
+//! Cells live in reduced coordinates, which are periodic in x and y
+//! independently whatever the strain, so the grid never has to be rebuilt for
+//! the strain alone. Only the stencil depends on it: a pair closer than the
+//! cut-off `rc` in the lab has `|dy| < rc` and a reduced `|dx| < rc (1 + |gamma|)`,
+//! so the stencil spans one row up and down and `ceil(rc (1 + |gamma|) / h_x)`
+//! columns either side (all columns, once each, when that covers the box).
+//!
+//! Storage is fixed: `MAX_CELLS` cells of `CELL_CAP` particle indices each, as
+//! heapless vectors inside the struct, so the caller decides where it lives (a
+//! `static`, the stack, or a `Box` on a host). Overflow is an error value.
+
+use crate::error::KernelError;
+use crate::geometry::LeesEdwards;
+use crate::scalar::Scalar;
+
+/// A source of interacting pairs for a configuration.
+pub trait Neighbours<S: Scalar> {
+    /// Prepares for the positions `x`, `y` (reduced, any real values; they are
+    /// wrapped into the box for binning) and the cut-off `cutoff`.
+    ///
+    /// # Errors
+    /// A capacity error if the structure cannot hold the configuration.
+    fn rebuild(
+        &mut self,
+        geom: &LeesEdwards<S>,
+        x: &[S],
+        y: &[S],
+        cutoff: S,
+    ) -> Result<(), KernelError>;
+
+    /// Calls `f(i, j, rx, ry, r2)` exactly once for every unordered pair
+    /// `i < j` whose minimum-image separation at strain `gamma`, `(rx, ry) =
+    /// r_i - r_j`, is shorter than `cutoff` (`r2 = rx^2 + ry^2 < cutoff^2`).
+    ///
+    /// `x`, `y` must be the positions of the last [`Self::rebuild`], or moved
+    /// from them by much less than the cell size (the stiffness estimate
+    /// perturbs them by about 1e-7).
+    fn for_each_pair<F: FnMut(usize, usize, S, S, S)>(
+        &self,
+        geom: &LeesEdwards<S>,
+        gamma: S,
+        x: &[S],
+        y: &[S],
+        cutoff: S,
+        f: F,
+    );
+}
+
+/// All pairs, `O(N^2)`: the reference the cell list is tested against, and
+/// the right choice for a handful of particles.
+#[derive(Clone, Copy, Debug, Default)]
+pub struct BruteForce;
+
+impl<S: Scalar> Neighbours<S> for BruteForce {
+    fn rebuild(
+        &mut self,
+        _geom: &LeesEdwards<S>,
+        _x: &[S],
+        _y: &[S],
+        _cutoff: S,
+    ) -> Result<(), KernelError> {
+        Ok(())
+    }
+
+    fn for_each_pair<F: FnMut(usize, usize, S, S, S)>(
+        &self,
+        geom: &LeesEdwards<S>,
+        gamma: S,
+        x: &[S],
+        y: &[S],
+        cutoff: S,
+        mut f: F,
+    ) {
+        let rc2 = cutoff * cutoff;
+        let n = x.len().min(y.len());
+        for i in 0..n {
+            for j in (i + 1)..n {
+                let (rx, ry) = geom.separation_at(gamma, x[i], y[i], x[j], y[j]);
+                let r2 = rx * rx + ry * ry;
+                if r2 < rc2 {
+                    f(i, j, rx, ry, r2);
+                }
+            }
+        }
+    }
+}
+
+/// A cell list with `MAX_CELLS` cells of at most `CELL_CAP` particles.
+///
+/// At rho = 0.84 a cell of side 1.4 holds about 1.4 particles on average and
+/// rarely more than 8 in a random start; `CELL_CAP = 16` is a safe choice.
+#[derive(Clone, Debug)]
+pub struct CellList<const MAX_CELLS: usize, const CELL_CAP: usize> {
+    ncx: usize,
+    ncy: usize,
+    cells: heapless::Vec<heapless::Vec<u32, CELL_CAP>, MAX_CELLS>,
+}
+
+impl<const MAX_CELLS: usize, const CELL_CAP: usize> Default for CellList<MAX_CELLS, CELL_CAP> {
+    fn default() -> Self {
+        Self::new()
+    }
+}
+
+impl<const MAX_CELLS: usize, const CELL_CAP: usize> CellList<MAX_CELLS, CELL_CAP> {
+    /// An empty cell list (no allocation; the storage is inline).
+    pub const fn new() -> Self {
+        Self {
+            ncx: 0,
+            ncy: 0,
+            cells: heapless::Vec::new(),
+        }
+    }
+
+    /// The grid of the last rebuild, `(columns, rows)`.
+    pub fn grid(&self) -> (usize, usize) {
+        (self.ncx, self.ncy)
+    }
+
+    /// The particle indices in cell `(cx, cy)`.
+    pub fn cell(&self, cx: usize, cy: usize) -> &[u32] {
+        self.cells
+            .get(cy * self.ncx + cx)
+            .map(|c| c.as_slice())
+            .unwrap_or(&[])
+    }
+
+    /// How many cells of side at least `cutoff` fit along a side `l`.
+    fn cells_along(l: f64, cutoff: f64) -> usize {
+        // A hair of margin so that rounding never makes a cell thinner than
+        // the cut-off; at least one cell.
+        let k = libm::floor(l / (cutoff * (1.0 + 1e-9)));
+        if k >= 1.0 {
+            if k > usize::MAX as f64 {
+                usize::MAX
+            } else {
+                k as usize
+            }
+        } else {
+            1
+        }
+    }
+}
+
+#[inline(always)]
+fn cell_index(v: f64, inv_h: f64, n: usize) -> usize {
+    let c = v * inv_h;
+    if c >= 0.0 {
+        let c = c as usize;
+        if c >= n {
+            n - 1
+        } else {
+            c
+        }
+    } else {
+        0
+    }
+}
+
+/// The offsets of a stencil `-k..=k` over `n` periodic cells, as a start and a
+/// count such that each cell is visited at most once.
+#[inline(always)]
+fn stencil(k: usize, n: usize) -> (usize, usize) {
+    if k.saturating_mul(2).saturating_add(1) >= n {
+        (0, n)
+    } else {
+        (n - k, 2 * k + 1)
+    }
+}
+
+impl<S: Scalar, const MAX_CELLS: usize, const CELL_CAP: usize> Neighbours<S>
+    for CellList<MAX_CELLS, CELL_CAP>
+{
+    fn rebuild(
+        &mut self,
+        geom: &LeesEdwards<S>,
+        x: &[S],
+        y: &[S],
+        cutoff: S,
+    ) -> Result<(), KernelError> {
+        let n = x.len().min(y.len());
+        if n > u32::MAX as usize {
+            return Err(KernelError::TooManyParticles {
+                n,
+                capacity: u32::MAX as usize,
+            });
+        }
+        let (lx, ly, rc) = (geom.lx().to_f64(), geom.ly().to_f64(), cutoff.to_f64());
+        let ncx = Self::cells_along(lx, rc);
+        let ncy = Self::cells_along(ly, rc);
+        let needed = ncx.saturating_mul(ncy);
+        if needed > MAX_CELLS {
+            return Err(KernelError::TooManyCells {
+                needed,
+                capacity: MAX_CELLS,
+            });
+        }
+        self.ncx = ncx;
+        self.ncy = ncy;
+        self.cells.truncate(needed);
+        for c in self.cells.iter_mut() {
+            c.clear();
+        }
+        while self.cells.len() < needed {
+            // Cannot fail: needed <= MAX_CELLS was checked above.
+            let _ = self.cells.push(heapless::Vec::new());
+        }
+        let (inv_hx, inv_hy) = (ncx as f64 / lx, ncy as f64 / ly);
+        for i in 0..n {
+            let cx = cell_index(geom.wrap_x(x[i]).to_f64(), inv_hx, ncx);
+            let cy = cell_index(geom.wrap_y(y[i]).to_f64(), inv_hy, ncy);
+            let cell = cy * ncx + cx;
+            if self.cells[cell].push(i as u32).is_err() {
+                return Err(KernelError::CellFull {
+                    cell,
+                    capacity: CELL_CAP,
+                });
+            }
+        }
+        Ok(())
+    }
+
+    fn for_each_pair<F: FnMut(usize, usize, S, S, S)>(
+        &self,
+        geom: &LeesEdwards<S>,
+        gamma: S,
+        x: &[S],
+        y: &[S],
+        cutoff: S,
+        mut f: F,
+    ) {
+        let (ncx, ncy) = (self.ncx, self.ncy);
+        if ncx == 0 || ncy == 0 {
+            return;
+        }
+        let rc2 = cutoff * cutoff;
+        let hx = geom.lx().to_f64() / ncx as f64;
+        let reach = cutoff.to_f64() * (1.0 + gamma.to_f64().abs());
+        let kx_f = libm::ceil(reach / hx * (1.0 + 1e-9));
+        let kx = if kx_f < ncx as f64 { kx_f as usize } else { ncx };
+        let (x0, nx) = stencil(kx, ncx);
+        let (y0, ny) = stencil(1, ncy);
+        for cy in 0..ncy {
+            for cx in 0..ncx {
+                let home = &self.cells[cy * ncx + cx];
+                for &i in home.iter() {
+                    let i = i as usize;
+                    let (xi, yi) = (x[i], y[i]);
+                    for oy in 0..ny {
+                        let ry_cell = (cy + y0 + oy) % ncy;
+                        for ox in 0..nx {
+                            let rx_cell = (cx + x0 + ox) % ncx;
+                            for &j in self.cells[ry_cell * ncx + rx_cell].iter() {
+                                let j = j as usize;
+                                if j <= i {
+                                    continue;
+                                }
+                                let (rx, ry) = geom.separation_at(gamma, xi, yi, x[j], y[j]);
+                                let r2 = rx * rx + ry * ry;
+                                if r2 < rc2 {
+                                    f(i, j, rx, ry, r2);
+                                }
+                            }
+                        }
+                    }
+                }
+            }
+        }
+    }
+}
