@@ -98,9 +98,17 @@ impl fmt::Display for KernelError {
                 got,
             } => write!(f, "{what} has {got} entries, expected {expected}"),
             KernelError::NoParticles => write!(f, "a system needs at least one particle"),
+            KernelError::BadParticle {
+                what: "radius",
+                index,
+                value,
+            } => write!(
+                f,
+                "particle {index}: radius = {value:e} must be finite, at least 1e-6 (about 5.6e-3 for fixed point) and below the box side"
+            ),
             KernelError::BadParticle { what, index, value } => write!(
                 f,
-                "particle {index}: {what} = {value:e} is not finite or not inside the box"
+                "particle {index}: {what} = {value:e} is not finite or not inside the box [0, L)"
             ),
             KernelError::BoxTooSmall { side, required } => write!(
                 f,

@@ -29,21 +29,13 @@ pub struct LeesEdwards<S> {
 /// Periodic difference of `d` in `[-L/2, L/2)`, given `L` and `1/L`.
 #[inline(always)]
 pub fn periodic_difference<S: Scalar>(d: S, l: S, inv_l: S) -> S {
-    d - l * (d * inv_l + S::half()).floor()
+    d.periodic(l, inv_l)
 }
 
 /// `v` wrapped into `[0, L)`, given `L` and `1/L`.
 #[inline(always)]
 pub fn wrap_into_box<S: Scalar>(v: S, l: S, inv_l: S) -> S {
-    let mut w = v - l * (v * inv_l).floor();
-    // Rounding can leave `w` equal to `L` (v slightly negative) or below zero.
-    if w >= l {
-        w -= l;
-    }
-    if w < S::zero() {
-        w = S::zero();
-    }
-    w
+    v.wrap_period(l, inv_l)
 }
 
 impl<S: Scalar> LeesEdwards<S> {

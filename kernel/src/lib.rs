@@ -42,6 +42,8 @@
 #![no_std]
 #![deny(unsafe_code)]
 #![deny(missing_docs)]
+// Range checks are written `!(v > 0.0)` on purpose: NaN must fail them.
+#![allow(clippy::neg_cmp_op_on_partial_ord)]
 
 mod error;
 mod geometry;
@@ -57,6 +59,4 @@ pub use init::{bidisperse_disk_area, bidisperse_radii, random_positions, uniform
 pub use neighbours::{BruteForce, CellList, Neighbours};
 pub use potential::{pair_terms, PairTerms, Potential, Species};
 pub use scalar::{Fix, Scalar};
-pub use system::{
-    Ensemble, Measurement, Params, StepReport, Stiffness, System, WORK_PER_PARTICLE,
-};
+pub use system::{Ensemble, Measurement, Params, StepReport, Stiffness, System, WORK_PER_PARTICLE};

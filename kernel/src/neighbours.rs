@@ -239,7 +239,11 @@ impl<S: Scalar, const MAX_CELLS: usize, const CELL_CAP: usize> Neighbours<S>
         let hx = geom.lx().to_f64() / ncx as f64;
         let reach = cutoff.to_f64() * (1.0 + gamma.to_f64().abs());
         let kx_f = libm::ceil(reach / hx * (1.0 + 1e-9));
-        let kx = if kx_f < ncx as f64 { kx_f as usize } else { ncx };
+        let kx = if kx_f < ncx as f64 {
+            kx_f as usize
+        } else {
+            ncx
+        };
         let (x0, nx) = stencil(kx, ncx);
         let (y0, ny) = stencil(1, ncy);
         for cy in 0..ncy {

@@ -89,6 +89,28 @@ pub trait Scalar:
     fn half() -> Self {
         Self::from_f64(0.5)
     }
+
+    /// The value wrapped into `[0, l)`, given `l > 0` and `inv_l = 1/l`.
+    #[inline(always)]
+    fn wrap_period(self, l: Self, inv_l: Self) -> Self {
+        let mut w = self - l * (self * inv_l).floor();
+        // Rounding can leave `w` equal to `l` (self slightly negative) or
+        // just below zero.
+        if w >= l {
+            w -= l;
+        }
+        if w < Self::zero() {
+            w = Self::zero();
+        }
+        w
+    }
+
+    /// The periodic difference: the value shifted by a multiple of `l` into
+    /// `[-l/2, l/2)`, given `l > 0` and `inv_l = 1/l`.
+    #[inline(always)]
+    fn periodic(self, l: Self, inv_l: Self) -> Self {
+        self - l * (self * inv_l + Self::half()).floor()
+    }
 }
 
 impl Scalar for f64 {
@@ -220,5 +242,19 @@ impl Scalar for Fix {
     #[inline(always)]
     fn is_finite(self) -> bool {
         true
+    }
+    // Exact integer remainders: no overflow for any value, no rounding.
+    #[inline(always)]
+    fn wrap_period(self, l: Self, _inv_l: Self) -> Self {
+        self.checked_rem_euclid(l).unwrap_or(Fix::ZERO)
+    }
+    #[inline(always)]
+    fn periodic(self, l: Self, inv_l: Self) -> Self {
+        let w = self.wrap_period(l, inv_l);
+        if w >= l / 2 {
+            w - l
+        } else {
+            w
+        }
     }
 }

@@ -256,9 +256,11 @@ fn evaluate<S: Scalar, N: Neighbours<S>>(
             // Coincident centres: no direction, so no force or stress.
             return;
         }
+        // Unit vector first: every product below stays bounded by the force,
+        // the curvature and r, however close the pair is.
         let inv_r = S::one() / r;
-        let fr = t.force * inv_r;
-        let (fxij, fyij) = (fr * rx, fr * ry);
+        let (ux, uy) = (rx * inv_r, ry * inv_r);
+        let (fxij, fyij) = (t.force * ux, t.force * uy);
         fx[i] += fxij;
         fy[i] += fyij;
         fx[j] -= fxij;
@@ -268,9 +270,8 @@ fn evaluate<S: Scalar, N: Neighbours<S>>(
         m.virial += t.force * r;
         // d2/dgamma2 of V(r(gamma)) with dr_x/dgamma = r_y:
         // V'' (rx ry / r)^2 + V' ry^4 / r^3.
-        let (rxy, ry2) = (rx * ry, ry * ry);
-        let inv_r2 = inv_r * inv_r;
-        m.d2u_dgamma2 += t.curvature * rxy * rxy * inv_r2 - t.force * ry2 * ry2 * inv_r2 * inv_r;
+        let (uxy_r, uy2) = (ux * ry, uy * uy);
+        m.d2u_dgamma2 += t.curvature * uxy_r * uxy_r - t.force * uy2 * uy2 * r;
     });
     let mut sum = S::zero();
     let mut max = S::zero();
@@ -282,6 +283,53 @@ fn evaluate<S: Scalar, N: Neighbours<S>>(
     m.sum_f2 = sum;
     m.max_f2 = max;
     m
+}
+
+/// The smallest radius accepted: `1e-6`, or larger for the fixed-point type
+/// so that the curvature `eps / d^2` stays far inside its range.
+pub fn min_radius<S: Scalar>() -> f64 {
+    libm::sqrt(libm::sqrt(1.0 / S::MAX_MAGNITUDE)).max(1e-6)
+}
+
+/// Rejects parameter and box combinations whose products would overflow the
+/// scalar type: the strain drive `D_gamma A sigma` and `eps N` (energy sums).
+fn check_scales<S: Scalar>(
+    geom: &LeesEdwards<S>,
+    params: &Params<S>,
+    n: usize,
+) -> Result<(), KernelError> {
+    let max = libm::sqrt(S::MAX_MAGNITUDE);
+    let area = geom.area().to_f64();
+    let (name, v) = match params.ensemble {
+        Ensemble::Stress { sigma } => ("sigma", sigma.to_f64()),
+        Ensemble::Rate { rate } => ("rate", rate.to_f64()),
+    };
+    let drive = match params.ensemble {
+        Ensemble::Stress { .. } => v.abs() * area * params.strain_mobility.to_f64(),
+        Ensemble::Rate { .. } => v.abs(),
+    };
+    if drive > max {
+        let bound = match params.ensemble {
+            Ensemble::Stress { .. } => max / (area * params.strain_mobility.to_f64()),
+            Ensemble::Rate { .. } => max,
+        };
+        return Err(KernelError::BadParameter {
+            name,
+            value: v,
+            min: -bound,
+            max: bound,
+        });
+    }
+    let eps = params.eps.to_f64();
+    if eps * n as f64 > max {
+        return Err(KernelError::BadParameter {
+            name: "eps",
+            value: eps,
+            min: 0.0,
+            max: max / n as f64,
+        });
+    }
+    Ok(())
 }
 
 /// `dgamma/dt` for the given `dU/dgamma` (box area `area`).
@@ -352,9 +400,10 @@ impl<S: Scalar, B: AsRef<[S]> + AsMut<[S]>> System<S, B> {
             }
         }
         let side = lx.min(ly);
+        let rmin = S::from_f64(min_radius::<S>());
         let mut rmax = S::zero();
         for (index, &r) in radius.as_ref().iter().enumerate() {
-            if !r.is_finite() || r <= S::zero() || r >= side {
+            if !r.is_finite() || r < rmin || r >= side {
                 return Err(KernelError::BadParticle {
                     what: "radius",
                     index,
@@ -370,6 +419,7 @@ impl<S: Scalar, B: AsRef<[S]> + AsMut<[S]>> System<S, B> {
                 required: (cutoff + cutoff).to_f64(),
             });
         }
+        check_scales(&geom, &params, n)?;
         Ok(Self {
             geom,
             params,
@@ -404,6 +454,7 @@ impl<S: Scalar, B: AsRef<[S]> + AsMut<[S]>> System<S, B> {
     /// As [`Params::validate`]; the old parameters stay on error.
     pub fn set_params(&mut self, params: Params<S>) -> Result<(), KernelError> {
         params.validate()?;
+        check_scales(&self.geom, &params, self.n)?;
         self.params = params;
         Ok(())
     }
@@ -518,27 +569,35 @@ impl<S: Scalar, B: AsRef<[S]> + AsMut<[S]>> System<S, B> {
         let (yp, w) = w.split_at_mut(n);
         let (fxp, w) = w.split_at_mut(n);
         let fyp = &mut w[..n];
-        let mut biggest = S::zero();
+        let mut fastest = S::zero();
         for i in 0..n {
             let (fx, fy) = (k1x[i], k1y[i]);
             k1x[i] = mobility * (fx - gamma0 * fy);
             k1y[i] = mobility * fy;
+            fastest = fastest.max(k1x[i].abs()).max(k1y[i].abs());
+        }
+        // Checked in f64 before any product with dt, which could overflow a
+        // fixed-point type.
+        let (limit_f, cutoff_f) = (limit.to_f64(), self.cutoff.to_f64());
+        let too_large = |speed: S, strain_rate: S| {
+            let moved = dtf * speed.to_f64();
+            let affine = dtf * strain_rate.to_f64().abs() * cutoff_f;
+            let worst = moved.max(affine);
+            if worst < limit_f {
+                Ok(())
+            } else {
+                Err(KernelError::StepTooLarge {
+                    dt: dtf,
+                    displacement: worst,
+                })
+            }
+        };
+        too_large(fastest, gd0)?;
+        for i in 0..n {
             xp[i] = x[i] + dt * k1x[i];
             yp[i] = y[i] + dt * k1y[i];
-            biggest = biggest.max((dt * k1x[i]).abs()).max((dt * k1y[i]).abs());
         }
         let dgamma_pred = dt * gd0;
-        let cutoff = self.cutoff;
-        let too_large = |moved: S, dgamma: S| {
-            let affine = dgamma.abs() * cutoff;
-            !(moved < limit) || !(affine < limit) || !moved.is_finite() || !dgamma.is_finite()
-        };
-        if too_large(biggest, dgamma_pred) {
-            return Err(KernelError::StepTooLarge {
-                dt: dtf,
-                displacement: biggest.max(dgamma_pred.abs() * cutoff).to_f64(),
-            });
-        }
         let gamma_p = gamma0 + dgamma_pred;
 
         // Stage 2: forces at the predicted state (the strain included).
@@ -558,7 +617,7 @@ impl<S: Scalar, B: AsRef<[S]> + AsMut<[S]>> System<S, B> {
         let gdp = strain_rate(&self.params, self.geom.area(), mp.du_dgamma);
         let half_dt = dt * S::half();
         let mut err = S::zero();
-        biggest = S::zero();
+        fastest = S::zero();
         for i in 0..n {
             let k2x = mobility * (fxp[i] - gamma_p * fyp[i]);
             let k2y = mobility * fyp[i];
@@ -568,16 +627,11 @@ impl<S: Scalar, B: AsRef<[S]> + AsMut<[S]>> System<S, B> {
             // The step's mean velocity replaces the first stage's slope.
             k1x[i] = (k1x[i] + k2x) * S::half();
             k1y[i] = (k1y[i] + k2y) * S::half();
-            biggest = biggest.max((dt * k1x[i]).abs()).max((dt * k1y[i]).abs());
+            fastest = fastest.max(k1x[i].abs()).max(k1y[i].abs());
         }
         let gamma_dot = (gd0 + gdp) * S::half();
         err = err.max((half_dt * (gdp - gd0)).abs());
-        if too_large(biggest, dt * gamma_dot) {
-            return Err(KernelError::StepTooLarge {
-                dt: dtf,
-                displacement: biggest.to_f64(),
-            });
-        }
+        too_large(fastest, gamma_dot)?;
 
         // Commit.
         let (xs, ys) = (self.x.as_mut(), self.y.as_mut());
@@ -626,7 +680,9 @@ impl<S: Scalar, B: AsRef<[S]> + AsMut<[S]>> System<S, B> {
         let gamma0 = self.geom.gamma();
         let mobility = self.params.mobility;
         let strain_mode = if stress {
-            (self.params.strain_mobility * m0.d2u_dgamma2).to_f64().max(0.0)
+            (self.params.strain_mobility * m0.d2u_dgamma2)
+                .to_f64()
+                .max(0.0)
         } else {
             0.0
         };

@@ -1,1 +1,184 @@
-//! helpers
+//! Shared helpers for shearjam's integration and property tests: building
+//! systems of any scalar type, per-type tolerances, and the macro that runs
+//! one property body for every scalar type (nalgebra's `gen_tests!` habit).
+
+use rand_core::SeedableRng;
+use rand_pcg::Pcg64;
+use shearjam_kernel::{
+    bidisperse_disk_area, bidisperse_radii, box_for_density, random_positions, CellList,
+    LeesEdwards, Neighbours, Params, Scalar, System, WORK_PER_PARTICLE,
+};
+
+/// The cell list the tests use: enough cells for N up to about 1000 at rho = 0.84.
+pub type Cells = CellList<1024, 24>;
+
+/// A system whose storage is `Vec`s.
+pub type VecSystem<S> = System<S, Vec<S>>;
+
+/// Tolerances of one scalar type, relative unless said otherwise.
+#[derive(Clone, Copy, Debug)]
+pub struct Tol {
+    /// Agreement of two evaluations of the same physics by different routes
+    /// (translated, remapped): relative to the scale of the quantity.
+    pub same: f64,
+    /// Finite-difference checks.
+    pub fd: f64,
+    /// Finite-difference step for derivatives with respect to gamma or a
+    /// dilation.
+    pub h: f64,
+}
+
+/// The tolerances for scalar type `S`.
+pub fn tol<S: Scalar>() -> Tol {
+    match S::NAME {
+        "f64" => Tol {
+            same: 1e-10,
+            fd: 1e-5,
+            h: 1e-6,
+        },
+        "f32" => Tol {
+            same: 2e-4,
+            fd: 2e-2,
+            h: 3e-3,
+        },
+        _ => Tol {
+            same: 1e-6,
+            fd: 2e-3,
+            h: 1e-4,
+        },
+    }
+}
+
+/// A system of `n` paper disks at packing fraction `rho`, uniformly random
+/// positions from `seed`, at strain `gamma`.
+pub fn random_system<S: Scalar>(
+    n: usize,
+    rho: f64,
+    gamma: f64,
+    seed: u64,
+    params: Params<S>,
+) -> VecSystem<S> {
+    let (lx, ly) = box_for_density(bidisperse_disk_area(n), rho, 1.0);
+    let geom = LeesEdwards::new(S::from_f64(lx), S::from_f64(ly), S::from_f64(gamma)).unwrap();
+    let mut x = vec![S::zero(); n];
+    let mut y = vec![S::zero(); n];
+    let mut r = vec![S::zero(); n];
+    random_positions(&mut Pcg64::seed_from_u64(seed), &geom, &mut x, &mut y);
+    bidisperse_radii(&mut r);
+    System::new(
+        geom,
+        params,
+        x,
+        y,
+        r,
+        vec![S::zero(); WORK_PER_PARTICLE * n],
+    )
+    .unwrap()
+}
+
+/// A system built from explicit `f64` coordinates.
+pub fn system_from<S: Scalar>(
+    lx: f64,
+    ly: f64,
+    gamma: f64,
+    x: &[f64],
+    y: &[f64],
+    r: &[f64],
+    params: Params<S>,
+) -> VecSystem<S> {
+    let geom = LeesEdwards::new(S::from_f64(lx), S::from_f64(ly), S::from_f64(gamma)).unwrap();
+    let conv = |v: &[f64]| v.iter().map(|&a| S::from_f64(a)).collect::<Vec<S>>();
+    let (mut xs, mut ys) = (conv(x), conv(y));
+    for (a, b) in xs.iter_mut().zip(ys.iter_mut()) {
+        *a = geom.wrap_x(*a);
+        *b = geom.wrap_y(*b);
+    }
+    let n = x.len();
+    System::new(
+        geom,
+        params,
+        xs,
+        ys,
+        conv(r),
+        vec![S::zero(); WORK_PER_PARTICLE * n],
+    )
+    .unwrap()
+}
+
+/// The same system with another strain and coordinates (same radii, params).
+pub fn with_state<S: Scalar>(sys: &VecSystem<S>, gamma: S, x: Vec<S>, y: Vec<S>) -> VecSystem<S> {
+    let g = LeesEdwards::new(sys.geometry().lx(), sys.geometry().ly(), gamma).unwrap();
+    System::new(
+        g,
+        *sys.params(),
+        x,
+        y,
+        sys.radius().to_vec(),
+        vec![S::zero(); WORK_PER_PARTICLE * sys.len()],
+    )
+    .unwrap()
+}
+
+/// Particles on a square lattice of spacing `a` (jittered by up to `jitter`
+/// per coordinate), `k x k` sites: with `a - 2 jitter` above 1.4 no pair
+/// touches at any strain.
+pub fn lattice_system<S: Scalar>(
+    k: usize,
+    a: f64,
+    jitter: f64,
+    gamma: f64,
+    seed: u64,
+    params: Params<S>,
+) -> VecSystem<S> {
+    let mut rng = Pcg64::seed_from_u64(seed);
+    let mut u = || shearjam_kernel::uniform01(&mut rng) * 2.0 - 1.0;
+    let (mut x, mut y) = (Vec::new(), Vec::new());
+    for i in 0..k {
+        for j in 0..k {
+            x.push((i as f64 + 0.5) * a + jitter * u());
+            y.push((j as f64 + 0.5) * a + jitter * u());
+        }
+    }
+    let n = k * k;
+    let mut r = vec![0.0; n];
+    bidisperse_radii(&mut r);
+    let l = k as f64 * a;
+    system_from(l, l, gamma, &x, &y, &r, params)
+}
+
+/// Forces at the current state, as `f64`, with the pair sums.
+pub fn forces<S: Scalar, N: Neighbours<S>>(
+    sys: &mut VecSystem<S>,
+    nb: &mut N,
+) -> (shearjam_kernel::Measurement<S>, Vec<f64>, Vec<f64>) {
+    let m = sys.measure(nb).unwrap();
+    let (fx, fy) = sys.buffers();
+    (
+        m,
+        fx.iter().map(|v| v.to_f64()).collect(),
+        fy.iter().map(|v| v.to_f64()).collect(),
+    )
+}
+
+/// Runs a test body once per scalar type: `scalar_tests! { fn name<S>() { .. } }`
+/// becomes modules `f64`, `f32` and `fix`, each with `#[test] fn name()`.
+#[macro_export]
+macro_rules! scalar_tests {
+    ($(fn $name:ident<$s:ident>() $body:block)*) => {
+        $(
+            #[allow(non_snake_case)]
+            fn $name<$s: shearjam_kernel::Scalar>() $body
+        )*
+        mod f64 {
+            $( #[test] fn $name() { super::$name::<f64>() } )*
+        }
+        mod f32 {
+            $( #[test] fn $name() { super::$name::<f32>() } )*
+        }
+        mod fix {
+            $( #[test] fn $name() { super::$name::<shearjam_kernel::Fix>() } )*
+        }
+    };
+}
+
+pub mod fuzz;

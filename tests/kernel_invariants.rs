@@ -1,0 +1,296 @@
+//! Lees-Edwards and force invariants of the kernel, as properties over random
+//! configurations, for every scalar type (SPEC.md section 4).
+
+// `ensure!(a < b)` negates a comparison on purpose: NaN must fail it.
+#![allow(clippy::neg_cmp_op_on_partial_ord, clippy::type_complexity)]
+
+use proptest::prelude::*;
+use proptest::test_runner::{Config, FileFailurePersistence, TestCaseError, TestRunner};
+use shearjam_kernel::{BruteForce, Ensemble, Neighbours, Params, Potential, Scalar};
+use shearjam_tests::{
+    forces, lattice_system, random_system, scalar_tests, tol, with_state, Cells, VecSystem,
+};
+
+fn runner(cases: u32) -> TestRunner {
+    TestRunner::new(Config {
+        cases,
+        failure_persistence: Some(Box::new(FileFailurePersistence::Direct(
+            "proptest-regressions/kernel_invariants.txt",
+        ))),
+        ..Config::default()
+    })
+}
+
+/// A random configuration: (n, rho, gamma, seed, potential).
+fn configs() -> impl Strategy<Value = (usize, f64, f64, u64, Potential)> {
+    (
+        8usize..160,
+        0.55f64..0.95,
+        -0.5f64..0.5,
+        any::<u64>(),
+        prop_oneof![Just(Potential::Harmonic), Just(Potential::Hertzian)],
+    )
+}
+
+fn params<S: Scalar>(potential: Potential, sigma: f64) -> Params<S> {
+    Params {
+        potential,
+        ..Params::stress(S::from_f64(sigma))
+    }
+}
+
+fn close(a: f64, b: f64, rel: f64, scale: f64) -> bool {
+    (a - b).abs() <= rel * scale.max(a.abs()).max(b.abs())
+}
+
+macro_rules! ensure {
+    ($cond:expr, $($fmt:tt)*) => {
+        if !$cond {
+            return Err(TestCaseError::fail(format!($($fmt)*)));
+        }
+    };
+}
+
+/// Energy, shear stress, pressure and forces of two systems agree.
+fn same_physics<S: Scalar>(
+    a: &mut VecSystem<S>,
+    b: &mut VecSystem<S>,
+    rel: f64,
+) -> Result<(), TestCaseError> {
+    let mut cells = Cells::new();
+    let (ma, fxa, fya) = forces(a, &mut cells);
+    let (mb, fxb, fyb) = forces(b, &mut cells);
+    ensure!(
+        ma.contacts == mb.contacts,
+        "contacts {} vs {}",
+        ma.contacts,
+        mb.contacts
+    );
+    let escale = ma.energy.to_f64().abs() + 1e-3;
+    ensure!(
+        close(ma.energy.to_f64(), mb.energy.to_f64(), rel, escale),
+        "energy {:?} vs {:?}",
+        ma.energy,
+        mb.energy
+    );
+    let sscale = ma.virial.to_f64().abs() + 1e-3;
+    ensure!(
+        close(ma.du_dgamma.to_f64(), mb.du_dgamma.to_f64(), rel, sscale),
+        "dU/dgamma {:?} vs {:?}",
+        ma.du_dgamma,
+        mb.du_dgamma
+    );
+    ensure!(
+        close(ma.virial.to_f64(), mb.virial.to_f64(), rel, sscale),
+        "virial {:?} vs {:?}",
+        ma.virial,
+        mb.virial
+    );
+    let fscale = fxa
+        .iter()
+        .chain(fya.iter())
+        .fold(1e-3f64, |m, v| m.max(v.abs()));
+    for i in 0..fxa.len() {
+        ensure!(
+            close(fxa[i], fxb[i], rel, fscale) && close(fya[i], fyb[i], rel, fscale),
+            "force on {i}: ({}, {}) vs ({}, {})",
+            fxa[i],
+            fya[i],
+            fxb[i],
+            fyb[i]
+        );
+    }
+    Ok(())
+}
+
+scalar_tests! {
+    fn no_contacts_flow_is_exactly_affine<S>() {
+        runner(64)
+            .run(
+                &(2usize..9, -0.3f64..0.3, -1e-3f64..1e-3, 0.1f64..2.0, any::<u64>()),
+                |(k, gamma, sigma, dgam, seed)| {
+                    let p = Params {
+                        strain_mobility: S::from_f64(dgam),
+                        ..Params::stress(S::from_f64(sigma))
+                    };
+                    let mut sys = lattice_system::<S>(k.max(4), 1.6, 0.05, gamma, seed, p);
+                    let (x0, y0) = (sys.x().to_vec(), sys.y().to_vec());
+                    let mut cells = Cells::new();
+                    let dt = S::from_f64(0.01);
+                    let expected = S::from_f64(dgam) * (sys.geometry().area() * S::from_f64(sigma));
+                    for _ in 0..5 {
+                        let rep = sys.step(&mut cells, dt).unwrap();
+                        ensure!(rep.contacts == 0, "a contact in the dilute lattice");
+                        ensure!(rep.remaps == 0, "unexpected remap");
+                        ensure!(
+                            rep.gamma_dot == expected && rep.gamma_dot_start == expected,
+                            "gamma-dot {:?}, expected D_gamma A sigma = {:?}",
+                            rep.gamma_dot,
+                            expected
+                        );
+                    }
+                    ensure!(sys.x() == &x0[..] && sys.y() == &y0[..], "reduced coordinates moved");
+                    Ok(())
+                },
+            )
+            .unwrap();
+    }
+
+    fn forces_sum_to_zero<S>() {
+        runner(64)
+            .run(&configs(), |(n, rho, gamma, seed, pot)| {
+                let mut sys = random_system::<S>(n, rho, gamma, seed, params(pot, 1e-3));
+                let (_, fx, fy) = forces(&mut sys, &mut Cells::new());
+                let scale: f64 = fx.iter().chain(fy.iter()).map(|v| v.abs()).sum::<f64>() + 1e-12;
+                let (sx, sy): (f64, f64) = (fx.iter().sum(), fy.iter().sum());
+                let t = tol::<S>().same;
+                ensure!(sx.abs() <= t * scale && sy.abs() <= t * scale, "sum F = ({sx}, {sy}), scale {scale}");
+                Ok(())
+            })
+            .unwrap();
+    }
+
+    fn translation_invariance<S>() {
+        runner(64)
+            .run(
+                &(configs(), 0.0f64..1.0, 0.0f64..1.0),
+                |((n, rho, gamma, seed, pot), a, b)| {
+                    let mut s1 = random_system::<S>(n, rho, gamma, seed, params(pot, 1e-3));
+                    let g = *s1.geometry();
+                    let (da, db) = (S::from_f64(a) * g.lx(), S::from_f64(b) * g.ly());
+                    let x: Vec<S> = s1.x().iter().map(|&v| g.wrap_x(v + da)).collect();
+                    let y: Vec<S> = s1.y().iter().map(|&v| g.wrap_y(v + db)).collect();
+                    let mut s2 = with_state(&s1, g.gamma(), x, y);
+                    same_physics(&mut s1, &mut s2, tol::<S>().same)
+                },
+            )
+            .unwrap();
+    }
+
+    fn strain_remap_changes_nothing<S>() {
+        runner(64)
+            .run(&(configs(), prop_oneof![Just(1i32), Just(-1i32)], 0.0f64..0.1),
+                |((n, rho, _, seed, pot), k, off)| {
+                // A strain near the window edge, so that both images are usual.
+                let gamma = if k > 0 { 0.5 - off } else { -0.5 + off };
+                let mut s1 = random_system::<S>(n, rho, gamma, seed, params(pot, 1e-3));
+                let mut g = *s1.geometry();
+                let mut x = s1.x().to_vec();
+                let y = s1.y().to_vec();
+                g.shift_image(k, &mut x, &y);
+                ensure!(g.remaps() == k as i64, "remap count");
+                ensure!(
+                    (g.total_strain() - s1.geometry().total_strain()).abs() < 10.0 * tol::<S>().same,
+                    "total strain changed: {} vs {}", g.total_strain(), s1.geometry().total_strain()
+                );
+                // Lab positions agree modulo Lx.
+                let l = g.lx().to_f64();
+                for i in 0..n {
+                    let (a, _) = s1.geometry().lab_position(s1.x()[i], s1.y()[i]);
+                    let (b, _) = g.lab_position(x[i], y[i]);
+                    let d = (a.to_f64() - b.to_f64()) / l;
+                    ensure!((d - d.round()).abs() * l < 20.0 * tol::<S>().same * l, "lab x of {i}: {a:?} vs {b:?}");
+                }
+                let mut s2 = with_state(&s1, g.gamma(), x, y);
+                same_physics(&mut s1, &mut s2, 20.0 * tol::<S>().same)
+            })
+            .unwrap();
+    }
+
+    fn cell_list_finds_exactly_the_brute_force_pairs<S>() {
+        runner(96)
+            .run(
+                &(configs(), prop_oneof![
+                    -0.5f64..0.5,
+                    0.49f64..0.5,
+                    -0.5f64..-0.49,
+                    -3.0f64..3.0
+                ]),
+                |((n, rho, _, seed, pot), gamma)| {
+                    let sys = random_system::<S>(n, rho, gamma, seed, params(pot, 1e-3));
+                    let g = *sys.geometry();
+                    let rc = sys.cutoff();
+                    let collect = |nb: &dyn Fn(&mut dyn FnMut(usize, usize, S, S, S))| {
+                        let mut v = Vec::new();
+                        nb(&mut |i, j, rx, ry, _| v.push((i, j, rx.to_f64(), ry.to_f64())));
+                        v.sort_by_key(|a| (a.0, a.1));
+                        v
+                    };
+                    let mut cells = Cells::new();
+                    cells.rebuild(&g, sys.x(), sys.y(), rc).unwrap();
+                    let from_cells = collect(&|f| cells.for_each_pair(&g, g.gamma(), sys.x(), sys.y(), rc, f));
+                    let from_brute = collect(&|f| BruteForce.for_each_pair(&g, g.gamma(), sys.x(), sys.y(), rc, f));
+                    ensure!(from_cells == from_brute, "cells found {} pairs, brute force {}", from_cells.len(), from_brute.len());
+                    Ok(())
+                },
+            )
+            .unwrap();
+    }
+
+    fn stresses_are_derivatives_of_the_energy<S>() {
+        let t = tol::<S>();
+        let (checked, cases) = (std::cell::Cell::new(0), 48);
+        runner(cases)
+            .run(&configs(), |(n, rho, gamma, seed, pot)| {
+                let mut s0 = random_system::<S>(n, rho.max(0.75), gamma, seed, params(pot, 1e-3));
+                let (m0, _, _) = forces(&mut s0, &mut Cells::new());
+                let h = t.h;
+                let g = *s0.geometry();
+                let energy_at = |gam: f64| {
+                    let mut s = with_state(&s0, S::from_f64(gam), s0.x().to_vec(), s0.y().to_vec());
+                    forces(&mut s, &mut Cells::new()).0
+                };
+                let (up, down) = (energy_at(gamma + h), energy_at(gamma - h));
+                // The identities hold away from contact changes: V'' jumps at contact.
+                if up.contacts != m0.contacts || down.contacts != m0.contacts {
+                    return Ok(());
+                }
+                checked.set(checked.get() + 1);
+                let gam_h = S::from_f64(gamma + h).to_f64() - S::from_f64(gamma - h).to_f64();
+                let fd = (up.energy.to_f64() - down.energy.to_f64()) / gam_h;
+                let scale = m0.virial.to_f64().abs() + 1e-2;
+                ensure!(close(fd, m0.du_dgamma.to_f64(), t.fd, scale), "dU/dgamma {:?} vs FD {fd}", m0.du_dgamma);
+                let fd2 = (up.du_dgamma.to_f64() - down.du_dgamma.to_f64()) / gam_h;
+                let scale2 = m0.d2u_dgamma2.to_f64().abs() + m0.contacts as f64 * 0.05 + 1e-2;
+                ensure!(close(fd2, m0.d2u_dgamma2.to_f64(), t.fd, scale2), "d2U/dgamma2 {:?} vs FD {fd2}", m0.d2u_dgamma2);
+
+                // Affine dilation by (1 + e): P = -dU/dA.
+                let dilated = |e: f64| {
+                    let f = S::from_f64(1.0 + e);
+                    let sys = shearjam_tests::system_from::<S>(
+                        (g.lx() * f).to_f64(), (g.ly() * f).to_f64(), gamma,
+                        &s0.x().iter().map(|&v| (v * f).to_f64()).collect::<Vec<_>>(),
+                        &s0.y().iter().map(|&v| (v * f).to_f64()).collect::<Vec<_>>(),
+                        &s0.radius().iter().map(|v| v.to_f64()).collect::<Vec<_>>(),
+                        *s0.params(),
+                    );
+                    let area = sys.geometry().area().to_f64();
+                    let mut sys = sys;
+                    (forces(&mut sys, &mut Cells::new()).0.energy.to_f64(), area)
+                };
+                let ((eu, au), (ed, ad)) = (dilated(h), dilated(-h));
+                let p_fd = -(eu - ed) / (au - ad);
+                let p = m0.pressure(s0.geometry()).to_f64();
+                ensure!(close(p_fd, p, t.fd, p.abs() + 1e-3), "pressure {p} vs FD {p_fd}");
+                let pxy = m0.p_xy(s0.geometry()).to_f64();
+                ensure!(close(pxy * g.area().to_f64(), m0.du_dgamma.to_f64(), t.same, scale), "p_xy A != dU/dgamma");
+                Ok(())
+            })
+            .unwrap();
+        // Shrinking can rerun cases; what matters is that most were checked.
+        assert!(checked.get() >= cases / 2, "only {} of {cases} cases were free of contact changes", checked.get());
+    }
+}
+
+#[test]
+fn rate_ensemble_advances_strain_at_the_rate() {
+    let p = Params::rate(2e-3);
+    let mut sys = random_system::<f64>(64, 0.84, 0.1, 5, p);
+    let mut cells = Cells::new();
+    for _ in 0..10 {
+        let r = sys.step(&mut cells, 0.05).unwrap();
+        assert_eq!(r.gamma_dot, 2e-3);
+        assert!(matches!(sys.params().ensemble, Ensemble::Rate { .. }));
+    }
+    assert!((sys.geometry().total_strain() - (0.1 + 10.0 * 0.05 * 2e-3)).abs() < 1e-15);
+}
