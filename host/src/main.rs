@@ -1,4 +1,4 @@
-//! The `shearjam` command line (grows in later issues).
-fn main() {
-    println!("shearjam {}", env!("CARGO_PKG_VERSION"));
+//! The `shearjam` command line; everything lives in the library.
+fn main() -> std::process::ExitCode {
+    shearjam::cli::main()
 }

@@ -60,3 +60,8 @@ pub use neighbours::{BruteForce, CellList, Neighbours};
 pub use potential::{pair_terms, PairTerms, Potential, Species};
 pub use scalar::{Fix, Scalar};
 pub use system::{Ensemble, Measurement, Params, StepReport, Stiffness, System, WORK_PER_PARTICLE};
+
+/// The README's Rust examples, compiled and run as doc tests.
+#[cfg(doctest)]
+#[doc = include_str!("../../README.md")]
+pub struct ReadmeDoctests;

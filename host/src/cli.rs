@@ -1,0 +1,113 @@
+//! The command line: argument parsing, exit codes, and the one-line error
+//! reports a user or a batch script acts on.
+//!
+//! Exit codes: 0 done (a jammed run is a result too), 1 a failure while
+//! running, 2 bad input (with a one-line reason on stderr naming the key, the
+//! value and the accepted range), 3 interrupted by a signal after writing a
+//! checkpoint (continue with `shearjam run --resume DIR`).
+
+use crate::config;
+use crate::run::{self, RunError, RunOptions, Status};
+use crate::signals;
+use clap::{Args, Parser, Subcommand};
+use std::path::PathBuf;
+use std::process::ExitCode;
+
+/// Exit code for bad input.
+pub const EXIT_INPUT: u8 = 2;
+/// Exit code for a failure while running.
+pub const EXIT_FAILURE: u8 = 1;
+/// Exit code for a run stopped by a signal after checkpointing.
+pub const EXIT_INTERRUPTED: u8 = 3;
+
+/// Shear-driven jamming of athermal soft disks (Olsson & Teitel, PRL 2007).
+#[derive(Parser, Debug)]
+#[command(name = "shearjam", version, about, long_about = None)]
+pub struct Cli {
+    #[command(subcommand)]
+    command: Command,
+}
+
+#[derive(Subcommand, Debug)]
+enum Command {
+    /// Run one state point: a sheared packing at fixed stress or strain rate.
+    #[command(after_long_help = config::help_text())]
+    Run(RunArgs),
+}
+
+#[derive(Args, Debug)]
+struct RunArgs {
+    /// Configuration file (TOML); every key can also be given with --set.
+    config: Option<PathBuf>,
+    /// Override one key, e.g. --set sigma=1e-4 (repeatable). See the keys below.
+    #[arg(long = "set", value_name = "KEY=VALUE")]
+    set: Vec<String>,
+    /// Output directory (created; must not hold a run already).
+    #[arg(long, value_name = "DIR", required_unless_present = "resume")]
+    out: Option<PathBuf>,
+    /// Continue the interrupted or killed run in DIR from its checkpoint.
+    #[arg(long, value_name = "DIR", conflicts_with_all = ["config", "set", "out"])]
+    resume: Option<PathBuf>,
+    /// Run a user dt above the stability limit (flagged in summary.json).
+    #[arg(long)]
+    allow_unstable: bool,
+    /// No progress display.
+    #[arg(long, short)]
+    quiet: bool,
+}
+
+/// Parses the arguments, runs, and maps the outcome to an exit code.
+pub fn main() -> ExitCode {
+    let cli = Cli::parse();
+    // Cell lists for big systems are large values: give the run a big stack.
+    let worker = std::thread::Builder::new()
+        .name("shearjam-run".into())
+        .stack_size(512 << 20)
+        .spawn(move || execute(cli));
+    match worker.map(|h| h.join()) {
+        Ok(Ok(code)) => code,
+        _ => {
+            eprintln!("error: the run thread failed");
+            ExitCode::from(EXIT_FAILURE)
+        }
+    }
+}
+
+fn execute(cli: Cli) -> ExitCode {
+    match cli.command {
+        Command::Run(args) => report(run_command(args)),
+    }
+}
+
+fn run_command(args: RunArgs) -> anyhow::Result<Status> {
+    let stop = signals::install()?;
+    let opts = RunOptions {
+        allow_unstable: args.allow_unstable,
+        quiet: args.quiet,
+    };
+    if let Some(dir) = &args.resume {
+        return run::resume(dir, &opts, &stop);
+    }
+    let resolved = config::load(args.config.as_deref(), &args.set)
+        .map_err(|e| RunError::Input(e.to_string()))?;
+    let out = args.out.expect("clap requires --out without --resume");
+    run::start(&resolved.config, &out, &opts, &stop)
+}
+
+/// Prints an error as one line and chooses the exit code.
+fn report(result: anyhow::Result<Status>) -> ExitCode {
+    match result {
+        Ok(Status::Done) | Ok(Status::Jammed) => ExitCode::SUCCESS,
+        Ok(Status::Interrupted) => ExitCode::from(EXIT_INTERRUPTED),
+        Err(e) => {
+            if let Some(input) = e.downcast_ref::<RunError>() {
+                eprintln!("error: {input}");
+                ExitCode::from(EXIT_INPUT)
+            } else {
+                let chain: Vec<String> = e.chain().map(|c| c.to_string()).collect();
+                eprintln!("error: {}", chain.join(": "));
+                ExitCode::from(EXIT_FAILURE)
+            }
+        }
+    }
+}

@@ -1,0 +1,20 @@
+//! File formats: GSD trajectories, extended XYZ snapshots, and the small CSV
+//! products of a run.
+
+pub mod gsd;
+pub mod xyz;
+
+use crate::checkpoint::write_atomic;
+use crate::stats::Gx;
+use std::path::Path;
+
+/// Writes `gx.csv`: `x,g,err` with `g = g(x)/g(0)` at bin centres and its
+/// jackknife error (empty values where undefined), atomically.
+pub fn write_gx(path: &Path, gx: &Gx) -> std::io::Result<()> {
+    let mut text = String::from("x,g,err\n");
+    for p in gx.result() {
+        let num = |v: f64| if v.is_finite() { format!("{v:e}") } else { String::new() };
+        text.push_str(&format!("{:e},{},{}\n", p.x, num(p.g), num(p.err)));
+    }
+    write_atomic(path, text.as_bytes())
+}

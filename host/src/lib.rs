@@ -1,0 +1,14 @@
+//! # shearjam (host)
+//!
+//! The std side of shearjam: configuration, runs, I/O, checkpoints and
+//! analysis around the `no_std` kernel (`shearjam-kernel`). The `shearjam`
+//! binary is a thin wrapper around [`cli::main`].
+
+pub mod checkpoint;
+pub mod cli;
+pub mod config;
+pub mod io;
+pub mod progress;
+pub mod run;
+pub mod signals;
+pub mod stats;
