@@ -8,7 +8,7 @@
 //! [`RunState`], which is what a checkpoint stores; wall-clock time only
 //! decides *when* checkpoints are written, never what is computed.
 
-use crate::checkpoint;
+use crate::checkpoint::{self, CheckpointError};
 use crate::config::{EnsembleKind, RunConfig, ScalarKind};
 use crate::io::gsd::{GsdReader, GsdWriter, Snapshot};
 use crate::io::{self, xyz};
@@ -178,7 +178,8 @@ pub struct Summary {
     pub p_xy: Option<f64>,
     /// Its blocking error.
     pub p_xy_err: Option<f64>,
-    /// Integrated autocorrelation time of gamma-dot, in steps.
+    /// Integrated autocorrelation time of the measured series (gamma-dot under
+    /// stress control, p_xy under rate control), in steps.
     pub tau_int_steps: Option<f64>,
     /// True when the blocking analysis reached a plateau.
     pub error_converged: bool,
@@ -288,10 +289,20 @@ pub fn resume(dir: &Path, opts: &RunOptions, stop: &StopFlag) -> Result<Status> 
         ))
         .into());
     }
-    // The scalar type decides the checkpoint kind; try both.
-    let loaded = checkpoint::load::<RunState>(dir, &kind("f64"))
-        .or_else(|_| checkpoint::load::<RunState>(dir, &kind("f32")))
-        .map_err(|e| RunError::Input(format!("--resume {}: {e}", dir.display())))?;
+    // The scalar type decides the checkpoint kind: try f64, and f32 only if
+    // the f64 attempt found an f32 run's checkpoint (else its error stands).
+    let foreign = |e: &CheckpointError| match e {
+        CheckpointError::Foreign { .. } => true,
+        CheckpointError::Unusable { newest, .. } => {
+            matches!(**newest, CheckpointError::Foreign { .. })
+        }
+        _ => false,
+    };
+    let loaded = match checkpoint::load::<RunState>(dir, &kind("f64")) {
+        Err(e) if foreign(&e) => checkpoint::load::<RunState>(dir, &kind("f32")),
+        other => other,
+    }
+    .map_err(|e| RunError::Input(format!("--resume {}: {e}", dir.display())))?;
     if let Some(w) = &loaded.warning {
         eprintln!("warning: {w}");
     }
@@ -423,11 +434,15 @@ fn initial_state(cfg: &RunConfig) -> Result<RunState> {
         coarse_len: 1,
         coarse_sum: 0.0,
         coarse_count: 0,
-        gx: Gx::new(lx, ((lx / 2.0) / cfg.gx_bin).ceil().max(2.0) as usize, cfg.gx_slab),
+        gx: Gx::new(
+            lx,
+            ((lx / 2.0) / cfg.gx_bin).ceil().max(2.0) as usize,
+            cfg.gx_slab,
+        ),
         jam_count: 0,
         jammed_at_strain: None,
         last_energy: 0.0,
-        timeseries_bytes: 0,
+        timeseries_bytes: TIMESERIES_HEADER.len() as u64,
         frames: 0,
         last_frame_step: None,
         next_frame_strain: 0.0,
@@ -450,7 +465,8 @@ fn read_init(path: &Path) -> Result<Snapshot> {
             if frames == 0 {
                 return Err(bad("the GSD file has no frames".into()).into());
             }
-            r.read_snapshot(frames - 1).map_err(|e| bad(e.to_string()))?
+            r.read_snapshot(frames - 1)
+                .map_err(|e| bad(e.to_string()))?
         }
         _ => xyz::read_xyz(path).map_err(|e| bad(e.to_string()))?,
     };
@@ -490,6 +506,7 @@ fn open_outputs(out: &Path, st: &RunState, resumed: bool) -> Result<Outputs> {
         let mut f = File::create(&ts_path)
             .with_context(|| format!("cannot create {}", ts_path.display()))?;
         f.write_all(TIMESERIES_HEADER.as_bytes())?;
+        debug_assert_eq!(st.timeseries_bytes, TIMESERIES_HEADER.len() as u64);
         let gsd = GsdWriter::create(&gsd_path, concat!("shearjam ", env!("CARGO_PKG_VERSION")))?;
         Ok(Outputs {
             timeseries: BufWriter::new(f),
@@ -558,9 +575,12 @@ fn run_loop<S: Scalar, N: Neighbours<S>>(
     let cfg = st.config.clone();
     let n = st.x.len();
     let conv = |v: &[f64]| v.iter().map(|&a| S::from_f64(a)).collect::<Vec<S>>();
-    let mut geom =
-        LeesEdwards::new(S::from_f64(st.lx), S::from_f64(st.ly), S::from_f64(st.gamma))
-            .map_err(kernel_input)?;
+    let mut geom = LeesEdwards::new(
+        S::from_f64(st.lx),
+        S::from_f64(st.ly),
+        S::from_f64(st.gamma),
+    )
+    .map_err(kernel_input)?;
     geom.set_strain(S::from_f64(st.gamma), st.remaps);
     let mut sys = System::new(
         geom,
@@ -582,7 +602,9 @@ fn run_loop<S: Scalar, N: Neighbours<S>>(
     if !resumed {
         // The first stability estimate decides (or checks) dt.
         let m = sys.measure(cells).map_err(kernel_input)?;
-        let stiff = sys.stiffness(cells, STIFFNESS_ITERATIONS).map_err(kernel_input)?;
+        let stiff = sys
+            .stiffness(cells, STIFFNESS_ITERATIONS)
+            .map_err(kernel_input)?;
         st.lambda_max = stiff.lambda_max;
         let gd0 = if stress {
             cfg.d_gamma * (area * cfg.sigma - m.du_dgamma.to_f64())
@@ -766,15 +788,17 @@ fn run_loop<S: Scalar, N: Neighbours<S>>(
         }
 
         if let Some(p) = progress.as_mut() {
-            let inv = if stress && st.averaging && st.window.steps > 0 {
-                (sys.geometry().total_strain() - st.strain_start - st.window.strain0)
-                    / (st.time - st.time_start - st.window.t0)
-                    / cfg.sigma
-            } else {
-                f64::NAN
-            };
-            p.update(strain_after - st.strain_start, st.time - st.time_start, &|| {
-                format!("inv_eta≈{inv:.3e} z={:.2}", 2.0 * rep.contacts as f64 * inv_n)
+            let (w, strain_start, time_now) =
+                (&st.window, st.strain_start, st.time - st.time_start);
+            let averaging = st.averaging && stress;
+            let contacts = rep.contacts;
+            p.update(strain_after - strain_start, time_now, &|| {
+                let inv = if averaging {
+                    (strain_after - strain_start - w.strain0) / (time_now - w.t0) / cfg.sigma
+                } else {
+                    f64::NAN
+                };
+                format!("inv_eta≈{inv:.3e} z={:.2}", 2.0 * contacts as f64 * inv_n)
             });
         }
         if last_checkpoint.elapsed().as_secs_f64() >= cfg.checkpoint_every {
@@ -793,7 +817,7 @@ fn run_loop<S: Scalar, N: Neighbours<S>>(
         if let Some(p) = progress.as_mut() {
             p.finish(&format!(
                 "interrupted by {}: checkpoint written; continue with `shearjam run --resume {}`",
-                stop.signal_name().unwrap_or("a signal"),
+                stop.signal_name().unwrap_or("a stop request"),
                 out.display()
             ));
         }
@@ -844,7 +868,8 @@ fn run_loop<S: Scalar, N: Neighbours<S>>(
 }
 
 fn fmt_opt(v: Option<f64>) -> String {
-    v.map(|x| format!("{x:.4e}")).unwrap_or_else(|| "n/a".into())
+    v.map(|x| format!("{x:.4e}"))
+        .unwrap_or_else(|| "n/a".into())
 }
 
 fn cfg_rho(st: &RunState) -> f64 {
@@ -854,8 +879,6 @@ fn cfg_rho(st: &RunState) -> f64 {
 
 fn write_frame(outputs: &mut Outputs, st: &mut RunState) -> Result<()> {
     let mut s = snapshot(st);
-    s.strain -= st.strain_start;
-    s.time -= st.time_start;
     s.log = vec![("shear/remaps".to_string(), st.remaps as f64)];
     outputs.gsd.write_frame(&s)?;
     st.frames += 1;
@@ -894,9 +917,12 @@ fn summarize(st: &RunState, status: Status, final_energy: f64) -> Summary {
         }
     };
     let eta = inv_eta.and_then(|v| finite(1.0 / v));
+    // The series whose mean is the result: gamma-dot (stress), p_xy (rate).
+    let primary = if stress { gd_est } else { pxy_est };
     let (power_in, power_dissipated, power_balance_rel) = if avg && stress {
         let pin = w.power_in / k;
-        let pout = (w.diss_particles + w.diss_strain) / k + (final_energy - w.energy0) / window_time;
+        let pout =
+            (w.diss_particles + w.diss_strain) / k + (final_energy - w.energy0) / window_time;
         (Some(pin), Some(pout), finite((pin - pout) / pin))
     } else {
         (None, None, None)
@@ -927,11 +953,17 @@ fn summarize(st: &RunState, status: Status, final_energy: f64) -> Summary {
         gamma_dot_err: gamma_dot_err.and_then(finite),
         p_xy: p_xy.and_then(finite),
         p_xy_err: p_xy_err.and_then(finite),
-        tau_int_steps: if avg { gd_est.map(|e| e.tau_int).and_then(finite) } else { None },
-        error_converged: avg && gd_est.is_some_and(|e| e.converged),
+        tau_int_steps: if avg {
+            primary.map(|e| e.tau_int).and_then(finite)
+        } else {
+            None
+        },
+        error_converged: avg && primary.is_some_and(|e| e.converged),
         pressure: avg.then(|| w.pressure / k).and_then(finite),
         energy: avg.then(|| w.energy / k / n as f64).and_then(finite),
-        contacts: avg.then(|| 2.0 * w.contacts / k / n as f64).and_then(finite),
+        contacts: avg
+            .then(|| 2.0 * w.contacts / k / n as f64)
+            .and_then(finite),
         power_in,
         power_dissipated,
         power_balance_rel,

@@ -181,4 +181,7 @@ macro_rules! scalar_tests {
     };
 }
 
+/// The fuzz target's checks (the file lives in `fuzz/` and is compiled there
+/// too), so the test suite runs them on generated inputs.
+#[path = "../../fuzz/src/kernel_check.rs"]
 pub mod fuzz;

@@ -13,7 +13,13 @@ use std::path::Path;
 pub fn write_gx(path: &Path, gx: &Gx) -> std::io::Result<()> {
     let mut text = String::from("x,g,err\n");
     for p in gx.result() {
-        let num = |v: f64| if v.is_finite() { format!("{v:e}") } else { String::new() };
+        let num = |v: f64| {
+            if v.is_finite() {
+                format!("{v:e}")
+            } else {
+                String::new()
+            }
+        };
         text.push_str(&format!("{:e},{},{}\n", p.x, num(p.g), num(p.err)));
     }
     write_atomic(path, text.as_bytes())

@@ -1,0 +1,2 @@
+//! Checks shared by the fuzz targets and the test suite.
+pub mod kernel_check;

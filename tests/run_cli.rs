@@ -1,0 +1,459 @@
+//! `shearjam run` end to end on small systems: exact limits, the power balance,
+//! the two ensembles against each other, jamming, bit-for-bit resume after a
+//! kill, refused input with its one-line message, and the outputs in the
+//! field's own readers.
+
+use serde_json::Value;
+use shearjam::io::gsd::{GsdReader, Snapshot};
+use shearjam::io::xyz;
+use std::path::{Path, PathBuf};
+use std::process::{Command, Output, Stdio};
+use std::time::{Duration, Instant};
+
+fn cli() -> Command {
+    let mut c = Command::new(env!("CARGO_BIN_EXE_shearjam-test-cli"));
+    c.stdin(Stdio::null());
+    c
+}
+
+fn run(args: &[&str]) -> Output {
+    cli().args(args).output().expect("the binary runs")
+}
+
+fn run_ok(out: &Path, sets: &[&str]) -> Value {
+    let mut args = vec!["run", "--quiet", "--out", out.to_str().unwrap()];
+    for s in sets {
+        args.push("--set");
+        args.push(s);
+    }
+    let o = run(&args);
+    assert!(
+        o.status.success(),
+        "shearjam {args:?} failed: {}",
+        String::from_utf8_lossy(&o.stderr)
+    );
+    summary(out)
+}
+
+fn summary(dir: &Path) -> Value {
+    let text = std::fs::read_to_string(dir.join("summary.json")).expect("summary.json");
+    serde_json::from_str(&text).expect("summary.json is JSON")
+}
+
+fn num(v: &Value, key: &str) -> f64 {
+    v[key]
+        .as_f64()
+        .unwrap_or_else(|| panic!("summary has no number {key}: {v}"))
+}
+
+/// A start with no possible contact under shear: rows 1.6 apart in y (so
+/// rows slide past each other) and disks 1.6 apart along each row.
+fn dilute_rows(dir: &Path) -> (PathBuf, f64) {
+    let (k, a) = (8usize, 1.6f64);
+    let l = k as f64 * a;
+    let (mut x, mut y, mut radius) = (Vec::new(), Vec::new(), Vec::new());
+    for i in 0..k {
+        for j in 0..k {
+            x.push((i as f64 + 0.5) * a);
+            y.push((j as f64 + 0.5) * a);
+            radius.push(if (i + j) % 2 == 0 { 0.5 } else { 0.7 });
+        }
+    }
+    let snap = Snapshot {
+        lx: l,
+        ly: l,
+        gamma: 0.0,
+        strain: 0.0,
+        time: 0.0,
+        step: 0,
+        x,
+        y,
+        radius,
+        log: Vec::new(),
+    };
+    let path = dir.join("rows.xyz");
+    xyz::save_xyz(&path, &snap).unwrap();
+    (path, l * l)
+}
+
+#[test]
+fn dilute_limit_is_exact() {
+    let tmp = tempfile::tempdir().unwrap();
+    let (init, area) = dilute_rows(tmp.path());
+    let init_set = format!("init={}", init.display());
+    for (sigma, d_gamma) in [(1e-3, 1.0), (2e-3, 0.5)] {
+        let out = tmp.path().join(format!("dilute-{sigma}-{d_gamma}"));
+        let s = run_ok(
+            &out,
+            &[
+                &init_set,
+                &format!("sigma={sigma}"),
+                &format!("d_gamma={d_gamma}"),
+                "strain=2",
+                "transient=0.5",
+            ],
+        );
+        let expected = d_gamma * area;
+        let got = num(&s, "inv_eta");
+        assert!(
+            ((got - expected) / expected).abs() < 1e-10,
+            "inv_eta {got}, expected D_gamma A = {expected}"
+        );
+        assert_eq!(num(&s, "contacts"), 0.0);
+        assert!(num(&s, "inv_eta_err") < 1e-10 * expected);
+        assert_eq!(s["jammed"], false);
+    }
+}
+
+#[test]
+fn power_balance_holds_on_a_real_run() {
+    let tmp = tempfile::tempdir().unwrap();
+    let s = run_ok(
+        &tmp.path().join("pb"),
+        &[
+            "n=64",
+            "rho=0.80",
+            "sigma=1e-3",
+            "strain=4",
+            "transient=1",
+            "seed=3",
+        ],
+    );
+    let rel = num(&s, "power_balance_rel");
+    assert!(rel.abs() < 5e-3, "power balance off by {rel}: {s}");
+    assert_eq!(s["jammed"], false);
+    // The error bar is honest about being an error bar.
+    assert!(num(&s, "inv_eta_err") > 0.0 && num(&s, "inv_eta_err") < num(&s, "inv_eta"));
+}
+
+/// The two ensembles agree at the matching point when the strain responds
+/// slowly to stress fluctuations (D_gamma A dp_xy << gamma-dot; here
+/// D_gamma = 0.01). With the paper's D_gamma = 1 a system this small does not
+/// qualify: its strain rate fluctuates by more than its mean, and the rate
+/// ensemble at the stress run's mean rate measured a 25-35% higher p_xy (N =
+/// 128 to 256, rho = 0.55 to 0.75): a finite-size non-equivalence, not a bug.
+#[test]
+fn rate_ensemble_agrees_with_stress_ensemble() {
+    let tmp = tempfile::tempdir().unwrap();
+    let common = [
+        "n=64",
+        "rho=0.70",
+        "d_gamma=0.01",
+        "strain=20",
+        "transient=2",
+        "seed=5",
+    ];
+    let mut stress = common.to_vec();
+    stress.push("sigma=2e-3");
+    let s = run_ok(&tmp.path().join("stress"), &stress);
+    let gd = num(&s, "gamma_dot");
+    let rate = format!("rate={gd}");
+    let mut rated = common.to_vec();
+    rated.extend(["ensemble=rate", &rate]);
+    let r = run_ok(&tmp.path().join("rate"), &rated);
+    let (p1, e1) = (num(&s, "p_xy"), num(&s, "p_xy_err"));
+    let (p2, e2) = (num(&r, "p_xy"), num(&r, "p_xy_err"));
+    let z = (p1 - p2) / (e1 * e1 + e2 * e2).sqrt();
+    assert!(
+        z.abs() < 3.0,
+        "p_xy stress {p1} ± {e1} vs rate {p2} ± {e2} ({z} sigma)"
+    );
+    // The rate run's viscosity is that of the stress run's particles.
+    assert!((num(&r, "eta") - p2 / gd).abs() < 1e-12 * num(&r, "eta"));
+    // Under stress control <p_xy> = sigma - <gamma-dot>/(D_gamma A).
+    let area = num(&s, "lx") * num(&s, "ly");
+    let expect = 2e-3 - gd / (0.01 * area);
+    assert!(
+        (p1 - expect).abs() < 3.0 * e1,
+        "p_xy {p1} vs sigma - gamma_dot/(D_gamma A) = {expect}"
+    );
+}
+
+#[test]
+fn a_dense_system_under_small_stress_jams_and_says_so() {
+    let tmp = tempfile::tempdir().unwrap();
+    let out = tmp.path().join("jam");
+    let s = run_ok(
+        &out,
+        &[
+            "n=64",
+            "rho=0.90",
+            "sigma=1e-5",
+            "strain=5",
+            "transient=0.5",
+        ],
+    );
+    assert_eq!(s["jammed"], true, "{s}");
+    assert_eq!(s["status"], "jammed");
+    assert!(num(&s, "jammed_at_strain") < 5.0);
+    assert_eq!(num(&s, "inv_eta"), 0.0);
+}
+
+#[test]
+fn same_seed_gives_identical_output() {
+    let tmp = tempfile::tempdir().unwrap();
+    let sets = ["n=64", "rho=0.80", "strain=0.5", "transient=0.1", "seed=9"];
+    run_ok(&tmp.path().join("a"), &sets);
+    run_ok(&tmp.path().join("b"), &sets);
+    for f in [
+        "summary.json",
+        "timeseries.csv",
+        "gx.csv",
+        "final.xyz",
+        "trajectory.gsd",
+    ] {
+        let a = std::fs::read(tmp.path().join("a").join(f)).unwrap();
+        let b = std::fs::read(tmp.path().join("b").join(f)).unwrap();
+        assert!(a == b, "{f} differs between two runs with the same seed");
+    }
+}
+
+fn frames(path: &Path) -> Vec<Snapshot> {
+    let mut r = GsdReader::open(path).unwrap();
+    (0..r.frames())
+        .map(|i| r.read_snapshot(i).unwrap())
+        .collect()
+}
+
+fn assert_same_results(a: &Path, b: &Path) {
+    for f in ["summary.json", "timeseries.csv", "gx.csv", "final.xyz"] {
+        let x = std::fs::read(a.join(f)).unwrap();
+        let y = std::fs::read(b.join(f)).unwrap();
+        assert!(
+            x == y,
+            "{f} differs between the resumed and the uninterrupted run"
+        );
+    }
+    assert_eq!(
+        frames(&a.join("trajectory.gsd")),
+        frames(&b.join("trajectory.gsd")),
+        "trajectory frames differ"
+    );
+}
+
+/// Starts a run that checkpoints every second and stops it once a checkpoint
+/// exists, with `signal` (SIGKILL or SIGTERM); returns the exit status.
+fn interrupt(out: &Path, sets: &[&str], signal: &str) -> std::process::ExitStatus {
+    let mut args = vec!["run", "--quiet", "--out", out.to_str().unwrap()];
+    for s in sets {
+        args.extend(["--set", s]);
+    }
+    let mut child = cli().args(&args).spawn().unwrap();
+    let start = Instant::now();
+    while !out.join("checkpoint").exists() {
+        assert!(
+            start.elapsed() < Duration::from_secs(60),
+            "no checkpoint appeared"
+        );
+        if let Some(status) = child.try_wait().unwrap() {
+            panic!("the run ended ({status}) before its first checkpoint: make it longer");
+        }
+        std::thread::sleep(Duration::from_millis(50));
+    }
+    std::thread::sleep(Duration::from_millis(300));
+    let ok = Command::new("kill")
+        .args([signal, &child.id().to_string()])
+        .status()
+        .unwrap();
+    assert!(ok.success());
+    child.wait().unwrap()
+}
+
+const LONG: [&str; 7] = [
+    "n=128",
+    "rho=0.82",
+    "sigma=2e-3",
+    "strain=3",
+    "transient=0.5",
+    "seed=4",
+    "checkpoint_every=1",
+];
+
+#[test]
+fn a_killed_run_resumes_bit_for_bit() {
+    let tmp = tempfile::tempdir().unwrap();
+    let whole = tmp.path().join("whole");
+    run_ok(&whole, &LONG);
+    let killed = tmp.path().join("killed");
+    let status = interrupt(&killed, &LONG, "-KILL");
+    assert!(!status.success());
+    assert!(
+        !killed.join("summary.json").exists(),
+        "the run finished before the kill"
+    );
+    let o = run(&["run", "--quiet", "--resume", killed.to_str().unwrap()]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    assert_same_results(&whole, &killed);
+}
+
+#[test]
+fn sigterm_checkpoints_and_exits_3_then_resumes_bit_for_bit() {
+    let tmp = tempfile::tempdir().unwrap();
+    let whole = tmp.path().join("whole");
+    run_ok(&whole, &LONG);
+    let stopped = tmp.path().join("stopped");
+    let status = interrupt(&stopped, &LONG, "-TERM");
+    assert_eq!(
+        status.code(),
+        Some(3),
+        "SIGTERM should checkpoint and exit with 3"
+    );
+    let o = run(&["run", "--quiet", "--resume", stopped.to_str().unwrap()]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    assert_same_results(&whole, &stopped);
+    // Resuming a finished run does nothing and succeeds.
+    let o = run(&["run", "--quiet", "--resume", stopped.to_str().unwrap()]);
+    assert!(o.status.success());
+}
+
+#[test]
+fn a_corrupt_checkpoint_is_refused() {
+    let tmp = tempfile::tempdir().unwrap();
+    let dir = tmp.path().join("c");
+    std::fs::create_dir_all(&dir).unwrap();
+    std::fs::write(dir.join("checkpoint"), b"not a checkpoint at all").unwrap();
+    let o = run(&["run", "--quiet", "--resume", dir.to_str().unwrap()]);
+    assert_eq!(o.status.code(), Some(2));
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(err.contains("checkpoint"), "{err}");
+    assert_eq!(err.trim().lines().count(), 1, "one line: {err}");
+}
+
+#[test]
+fn an_unstable_user_dt_is_refused() {
+    // SPEC.md section 3: N = 256, rho = 0.84, dt = 0.05 is silently wrong.
+    let tmp = tempfile::tempdir().unwrap();
+    let out = tmp.path().join("u");
+    let o = run(&[
+        "run",
+        "--quiet",
+        "--out",
+        out.to_str().unwrap(),
+        "--set",
+        "n=256",
+        "--set",
+        "rho=0.84",
+        "--set",
+        "dt=0.05",
+    ]);
+    assert_eq!(o.status.code(), Some(2));
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(
+        err.contains("dt = 0.05") && err.contains("stability limit"),
+        "{err}"
+    );
+    assert_eq!(err.trim().lines().count(), 1, "one line: {err}");
+    assert!(!out.join("summary.json").exists());
+}
+
+#[test]
+fn an_existing_run_is_never_overwritten() {
+    let tmp = tempfile::tempdir().unwrap();
+    let out = tmp.path().join("r");
+    run_ok(&out, &["n=16", "rho=0.5", "strain=0.05", "transient=0"]);
+    let before = std::fs::read(out.join("summary.json")).unwrap();
+    let o = run(&[
+        "run",
+        "--quiet",
+        "--out",
+        out.to_str().unwrap(),
+        "--set",
+        "n=16",
+    ]);
+    assert_eq!(o.status.code(), Some(2));
+    assert_eq!(std::fs::read(out.join("summary.json")).unwrap(), before);
+}
+
+#[test]
+fn bad_input_fixtures_give_their_message_and_exit_2() {
+    let dir = Path::new(env!("CARGO_MANIFEST_DIR")).join("fixtures/config/bad");
+    let table = std::fs::read_to_string(dir.join("expected.tsv")).unwrap();
+    let tmp = tempfile::tempdir().unwrap();
+    let mut checked = 0;
+    for line in table
+        .lines()
+        .filter(|l| !l.trim().is_empty() && !l.starts_with('#'))
+    {
+        let (file, expected) = line.split_once('\t').expect("file<TAB>message");
+        let out = tmp.path().join(file);
+        let o = cli()
+            .current_dir(&dir)
+            .args(["run", "--quiet", file, "--out", out.to_str().unwrap()])
+            .output()
+            .unwrap();
+        let err = String::from_utf8_lossy(&o.stderr);
+        assert_eq!(
+            o.status.code(),
+            Some(2),
+            "{file}: exit {:?}, stderr {err}",
+            o.status
+        );
+        assert!(
+            err.contains(expected),
+            "{file}: expected {expected:?} in {err:?}"
+        );
+        assert_eq!(err.trim().lines().count(), 1, "{file}: not one line: {err}");
+        assert!(!out.join("summary.json").exists());
+        checked += 1;
+    }
+    assert!(checked >= 15, "only {checked} fixtures");
+    // --set errors too.
+    let out = tmp.path().join("set");
+    let o = run(&[
+        "run",
+        "--quiet",
+        "--out",
+        out.to_str().unwrap(),
+        "--set",
+        "sigma=-1",
+    ]);
+    assert_eq!(o.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&o.stderr).contains("sigma"));
+}
+
+/// `final.xyz` and `trajectory.gsd` in ASE and the gsd package
+/// (python/check_outputs.py). CI installs them; set SHEARJAM_PYTHON to a
+/// python that has them. Without it the test looks for them in `python3`
+/// and says clearly that it is skipping if they are not there.
+#[test]
+fn outputs_open_in_ase_and_gsd() {
+    let tmp = tempfile::tempdir().unwrap();
+    let out = tmp.path().join("readers");
+    run_ok(
+        &out,
+        &[
+            "n=64",
+            "rho=0.82",
+            "strain=1.2",
+            "transient=0.2",
+            "frame_every=0.3",
+        ],
+    );
+    let python = std::env::var("SHEARJAM_PYTHON").ok();
+    let required = python.is_some();
+    let python = python.unwrap_or_else(|| "python3".into());
+    let has = Command::new(&python)
+        .args(["-c", "import ase, gsd.hoomd, numpy"])
+        .status()
+        .map(|s| s.success())
+        .unwrap_or(false);
+    if !has {
+        assert!(!required, "SHEARJAM_PYTHON={python} lacks ase/gsd/numpy");
+        eprintln!(
+            "SKIPPED outputs_open_in_ase_and_gsd: {python} has no ase/gsd (set SHEARJAM_PYTHON)"
+        );
+        return;
+    }
+    let script = Path::new(env!("CARGO_MANIFEST_DIR")).join("../python/check_outputs.py");
+    let o = Command::new(&python)
+        .arg(script)
+        .arg(&out)
+        .output()
+        .unwrap();
+    assert!(
+        o.status.success(),
+        "check_outputs.py failed:\n{}\n{}",
+        String::from_utf8_lossy(&o.stdout),
+        String::from_utf8_lossy(&o.stderr)
+    );
+}
