@@ -12,3 +12,4 @@ pub mod progress;
 pub mod run;
 pub mod signals;
 pub mod stats;
+pub mod table;
