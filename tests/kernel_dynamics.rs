@@ -176,3 +176,27 @@ fn stiffness_limit_separates_stable_from_unstable() {
     );
     assert!(below < 2.0, "0.85x the limit: perturbation grew {below}x");
 }
+
+/// A run with the Verlet list follows the cell-list run: the same pairs, summed
+/// in another order, so equal up to rounding (f64), over 300 sheared steps.
+#[test]
+fn verlet_list_run_follows_cell_list_run() {
+    use shearjam_kernel::VerletList;
+    let base = relaxed::<f64>(200, 0.84, 21, 1e-3, 50);
+    let dt = 0.5 * safe_dt(&mut base.clone());
+    let (mut a, mut b) = (base.clone(), base);
+    let mut cells = Cells::new();
+    let mut list: Box<VerletList<f64, 256, 2048, 1024, 24>> = Box::new(VerletList::new(0.3));
+    for _ in 0..300 {
+        let ra = a.step(&mut cells, dt).unwrap();
+        let rb = b.step(&mut *list, dt).unwrap();
+        assert_eq!(ra.contacts, rb.contacts);
+    }
+    let d = distance(&a, &b);
+    assert!(d < 1e-9, "trajectories parted by {d}");
+    assert!(
+        list.builds() > 1 && list.builds() < 300,
+        "{} builds",
+        list.builds()
+    );
+}

@@ -6,7 +6,7 @@
 
 use proptest::prelude::*;
 use proptest::test_runner::{Config, FileFailurePersistence, TestCaseError, TestRunner};
-use shearjam_kernel::{BruteForce, Ensemble, Neighbours, Params, Potential, Scalar};
+use shearjam_kernel::{BruteForce, Ensemble, Neighbours, Params, Potential, Scalar, VerletList};
 use shearjam_tests::{
     forces, lattice_system, random_system, scalar_tests, tol, with_state, Cells, VecSystem,
 };
@@ -224,6 +224,44 @@ scalar_tests! {
                     Ok(())
                 },
             )
+            .unwrap();
+    }
+
+    fn verlet_list_matches_brute_force_as_particles_move_and_shear<S>() {
+        runner(48)
+            .run(&(configs(), any::<u64>()), |((n, rho, gamma, seed, pot), moves)| {
+                let sys = random_system::<S>(n, rho, gamma, seed, params(pot, 1e-3));
+                let mut g = *sys.geometry();
+                let rc = sys.cutoff();
+                let (mut x, mut y) = (sys.x().to_vec(), sys.y().to_vec());
+                let mut list: Box<VerletList<S, 256, 2048, 1024, 24>> =
+                    Box::new(VerletList::new(S::from_f64(0.3)));
+                let mut state = moves | 1;
+                let mut rand = move || {
+                    state ^= state << 13;
+                    state ^= state >> 7;
+                    state ^= state << 17;
+                    (state >> 11) as f64 / (1u64 << 53) as f64 - 0.5
+                };
+                for round in 0..12 {
+                    // Small random moves and a little shear: some rounds keep
+                    // the list, some force a rebuild.
+                    for i in 0..n {
+                        x[i] = g.wrap_x(x[i] + S::from_f64(0.03 * rand()));
+                        y[i] = g.wrap_y(y[i] + S::from_f64(0.03 * rand()));
+                    }
+                    g.advance(S::from_f64(0.02 * rand()));
+                    list.rebuild(&g, &x, &y, rc).unwrap();
+                    let mut a = Vec::new();
+                    list.for_each_pair(&g, g.gamma(), &x, &y, rc, |i, j, rx, ry, _| a.push((i, j, rx.to_f64(), ry.to_f64())));
+                    a.sort_by_key(|p| (p.0, p.1));
+                    let mut b = Vec::new();
+                    BruteForce.for_each_pair(&g, g.gamma(), &x, &y, rc, |i, j, rx, ry, _| b.push((i, j, rx.to_f64(), ry.to_f64())));
+                    ensure!(a == b, "round {round}: list {} pairs, brute force {} ({} builds)", a.len(), b.len(), list.builds());
+                }
+                ensure!(list.builds() < 12, "the list was rebuilt every round");
+                Ok(())
+            })
             .unwrap();
     }
 

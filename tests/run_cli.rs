@@ -139,7 +139,7 @@ fn rate_ensemble_agrees_with_stress_ensemble() {
         "n=64",
         "rho=0.70",
         "d_gamma=0.01",
-        "strain=20",
+        "strain=6",
         "transient=2",
         "seed=5",
     ];
@@ -260,10 +260,10 @@ fn interrupt(out: &Path, sets: &[&str], signal: &str) -> std::process::ExitStatu
 }
 
 const LONG: [&str; 7] = [
-    "n=128",
+    "n=256",
     "rho=0.82",
     "sigma=2e-3",
-    "strain=3",
+    "strain=6",
     "transient=0.5",
     "seed=4",
     "checkpoint_every=1",

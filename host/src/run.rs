@@ -20,8 +20,8 @@ use rand_core::SeedableRng;
 use rand_pcg::Pcg64;
 use serde::{Deserialize, Serialize};
 use shearjam_kernel::{
-    bidisperse_radii, box_for_density, random_positions, CellList, Ensemble, KernelError,
-    LeesEdwards, Neighbours, Params, Potential, Scalar, System, WORK_PER_PARTICLE,
+    bidisperse_radii, box_for_density, random_positions, Ensemble, KernelError, LeesEdwards,
+    Neighbours, Params, Potential, Scalar, System, VerletList, WORK_PER_PARTICLE,
 };
 use std::fs::{File, OpenOptions};
 use std::io::{BufWriter, Write};
@@ -38,6 +38,8 @@ const DT_MAX: f64 = 0.1;
 /// speed times dt, and the affine shear of a neighbour pair, below this
 /// fraction of the small radius.
 const MAX_STEP_DISPLACEMENT: f64 = 0.05;
+/// Skin of the Verlet list (pairs closer than the contact distance + SKIN).
+const SKIN: f64 = 0.3;
 /// Consecutive steps below the jamming tolerance that make a run jammed.
 const JAM_STEPS: u64 = 20;
 /// Largest number of coarse gamma-dot blocks kept for the stationarity test.
@@ -325,26 +327,31 @@ fn dispatch(
     stop: &StopFlag,
     resumed: bool,
 ) -> Result<Status> {
+    let n = state.x.len();
     let cells_needed = {
-        let rc = 2.0 * state.radius.iter().fold(0.0f64, |m, &r| m.max(r));
+        let rc = 2.0 * state.radius.iter().fold(0.0f64, |m, &r| m.max(r)) + SKIN;
         let along = |l: f64| (l / (rc * (1.0 + 1e-9))).floor().max(1.0);
         along(state.lx) * along(state.ly)
     };
+    // Verlet lists with fixed capacities, in three sizes (boxed: the largest
+    // holds about 200 MB).
     macro_rules! go {
         ($s:ty) => {
-            if cells_needed <= 4096.0 {
-                let mut c: Box<CellList<4096, 24>> = Box::default();
-                run_loop::<$s, _>(state, out, opts, stop, resumed, &mut *c)
-            } else if cells_needed <= 65536.0 {
-                let mut c: Box<CellList<65536, 24>> = Box::default();
-                run_loop::<$s, _>(state, out, opts, stop, resumed, &mut *c)
-            } else if cells_needed <= 1048576.0 {
-                let mut c: Box<CellList<1048576, 24>> = Box::default();
-                run_loop::<$s, _>(state, out, opts, stop, resumed, &mut *c)
+            if n <= 4096 && cells_needed <= 4096.0 {
+                let mut l: Box<VerletList<$s, 4096, { 8 * 4096 }, 4096, 24>> =
+                    Box::new(VerletList::new(<$s>::from_f64(SKIN)));
+                run_loop::<$s, _>(state, out, opts, stop, resumed, &mut *l)
+            } else if n <= 65536 && cells_needed <= 65536.0 {
+                let mut l: Box<VerletList<$s, 65536, { 8 * 65536 }, 65536, 24>> =
+                    Box::new(VerletList::new(<$s>::from_f64(SKIN)));
+                run_loop::<$s, _>(state, out, opts, stop, resumed, &mut *l)
+            } else if n <= 1 << 20 && cells_needed <= (1u64 << 20) as f64 {
+                let mut l: Box<VerletList<$s, { 1 << 20 }, { 8 << 20 }, { 1 << 20 }, 24>> =
+                    Box::new(VerletList::new(<$s>::from_f64(SKIN)));
+                run_loop::<$s, _>(state, out, opts, stop, resumed, &mut *l)
             } else {
                 Err(RunError::Input(format!(
-                    "n = {}: the box needs {cells_needed} cells, more than the largest cell list (1048576); use fewer particles",
-                    state.x.len()
+                    "n = {n} is out of range for a run: accepted up to 1048576 particles (the largest neighbour list)"
                 ))
                 .into())
             }
@@ -628,8 +635,10 @@ fn run_loop<S: Scalar, N: Neighbours<S>>(
         }
         st.strain_start = sys.geometry().total_strain();
         st.time_start = st.time;
-        st.next_frame_strain = st.strain_start;
         st.last_energy = m.energy.to_f64();
+        // The first frame is the starting configuration.
+        write_frame(&mut outputs, &mut st)?;
+        st.next_frame_strain = st.strain_start + cfg.frame_every;
     }
     let target_strain = cfg.total_strain_target();
     let target_time = cfg.time;

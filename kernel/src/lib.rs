@@ -7,8 +7,9 @@
 //! - [`Scalar`]: one code path for `f64`, `f32` and the fixed-point [`Fix`].
 //! - [`LeesEdwards`]: reduced-coordinate geometry, the strain remap and the
 //!   exact total strain.
-//! - [`Neighbours`]: [`CellList`] (fixed capacity, correct at any strain) and
-//!   [`BruteForce`].
+//! - [`Neighbours`]: [`CellList`] (fixed capacity, correct at any strain),
+//!   [`VerletList`] (a skin list built from cells, rebuilt only when needed)
+//!   and [`BruteForce`].
 //! - [`System`]: forces, energy, pressure, shear stress, contacts,
 //!   `d2U/dgamma2`, the Heun [`System::step`] and the [`System::stiffness`]
 //!   estimate that bounds a stable time step.
@@ -52,6 +53,7 @@ mod neighbours;
 mod potential;
 mod scalar;
 mod system;
+mod verlet;
 
 pub use error::KernelError;
 pub use geometry::{box_for_density, periodic_difference, wrap_into_box, LeesEdwards};
@@ -60,6 +62,7 @@ pub use neighbours::{BruteForce, CellList, Neighbours};
 pub use potential::{pair_terms, PairTerms, Potential, Species};
 pub use scalar::{Fix, Scalar};
 pub use system::{Ensemble, Measurement, Params, StepReport, Stiffness, System, WORK_PER_PARTICLE};
+pub use verlet::VerletList;
 
 /// The README's Rust examples, compiled and run as doc tests.
 #[cfg(doctest)]

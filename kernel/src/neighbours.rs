@@ -249,13 +249,16 @@ impl<S: Scalar, const MAX_CELLS: usize, const CELL_CAP: usize> Neighbours<S>
         for cy in 0..ncy {
             for cx in 0..ncx {
                 let home = &self.cells[cy * ncx + cx];
+                // First stencil row and column, stepped with a wrap (no `%`
+                // in the inner loops).
+                let (row0, col0) = ((cy + y0) % ncy, (cx + x0) % ncx);
                 for &i in home.iter() {
                     let i = i as usize;
                     let (xi, yi) = (x[i], y[i]);
-                    for oy in 0..ny {
-                        let ry_cell = (cy + y0 + oy) % ncy;
-                        for ox in 0..nx {
-                            let rx_cell = (cx + x0 + ox) % ncx;
+                    let mut ry_cell = row0;
+                    for _ in 0..ny {
+                        let mut rx_cell = col0;
+                        for _ in 0..nx {
                             for &j in self.cells[ry_cell * ncx + rx_cell].iter() {
                                 let j = j as usize;
                                 if j <= i {
@@ -267,6 +270,14 @@ impl<S: Scalar, const MAX_CELLS: usize, const CELL_CAP: usize> Neighbours<S>
                                     f(i, j, rx, ry, r2);
                                 }
                             }
+                            rx_cell += 1;
+                            if rx_cell == ncx {
+                                rx_cell = 0;
+                            }
+                        }
+                        ry_cell += 1;
+                        if ry_cell == ncy {
+                            ry_cell = 0;
                         }
                     }
                 }

@@ -109,6 +109,12 @@ pub trait Scalar:
     /// `[-l/2, l/2)`, given `l > 0` and `inv_l = 1/l`.
     #[inline(always)]
     fn periodic(self, l: Self, inv_l: Self) -> Self {
+        // Most separations need no image shift: skip the floor for them (the
+        // result is the same, `self - l * 0`).
+        let half = l * Self::half();
+        if self >= -half && self < half {
+            return self;
+        }
         self - l * (self * inv_l + Self::half()).floor()
     }
 }

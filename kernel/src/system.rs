@@ -601,9 +601,11 @@ impl<S: Scalar, B: AsRef<[S]> + AsMut<[S]>> System<S, B> {
         let gamma_p = gamma0 + dgamma_pred;
 
         // Stage 2: forces at the predicted state (the strain included).
-        nb.rebuild(&self.geom, xp, yp, self.cutoff)?;
+        let mut geom_p = self.geom;
+        geom_p.advance(dgamma_pred);
+        nb.rebuild(&geom_p, xp, yp, self.cutoff)?;
         let mp = evaluate(
-            &self.geom,
+            &geom_p,
             gamma_p,
             &self.params,
             self.cutoff,
