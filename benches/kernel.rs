@@ -1,5 +1,7 @@
 //! Criterion benchmarks of the kernel: the force loop, the cell-list build and
-//! a whole Heun step, for N = 256 ... 65536 at rho = 0.84, in f32 and f64.
+//! a whole Heun step, for N = 256 ... 65536 at rho = 0.84, in f32 and f64,
+//! with a cell list rebuilt at every force evaluation and with the Verlet
+//! list (skin 0.3) that `shearjam run` uses.
 //!
 //! Throughput is reported in particles per iteration, so criterion's
 //! "elem/s" for `heun_step` is particle-steps per second. Run with
@@ -11,13 +13,15 @@ use rand_core::SeedableRng;
 use rand_pcg::Pcg64;
 use shearjam_kernel::{
     bidisperse_disk_area, bidisperse_radii, box_for_density, random_positions, CellList,
-    LeesEdwards, Neighbours, Params, Scalar, System, WORK_PER_PARTICLE,
+    LeesEdwards, Neighbours, Params, Scalar, System, VerletList, WORK_PER_PARTICLE,
 };
 use std::hint::black_box;
 use std::time::Duration;
 
 /// Enough cells for N = 65536 at rho = 0.84 (about 215 x 215 cells).
 type BigCells = CellList<65536, 16>;
+/// A Verlet list for N = 65536 (its own cells are bigger: cut-off + skin).
+type BigVerlet<S> = VerletList<S, 65536, { 8 * 65536 }, 65536, 16>;
 
 const SIZES: [usize; 5] = [256, 1024, 4096, 16384, 65536];
 
@@ -67,6 +71,14 @@ fn bench_type<S: Scalar>(c: &mut Criterion) {
         });
         group.bench_with_input(BenchmarkId::new("heun_step", n), &n, |b, _| {
             b.iter(|| black_box(sys.step(&mut *cells, dt).unwrap()))
+        });
+        // The host's path: a Verlet list with skin 0.3, rebuilt when needed.
+        let mut list: Box<BigVerlet<S>> = Box::new(VerletList::new(S::from_f64(0.3)));
+        group.bench_with_input(BenchmarkId::new("force_eval_verlet", n), &n, |b, _| {
+            b.iter(|| black_box(sys.measure(&mut *list).unwrap()))
+        });
+        group.bench_with_input(BenchmarkId::new("heun_step_verlet", n), &n, |b, _| {
+            b.iter(|| black_box(sys.step(&mut *list, dt).unwrap()))
         });
         group.finish();
     }

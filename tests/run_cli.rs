@@ -457,3 +457,69 @@ fn outputs_open_in_ase_and_gsd() {
         String::from_utf8_lossy(&o.stderr)
     );
 }
+
+#[test]
+fn allow_unstable_runs_the_user_dt_and_flags_it() {
+    let tmp = tempfile::tempdir().unwrap();
+    let out = tmp.path().join("u");
+    let o = run(&[
+        "run",
+        "--quiet",
+        "--allow-unstable",
+        "--out",
+        out.to_str().unwrap(),
+        "--set",
+        "n=256",
+        "--set",
+        "rho=0.84",
+        "--set",
+        "dt=0.05",
+        "--set",
+        "strain=0.02",
+        "--set",
+        "transient=0",
+    ]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let s = summary(&out);
+    assert_eq!(s["unstable_dt"], true);
+    assert_eq!(s["dt_auto"], false);
+    assert!(num(&s, "dt") >= 2.0 / num(&s, "lambda_max"));
+}
+
+/// A run can start where another ended, from its final.xyz or its GSD
+/// trajectory: same particles and box, and the strain bookkeeping continues.
+#[test]
+fn a_run_starts_from_another_runs_final_xyz_or_gsd() {
+    let tmp = tempfile::tempdir().unwrap();
+    let first = tmp.path().join("first");
+    let s1 = run_ok(
+        &first,
+        &[
+            "n=48",
+            "rho=0.80",
+            "strain=1.3",
+            "transient=0.2",
+            "aspect=1.5",
+        ],
+    );
+    for file in ["final.xyz", "trajectory.gsd"] {
+        let out = tmp.path().join(format!("from-{file}"));
+        let init = format!("init={}", first.join(file).display());
+        let s2 = run_ok(&out, &[&init, "strain=0.4", "transient=0.1"]);
+        assert_eq!(s2["n"], s1["n"]);
+        assert_eq!(num(&s2, "lx"), num(&s1, "lx"), "{file}");
+        assert!(
+            (num(&s2, "rho") - 0.80).abs() < 1e-6,
+            "{file}: rho {}",
+            num(&s2, "rho")
+        );
+        // The new run's final strain continues the first run's total.
+        let snap = xyz::read_xyz(out.join("final.xyz")).unwrap();
+        let expect = num(&s1, "strain") + num(&s2, "strain");
+        assert!(
+            (snap.strain - expect).abs() < 1e-5,
+            "{file}: strain {} vs {expect}",
+            snap.strain
+        );
+    }
+}

@@ -472,8 +472,25 @@ fn read_init(path: &Path) -> Result<Snapshot> {
             if frames == 0 {
                 return Err(bad("the GSD file has no frames".into()).into());
             }
-            r.read_snapshot(frames - 1)
-                .map_err(|e| bad(e.to_string()))?
+            let mut s = r
+                .read_snapshot(frames - 1)
+                .map_err(|e| bad(e.to_string()))?;
+            // Exact box sides from the log (the box chunk is f32); positions
+            // stay at f32 precision: use final.xyz for an exact restart.
+            let logged = |key: &str| s.log.iter().find(|(k, _)| k == key).map(|(_, v)| *v);
+            if let (Some(lx), Some(ly)) = (logged("box/lx"), logged("box/ly")) {
+                if (lx - s.lx).abs() <= 1e-6 * lx && (ly - s.ly).abs() <= 1e-6 * ly {
+                    s.lx = lx;
+                    s.ly = ly;
+                    for v in s.x.iter_mut() {
+                        *v = crate::io::gsd::wrap_into(*v, lx);
+                    }
+                    for v in s.y.iter_mut() {
+                        *v = crate::io::gsd::wrap_into(*v, ly);
+                    }
+                }
+            }
+            s
         }
         _ => xyz::read_xyz(path).map_err(|e| bad(e.to_string()))?,
     };
@@ -888,7 +905,12 @@ fn cfg_rho(st: &RunState) -> f64 {
 
 fn write_frame(outputs: &mut Outputs, st: &mut RunState) -> Result<()> {
     let mut s = snapshot(st);
-    s.log = vec![("shear/remaps".to_string(), st.remaps as f64)];
+    // GSD stores the box in f32: keep the exact sides for restarts.
+    s.log = vec![
+        ("shear/remaps".to_string(), st.remaps as f64),
+        ("box/lx".to_string(), st.lx),
+        ("box/ly".to_string(), st.ly),
+    ];
     outputs.gsd.write_frame(&s)?;
     st.frames += 1;
     st.last_frame_step = Some(st.step);
