@@ -33,9 +33,11 @@ fn sizes() -> Vec<usize> {
     SIZES.iter().copied().filter(|&n| n <= max).collect()
 }
 
-/// A sheared state at rho = 0.84: a random start relaxed by 30 steps under
-/// stress control at sigma = 1e-3, at a working strain of 0.1.
-fn sheared_state<S: Scalar>(n: usize, cells: &mut BigCells) -> (System<S, Vec<S>>, S) {
+/// A sheared state at rho = 0.84: a random start run for 400 steps under
+/// stress control at sigma = 1e-3 from a working strain of 0.1, so that the
+/// overlaps of the random start have relaxed and the Verlet list is rebuilt
+/// only now and then, as in a steady run.
+fn sheared_state<S: Scalar>(n: usize, list: &mut BigVerlet<S>) -> (System<S, Vec<S>>, S) {
     let (lx, ly) = box_for_density(bidisperse_disk_area(n), 0.84, 1.0);
     let geom = LeesEdwards::new(S::from_f64(lx), S::from_f64(ly), S::from_f64(0.1)).unwrap();
     let (mut x, mut y, mut r) = (vec![S::zero(); n], vec![S::zero(); n], vec![S::zero(); n]);
@@ -43,9 +45,13 @@ fn sheared_state<S: Scalar>(n: usize, cells: &mut BigCells) -> (System<S, Vec<S>
     bidisperse_radii(&mut r);
     let work = vec![S::zero(); WORK_PER_PARTICLE * n];
     let mut sys = System::new(geom, Params::stress(S::from_f64(1e-3)), x, y, r, work).unwrap();
-    let dt = S::from_f64((0.5 * sys.stiffness(cells, 100).unwrap().stable_dt()).min(0.1));
-    for _ in 0..30 {
-        sys.step(cells, dt).unwrap();
+    let mut dt = S::from_f64(0.01);
+    for k in 0..400 {
+        if k % 100 == 0 {
+            let st = sys.stiffness(list, 100).unwrap();
+            dt = S::from_f64((0.5 * st.stable_dt()).min(0.1));
+        }
+        sys.step(list, dt).unwrap();
     }
     (sys, dt)
 }
@@ -53,7 +59,8 @@ fn sheared_state<S: Scalar>(n: usize, cells: &mut BigCells) -> (System<S, Vec<S>
 fn bench_type<S: Scalar>(c: &mut Criterion) {
     let mut cells: Box<BigCells> = Box::default();
     for n in sizes() {
-        let (mut sys, dt) = sheared_state::<S>(n, &mut cells);
+        let mut list: Box<BigVerlet<S>> = Box::new(VerletList::new(S::from_f64(0.3)));
+        let (mut sys, dt) = sheared_state::<S>(n, &mut list);
         let long = n >= 16384;
         let mut group = c.benchmark_group(format!("kernel/{}", S::NAME));
         group.throughput(Throughput::Elements(n as u64));
@@ -73,7 +80,6 @@ fn bench_type<S: Scalar>(c: &mut Criterion) {
             b.iter(|| black_box(sys.step(&mut *cells, dt).unwrap()))
         });
         // The host's path: a Verlet list with skin 0.3, rebuilt when needed.
-        let mut list: Box<BigVerlet<S>> = Box::new(VerletList::new(S::from_f64(0.3)));
         group.bench_with_input(BenchmarkId::new("force_eval_verlet", n), &n, |b, _| {
             b.iter(|| black_box(sys.measure(&mut *list).unwrap()))
         });
