@@ -78,3 +78,21 @@ fn arbitrary_bytes_do_not_panic() {
         }
     }
 }
+
+/// Crashes the fuzzer found, kept as normal tests.
+#[test]
+fn fuzz_regressions() {
+    // A fixed-point box side of 2^-31: 1/L overflowed I32F32.
+    check(&KernelInput {
+        scalar: 161,
+        lx: 0.0004767922797541488,
+        ly: 4.65661397023897e-10,
+        gamma: 0.0004768225473949956,
+        drive: f64::NAN,
+        rate: true,
+        hertzian: true,
+        dt: f64::NAN,
+        wrap: true,
+        particles: vec![],
+    });
+}

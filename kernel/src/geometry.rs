@@ -42,17 +42,18 @@ impl<S: Scalar> LeesEdwards<S> {
     /// A box `lx` x `ly` at strain `gamma` (any value; see [`Self::remap`]).
     ///
     /// # Errors
-    /// [`KernelError::BadParameter`] if a side is not positive and finite or
-    /// too large for the scalar type, or gamma is not finite.
+    /// [`KernelError::BadParameter`] if a side is not finite, below
+    /// [`min_side`] or too large for the scalar type, or gamma is not finite.
     pub fn new(lx: S, ly: S, gamma: S) -> Result<Self, KernelError> {
         let limit = S::MAX_MAGNITUDE.sqrt_f64();
+        let smallest = min_side::<S>();
         for (name, v) in [("lx", lx), ("ly", ly)] {
             let f = v.to_f64();
-            if !v.is_finite() || !(f > 0.0) || f > limit {
+            if !v.is_finite() || !(f >= smallest) || f > limit {
                 return Err(KernelError::BadParameter {
                     name,
                     value: f,
-                    min: 0.0,
+                    min: smallest,
                     max: limit,
                 });
             }
@@ -183,6 +184,12 @@ impl<S: Scalar> LeesEdwards<S> {
         self.shift_image(k, x, y);
         k
     }
+}
+
+/// The shortest box side accepted: `1e-5`, or `MAX_MAGNITUDE^(-1/4)` (5.6e-3)
+/// for the fixed-point type, so that `1/L` and `Lx/Ly` stay inside its range.
+pub fn min_side<S: Scalar>() -> f64 {
+    libm::pow(S::MAX_MAGNITUDE, -0.25).max(1e-5)
 }
 
 /// `sqrt` on `f64` without `std`, for limits computed from `MAX_MAGNITUDE`.

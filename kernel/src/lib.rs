@@ -56,7 +56,7 @@ mod system;
 mod verlet;
 
 pub use error::KernelError;
-pub use geometry::{box_for_density, periodic_difference, wrap_into_box, LeesEdwards};
+pub use geometry::{box_for_density, min_side, periodic_difference, wrap_into_box, LeesEdwards};
 pub use init::{bidisperse_disk_area, bidisperse_radii, random_positions, uniform01};
 pub use neighbours::{BruteForce, CellList, Neighbours};
 pub use potential::{pair_terms, PairTerms, Potential, Species};
