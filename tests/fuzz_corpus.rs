@@ -95,4 +95,29 @@ fn fuzz_regressions() {
         wrap: true,
         particles: vec![],
     });
+    // f32 at gamma = -5.6e8: the remap's shift left a coordinate at L after
+    // wrapping (the floor had no precision left).
+    check(&KernelInput {
+        scalar: 7,
+        lx: 0.04540441176470721,
+        ly: 0.04639246329281676,
+        gamma: -562135937.5019301,
+        drive: -8579.931633085127,
+        rate: true,
+        hertzian: false,
+        dt: 0.00047679236900310604,
+        wrap: true,
+        particles: vec![
+            (
+                0.030514705882438205,
+                0.030880678401274026,
+                0.0004768147188060796,
+            ),
+            (
+                8795265154629439.0,
+                -2.3031414779125224e-156,
+                0.00047683116190459806,
+            ),
+        ],
+    });
 }

@@ -102,6 +102,11 @@ pub trait Scalar:
         if w < Self::zero() {
             w = Self::zero();
         }
+        // Far outside the box (|self| >> l/epsilon) the floor has lost all
+        // precision; any point of the box is as good an answer as another.
+        if !(w < l) {
+            w = Self::zero();
+        }
         w
     }
 
