@@ -33,6 +33,25 @@ enum Command {
     /// Run one state point: a sheared packing at fixed stress or strain rate.
     #[command(after_long_help = config::help_text())]
     Run(RunArgs),
+    /// Draw the paper's figures (SVG, PNG and their CSVs) from a sweep.
+    Plot(PlotArgs),
+}
+
+#[derive(Args, Debug)]
+struct PlotArgs {
+    /// The sweep directory (point directories with gx.csv; summary.csv).
+    sweep_dir: PathBuf,
+    /// The sweep table [default: SWEEP_DIR/summary.csv]; a relative path not
+    /// found from here is looked up in SWEEP_DIR.
+    #[arg(long, value_name = "CSV")]
+    table: Option<PathBuf>,
+    /// The collapse fit (JSON) for rho_c and the exponents; without it
+    /// fig1b, fig3 and fig4 are skipped.
+    #[arg(long, value_name = "FIT.json")]
+    fit: Option<PathBuf>,
+    /// Where the figures go (created).
+    #[arg(long, value_name = "FIGDIR")]
+    out: PathBuf,
 }
 
 #[derive(Args, Debug)]
@@ -76,7 +95,53 @@ pub fn main() -> ExitCode {
 fn execute(cli: Cli) -> ExitCode {
     match cli.command {
         Command::Run(args) => report(run_command(args)),
+        Command::Plot(args) => report(plot_command(args).map(|_| Status::Done)),
     }
+}
+
+fn plot_command(args: PlotArgs) -> anyhow::Result<()> {
+    let input = |msg: String| anyhow::Error::from(RunError::Input(msg));
+    if !args.sweep_dir.is_dir() {
+        return Err(input(format!(
+            "{}: no such sweep directory",
+            args.sweep_dir.display()
+        )));
+    }
+    let table = match args.table {
+        None => args.sweep_dir.join("summary.csv"),
+        Some(t) if t.is_relative() && !t.exists() => args.sweep_dir.join(t),
+        Some(t) => t,
+    };
+    let points = crate::table::read_table(&table).map_err(|e| {
+        let chain: Vec<String> = e.chain().map(|c| c.to_string()).collect();
+        input(format!("--table: {}", chain.join(": ")))
+    })?;
+    let fit = match &args.fit {
+        None => None,
+        Some(f) => {
+            let text = std::fs::read_to_string(f)
+                .map_err(|e| input(format!("--fit {}: {e}", f.display())))?;
+            let fit: crate::table::CollapseFit = serde_json::from_str(&text)
+                .map_err(|e| input(format!("--fit {}: not a collapse fit: {e}", f.display())))?;
+            Some(fit)
+        }
+    };
+    if points.is_empty() {
+        return Err(input(format!("--table {}: no rows", table.display())));
+    }
+    let files = crate::plot::plot_all(&args.sweep_dir, &points, fit.as_ref(), &args.out)?;
+    if files.is_empty() {
+        return Err(input(format!(
+            "nothing to plot: every point in {} jammed or has no inv_eta",
+            table.display()
+        )));
+    }
+    println!(
+        "plot: wrote {} files to {}",
+        files.len(),
+        args.out.display()
+    );
+    Ok(())
 }
 
 fn run_command(args: RunArgs) -> anyhow::Result<Status> {

@@ -8,6 +8,7 @@ pub mod checkpoint;
 pub mod cli;
 pub mod config;
 pub mod io;
+pub mod plot;
 pub mod progress;
 pub mod run;
 pub mod signals;
