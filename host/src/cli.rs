@@ -33,6 +33,8 @@ enum Command {
     /// Run one state point: a sheared packing at fixed stress or strain rate.
     #[command(after_long_help = config::help_text())]
     Run(RunArgs),
+    /// Analyse a sweep table: `analyze collapse` fits the scaling collapse.
+    Analyze(crate::analysis::AnalyzeArgs),
 }
 
 #[derive(Args, Debug)]
@@ -76,6 +78,7 @@ pub fn main() -> ExitCode {
 fn execute(cli: Cli) -> ExitCode {
     match cli.command {
         Command::Run(args) => report(run_command(args)),
+        Command::Analyze(args) => report(crate::analysis::command(args).map(|()| Status::Done)),
     }
 }
 

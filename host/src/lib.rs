@@ -4,6 +4,7 @@
 //! analysis around the `no_std` kernel (`shearjam-kernel`). The `shearjam`
 //! binary is a thin wrapper around [`cli::main`].
 
+pub mod analysis;
 pub mod checkpoint;
 pub mod cli;
 pub mod config;
