@@ -282,6 +282,11 @@ fn the_command_refuses_bad_tables_with_one_line() {
             vec!["--rho-c-range", "0.835,0.85"],
             "two branches",
         ),
+        (
+            few.clone(),
+            vec!["--bootstrap", "1"],
+            "at least 2 replicates",
+        ),
     ];
     for (path, extra, needle) in cases {
         let mut args = vec!["analyze", "collapse", path.to_str().unwrap()];

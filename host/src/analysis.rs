@@ -146,7 +146,7 @@ pub enum Branch {
 pub struct FitOptions {
     /// Allowed `rho_c` (inclusive); default: the range of the usable densities.
     pub rho_c_range: Option<(f64, f64)>,
-    /// Bootstrap replicates behind the errors (default 100; 0: no errors).
+    /// Bootstrap replicates behind the errors (default 100; at least 2).
     pub bootstrap: usize,
     /// Seed of the bootstrap's PCG (default 1).
     pub seed: u64,
@@ -770,6 +770,12 @@ pub fn analyze_collapse(points: &[Point], opts: &FitOptions) -> Result<CollapseA
             opts.min_overlap
         )));
     }
+    if opts.bootstrap < 2 {
+        return Err(input_error(format!(
+            "--bootstrap {}: needs at least 2 replicates (the errors are their standard deviation)",
+            opts.bootstrap
+        )));
+    }
     if let Some(w) = opts.rho_window.filter(|w| w.is_nan() || *w <= 0.0) {
         return Err(input_error(format!("--rho-window {w} must be positive")));
     }
@@ -971,9 +977,6 @@ pub fn analyze_collapse(points: &[Point], opts: &FitOptions) -> Result<CollapseA
             "{failed} of {} bootstrap replicate(s) found no acceptable parameter set and were left out",
             opts.bootstrap
         ));
-    }
-    if opts.bootstrap == 0 {
-        notes.push("no bootstrap (--bootstrap 0): the errors are NaN".to_string());
     }
     if cost > 1.0 {
         notes.push(format!(
@@ -1649,6 +1652,39 @@ mod tests {
             assert!((y / f).ln().abs() < 0.5, "point {i}: {y} against {f}");
         }
         assert_eq!(scaled_xi(&pts, &a).len(), pts.len());
+    }
+
+    #[test]
+    fn the_rho_window_leaves_out_far_densities() {
+        let pts = synthetic::points(&Truth::default(), 5);
+        let opts = FitOptions {
+            rho_window: Some(0.03),
+            bootstrap: 10,
+            ..FitOptions::default()
+        };
+        let f = fit_collapse(&pts, &opts).unwrap();
+        assert!((f.rho_c.value - PAPER_RHO_C).abs() < 0.005, "{:?}", f.rho_c);
+        for p in &pts {
+            let far = (p.rho - f.rho_c.value).abs() > 0.03;
+            let out = f
+                .excluded
+                .iter()
+                .any(|e| e.0 == p.index && e.1.starts_with("outside --rho-window"));
+            assert_eq!(far, out, "rho = {}", p.rho);
+        }
+        assert!(!f
+            .used
+            .iter()
+            .any(|i| (pts[*i].rho - f.rho_c.value).abs() > 0.03));
+        let e = fit_collapse(
+            &pts,
+            &FitOptions {
+                bootstrap: 1,
+                ..FitOptions::default()
+            },
+        )
+        .unwrap_err();
+        assert!(is_input_error(&e), "{e}");
     }
 
     #[test]
