@@ -35,6 +35,8 @@ enum Command {
     Run(RunArgs),
     /// Draw the paper's figures (SVG, PNG and their CSVs) from a sweep.
     Plot(PlotArgs),
+    /// Analyse a sweep table: `analyze collapse` fits the scaling collapse.
+    Analyze(crate::analysis::AnalyzeArgs),
 }
 
 #[derive(Args, Debug)]
@@ -96,6 +98,7 @@ fn execute(cli: Cli) -> ExitCode {
     match cli.command {
         Command::Run(args) => report(run_command(args)),
         Command::Plot(args) => report(plot_command(args).map(|_| Status::Done)),
+        Command::Analyze(args) => report(crate::analysis::command(args).map(|()| Status::Done)),
     }
 }
 
