@@ -5,10 +5,15 @@
 //! running, 2 bad input (with a one-line reason on stderr naming the key, the
 //! value and the accepted range), 3 interrupted by a signal after writing a
 //! checkpoint (continue with `shearjam run --resume DIR`).
+//!
+//! `shearjam sweep run` uses the same codes: 0 every selected point is
+//! complete, 1 some point failed (recorded in its `failed` file), 3 a signal
+//! made the running points checkpoint (run the same command again).
 
 use crate::config;
 use crate::run::{self, RunError, RunOptions, Status};
 use crate::signals;
+use crate::sweep;
 use clap::{Args, Parser, Subcommand};
 use std::path::PathBuf;
 use std::process::ExitCode;
@@ -35,6 +40,10 @@ enum Command {
     Run(RunArgs),
     /// Draw the paper's figures (SVG, PNG and their CSVs) from a sweep.
     Plot(PlotArgs),
+    /// Sweeps: plan a grid of state points, run it (locally, as a Slurm array
+    /// or with GNU parallel), and collect the results into one table.
+    #[command(subcommand)]
+    Sweep(SweepCommand),
 }
 
 #[derive(Args, Debug)]
@@ -52,6 +61,86 @@ struct PlotArgs {
     /// Where the figures go (created).
     #[arg(long, value_name = "FIGDIR")]
     out: PathBuf,
+}
+
+#[derive(Subcommand, Debug)]
+enum SweepCommand {
+    /// Expand a sweep file into one folder per state point (DIR/points/<id>/).
+    Plan {
+        /// The sweep file (TOML: [run], [grid], [[rule]]; see the README).
+        file: PathBuf,
+        /// The sweep folder (created; re-planning the same file is a no-op).
+        #[arg(long, value_name = "DIR")]
+        out: PathBuf,
+    },
+    /// Run the points that are not complete, resuming checkpointed ones.
+    Run(SweepRunArgs),
+    /// Print an sbatch script that runs the sweep as a Slurm job array.
+    Slurm {
+        /// The sweep folder.
+        dir: PathBuf,
+        /// Time limit of each array task.
+        #[arg(long, default_value = "24:00:00")]
+        time: String,
+        /// Most array tasks running at once (the %N of --array).
+        #[arg(long, default_value_t = 50)]
+        throttle: usize,
+        /// Points per array task, run side by side on as many cores.
+        #[arg(long, default_value_t = 1)]
+        points_per_task: usize,
+        /// Slurm partition.
+        #[arg(long)]
+        partition: Option<String>,
+    },
+    /// Count the points done, jammed, running, checkpointed, failed, not started.
+    Status {
+        /// The sweep folder.
+        dir: PathBuf,
+    },
+    /// Write DIR/summary.csv: one row per complete point (index, id, dir, summary.json keys).
+    Collect {
+        /// The sweep folder.
+        dir: PathBuf,
+    },
+}
+
+#[derive(Args, Debug)]
+struct SweepRunArgs {
+    /// The sweep folder.
+    dir: PathBuf,
+    /// Run only point I [default: $SLURM_ARRAY_TASK_ID when set, unless
+    /// $SLURM_ARRAY_TASK_COUNT is set too: then shard ID/COUNT].
+    #[arg(long, value_name = "I", conflicts_with = "shard")]
+    index: Option<usize>,
+    /// Run shard I of K: the points i with i % K == I.
+    #[arg(long, value_name = "I/K", value_parser = sweep::parse_shard)]
+    shard: Option<(usize, usize)>,
+    /// Points run at once [default: the available cores].
+    #[arg(long, short, value_name = "J")]
+    jobs: Option<usize>,
+    #[arg(long, env = "SLURM_ARRAY_TASK_ID", hide = true)]
+    slurm_array_task_id: Option<usize>,
+    #[arg(long, env = "SLURM_ARRAY_TASK_COUNT", hide = true)]
+    slurm_array_task_count: Option<usize>,
+}
+
+impl SweepRunArgs {
+    /// Explicit --shard, then explicit --index, then the Slurm array variables.
+    fn selection(&self) -> sweep::Selection {
+        use sweep::Selection;
+        match (
+            self.shard,
+            self.index,
+            self.slurm_array_task_id,
+            self.slurm_array_task_count,
+        ) {
+            (Some((shard, k)), _, _, _) => Selection::Shard { shard, k },
+            (None, Some(i), _, _) => Selection::Index(i),
+            (None, None, Some(shard), Some(k)) => Selection::Shard { shard, k },
+            (None, None, Some(i), None) => Selection::Index(i),
+            (None, None, None, _) => Selection::All,
+        }
+    }
 }
 
 #[derive(Args, Debug)]
@@ -96,6 +185,74 @@ fn execute(cli: Cli) -> ExitCode {
     match cli.command {
         Command::Run(args) => report(run_command(args)),
         Command::Plot(args) => report(plot_command(args).map(|_| Status::Done)),
+        Command::Sweep(cmd) => report_code(sweep_command(cmd)),
+    }
+}
+
+fn sweep_command(cmd: SweepCommand) -> anyhow::Result<u8> {
+    match cmd {
+        SweepCommand::Plan { file, out } => {
+            let r = sweep::plan(&file, &out)?;
+            if r.written == 0 {
+                println!(
+                    "{} already holds this plan ({} points): nothing to do",
+                    out.display(),
+                    r.points
+                );
+            } else {
+                println!(
+                    "planned {} points in {} (see {}/{})",
+                    r.points,
+                    out.display(),
+                    out.display(),
+                    sweep::names::MANIFEST
+                );
+            }
+            Ok(0)
+        }
+        SweepCommand::Run(args) => {
+            let stop = signals::install()?;
+            let jobs = match args.jobs {
+                Some(j) => j,
+                None => std::thread::available_parallelism().map_or(1, |n| n.get()),
+            };
+            let r = sweep::run(&args.dir, args.selection(), jobs, &stop)?;
+            Ok(r.exit_code())
+        }
+        SweepCommand::Slurm {
+            dir,
+            time,
+            throttle,
+            points_per_task,
+            partition,
+        } => {
+            let opts = sweep::SlurmOptions {
+                time,
+                throttle,
+                points_per_task,
+                partition,
+            };
+            print!("{}", sweep::slurm_script(&dir, &opts)?);
+            Ok(0)
+        }
+        SweepCommand::Status { dir } => {
+            print!("{}", sweep::status(&dir)?.render(&dir));
+            Ok(0)
+        }
+        SweepCommand::Collect { dir } => {
+            let r = sweep::collect(&dir)?;
+            println!(
+                "wrote {}: {} rows{}",
+                r.path.display(),
+                r.rows,
+                if r.missing > 0 {
+                    format!(" ({} incomplete point(s) left out)", r.missing)
+                } else {
+                    String::new()
+                }
+            );
+            Ok(0)
+        }
     }
 }
 
@@ -164,15 +321,25 @@ fn report(result: anyhow::Result<Status>) -> ExitCode {
     match result {
         Ok(Status::Done) | Ok(Status::Jammed) => ExitCode::SUCCESS,
         Ok(Status::Interrupted) => ExitCode::from(EXIT_INTERRUPTED),
-        Err(e) => {
-            if let Some(input) = e.downcast_ref::<RunError>() {
-                eprintln!("error: {input}");
-                ExitCode::from(EXIT_INPUT)
-            } else {
-                let chain: Vec<String> = e.chain().map(|c| c.to_string()).collect();
-                eprintln!("error: {}", chain.join(": "));
-                ExitCode::from(EXIT_FAILURE)
-            }
-        }
+        Err(e) => report_error(e),
+    }
+}
+
+/// Like [`report`], for commands that choose their own exit code.
+fn report_code(result: anyhow::Result<u8>) -> ExitCode {
+    match result {
+        Ok(code) => ExitCode::from(code),
+        Err(e) => report_error(e),
+    }
+}
+
+fn report_error(e: anyhow::Error) -> ExitCode {
+    if let Some(input) = e.downcast_ref::<RunError>() {
+        eprintln!("error: {input}");
+        ExitCode::from(EXIT_INPUT)
+    } else {
+        let chain: Vec<String> = e.chain().map(|c| c.to_string()).collect();
+        eprintln!("error: {}", chain.join(": "));
+        ExitCode::from(EXIT_FAILURE)
     }
 }

@@ -1,7 +1,7 @@
 //! # shearjam (host)
 //!
-//! The std side of shearjam: configuration, runs, I/O, checkpoints and
-//! analysis around the `no_std` kernel (`shearjam-kernel`). The `shearjam`
+//! The std side of shearjam: configuration, runs, sweeps, I/O, checkpoints
+//! and analysis around the `no_std` kernel (`shearjam-kernel`). The `shearjam`
 //! binary is a thin wrapper around [`cli::main`].
 
 pub mod checkpoint;
@@ -13,4 +13,5 @@ pub mod progress;
 pub mod run;
 pub mod signals;
 pub mod stats;
+pub mod sweep;
 pub mod table;

@@ -1,0 +1,870 @@
+//! `shearjam sweep` end to end: deterministic plans and the paper's N rule,
+//! shards that cover every point once, a failing point that stops nothing, a
+//! sweep killed (SIGKILL, then SIGTERM) and resumed to the same table as an
+//! uninterrupted one, and a real single-node Slurm running the sweep as a job
+//! array from the script `shearjam sweep slurm` prints.
+
+use std::collections::{BTreeMap, BTreeSet};
+use std::io::{BufRead, BufReader};
+use std::net::TcpListener;
+use std::path::{Path, PathBuf};
+use std::process::{Child, Command, Output, Stdio};
+use std::sync::{Arc, Mutex};
+use std::time::{Duration, Instant, SystemTime};
+
+fn cli() -> Command {
+    let mut c = Command::new(env!("CARGO_BIN_EXE_shearjam-test-cli"));
+    // A test run inside a Slurm array job must not select points by accident.
+    c.env_remove("SLURM_ARRAY_TASK_ID")
+        .env_remove("SLURM_ARRAY_TASK_COUNT")
+        .stdin(Stdio::null());
+    c
+}
+
+fn run(args: &[&str]) -> Output {
+    cli().args(args).output().expect("the binary runs")
+}
+
+fn ok(args: &[&str]) -> String {
+    let o = run(args);
+    assert!(
+        o.status.success(),
+        "shearjam {args:?} failed ({:?}):\n{}\n{}",
+        o.status,
+        String::from_utf8_lossy(&o.stdout),
+        String::from_utf8_lossy(&o.stderr)
+    );
+    String::from_utf8(o.stdout).unwrap()
+}
+
+fn s(p: &Path) -> &str {
+    p.to_str().unwrap()
+}
+
+fn write(dir: &Path, name: &str, text: &str) -> PathBuf {
+    let p = dir.join(name);
+    std::fs::write(&p, text).unwrap();
+    p
+}
+
+/// Every file under `dir`, by relative path, with its bytes.
+fn tree(dir: &Path) -> BTreeMap<String, Vec<u8>> {
+    let mut out = BTreeMap::new();
+    let mut stack = vec![dir.to_path_buf()];
+    while let Some(d) = stack.pop() {
+        for e in std::fs::read_dir(&d).unwrap() {
+            let p = e.unwrap().path();
+            if p.is_dir() {
+                stack.push(p);
+            } else {
+                let rel = p.strip_prefix(dir).unwrap().to_string_lossy().into_owned();
+                out.insert(rel, std::fs::read(&p).unwrap());
+            }
+        }
+    }
+    out
+}
+
+/// `(index, id)` of the manifest.
+fn manifest(dir: &Path) -> Vec<(usize, String)> {
+    std::fs::read_to_string(dir.join("manifest.csv"))
+        .unwrap()
+        .lines()
+        .skip(1)
+        .map(|l| {
+            let mut c = l.split(',');
+            (c.next().unwrap().parse().unwrap(), c.next().unwrap().into())
+        })
+        .collect()
+}
+
+fn point(dir: &Path, id: &str) -> PathBuf {
+    dir.join("points").join(id)
+}
+
+/// Indices of the points a `sweep run` output says it started.
+fn started(stdout: &str) -> Vec<usize> {
+    stdout
+        .lines()
+        .filter_map(|l| l.strip_prefix("[sweep] start"))
+        .map(|rest| rest.split_whitespace().next().unwrap().parse().unwrap())
+        .collect()
+}
+
+/// Completed sessions in a point's run.log (one block per finished run).
+fn sessions(pdir: &Path) -> usize {
+    std::fs::read_to_string(pdir.join("run.log"))
+        .map(|t| t.lines().filter(|l| l.starts_with("status ")).count())
+        .unwrap_or(0)
+}
+
+#[test]
+fn planning_is_deterministic_and_the_papers_n_rule_works() {
+    let tmp = tempfile::tempdir().unwrap();
+    let file = write(
+        tmp.path(),
+        "paper.toml",
+        "# The paper's grid, in small.\n\
+         [run]\nstrain = 20\ntransient = 2\n\
+         [grid]\nrho = [0.83, 0.844, 0.85]\nsigma = { geomspace = [1e-4, 1e-2, 3] }\nseed = [1, 2]\nn = 1024\n\
+         [[rule]]\nwhen = \"rho >= 0.844\"\nset = { n = 2048 }\n",
+    );
+    let (a, b) = (tmp.path().join("a"), tmp.path().join("b"));
+    ok(&["sweep", "plan", s(&file), "--out", s(&a)]);
+    ok(&["sweep", "plan", s(&file), "--out", s(&b)]);
+    let ta = tree(&a);
+    assert_eq!(ta, tree(&b), "two plans of one file differ");
+    assert_eq!(ta["sweep.toml"], std::fs::read(&file).unwrap());
+    // Re-planning is a no-op.
+    let again = ok(&["sweep", "plan", s(&file), "--out", s(&a)]);
+    assert!(again.contains("nothing to do"), "{again}");
+    assert_eq!(tree(&a), ta);
+
+    let m = manifest(&a);
+    assert_eq!(m.len(), 3 * 3 * 2);
+    let text = std::fs::read_to_string(a.join("manifest.csv")).unwrap();
+    assert_eq!(text.lines().next().unwrap(), "index,id,n,rho,sigma,seed");
+    assert_eq!(
+        text.lines().nth(1).unwrap(),
+        "0,n1024_rho0.83_sigma1e-4_seed1,1024,8.3e-1,1e-4,1"
+    );
+    for (i, id) in &m {
+        let pdir = point(&a, id);
+        let cfg = shearjam::config::load(Some(&pdir.join("config.toml")), &[])
+            .unwrap()
+            .config;
+        let want_n = if cfg.rho >= 0.844 { 2048 } else { 1024 };
+        assert_eq!(cfg.n, want_n, "point {i} {id}");
+        assert_eq!((cfg.strain, cfg.transient), (Some(20.0), 2.0));
+        let v: serde_json::Value =
+            serde_json::from_str(&std::fs::read_to_string(pdir.join("value.json")).unwrap())
+                .unwrap();
+        assert_eq!(v["n"], want_n as u64);
+        assert_eq!(v["rho"].as_f64(), Some(cfg.rho));
+        assert_eq!(v["sigma"].as_f64(), Some(cfg.sigma));
+        assert_eq!(v["seed"].as_u64(), Some(cfg.seed));
+    }
+    // The middle sigma is 1e-3 exactly, seeds vary fastest.
+    assert_eq!(m[2].1, "n1024_rho0.83_sigma1e-3_seed1");
+    assert_eq!(m[17].1, "n2048_rho0.85_sigma1e-2_seed2");
+
+    // Another file over the plan is refused, and so is a bad file.
+    let other = write(tmp.path(), "other.toml", "[grid]\nrho = [0.8]\n");
+    let o = run(&["sweep", "plan", s(&other), "--out", s(&a)]);
+    assert_eq!(o.status.code(), Some(2));
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(err.contains("another sweep file"), "{err}");
+    assert_eq!(tree(&a), ta);
+    for (text, want) in [
+        ("[grid]\nsigmaa = [1]\n", "grid.sigmaa: unknown key"),
+        (
+            "[grid]\nsigma = [-1e-3]\n",
+            "sigma = -0.001 is out of range",
+        ),
+        (
+            "[grid]\nrho = [0.8]\n[[rule]]\nwhen = \"rho ~ 1\"\nset = { n = 64 }\n",
+            "rule 1: when = \"rho ~ 1\"",
+        ),
+    ] {
+        let f = write(tmp.path(), "bad.toml", text);
+        let out = tmp.path().join("bad");
+        let o = run(&["sweep", "plan", s(&f), "--out", s(&out)]);
+        let err = String::from_utf8_lossy(&o.stderr);
+        assert_eq!(o.status.code(), Some(2), "{text}: {err}");
+        assert!(err.contains(want), "{text}: {err}");
+        assert_eq!(err.trim().lines().count(), 1, "{err}");
+        assert!(!out.join("manifest.csv").exists());
+    }
+}
+
+/// Seven quick points: rho = 0.76, 0.77, ..., 0.82.
+const SEVEN: &str = "[run]\nn = 16\nsigma = 1e-3\nstrain = 0.05\ntransient = 0.01\n\
+                     [grid]\nrho = { linspace = [0.76, 0.82, 7] }\n";
+
+#[test]
+fn shards_cover_every_point_exactly_once() {
+    let tmp = tempfile::tempdir().unwrap();
+    let file = write(tmp.path(), "seven.toml", SEVEN);
+    for k in 1..=5usize {
+        let dir = tmp.path().join(format!("k{k}"));
+        ok(&["sweep", "plan", s(&file), "--out", s(&dir)]);
+        let mut count = [0usize; 7];
+        for i in 0..k {
+            let shard = format!("{i}/{k}");
+            let out = ok(&["sweep", "run", s(&dir), "--shard", &shard, "--jobs", "1"]);
+            for p in started(&out) {
+                assert_eq!(p % k, i, "shard {shard} ran point {p}");
+                count[p] += 1;
+            }
+        }
+        assert_eq!(count, [1; 7], "K = {k}: points started per index");
+        for (i, id) in manifest(&dir) {
+            assert_eq!(sessions(&point(&dir, &id)), 1, "K = {k}, point {i}");
+        }
+        let status = ok(&["sweep", "status", s(&dir)]);
+        let done: usize = ["done", "jammed"]
+            .iter()
+            .map(|w| {
+                let line = status
+                    .lines()
+                    .find(|l| l.split_whitespace().next() == Some(w))
+                    .unwrap();
+                line.split_whitespace()
+                    .last()
+                    .unwrap()
+                    .parse::<usize>()
+                    .unwrap()
+            })
+            .sum();
+        assert_eq!(done, 7, "{status}");
+    }
+
+    // The Slurm array variables choose the same shares.
+    let dir = tmp.path().join("env");
+    ok(&["sweep", "plan", s(&file), "--out", s(&dir)]);
+    let with_env = |vars: &[(&str, &str)], extra: &[&str]| {
+        let mut c = cli();
+        c.args(["sweep", "run", s(&dir), "--jobs", "1"]).args(extra);
+        for (k, v) in vars {
+            c.env(k, v);
+        }
+        let o = c.output().unwrap();
+        assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+        started(&String::from_utf8_lossy(&o.stdout))
+    };
+    assert_eq!(with_env(&[("SLURM_ARRAY_TASK_ID", "2")], &[]), [2]);
+    assert_eq!(
+        with_env(
+            &[
+                ("SLURM_ARRAY_TASK_ID", "1"),
+                ("SLURM_ARRAY_TASK_COUNT", "3")
+            ],
+            &[]
+        ),
+        [1, 4]
+    );
+    // An explicit --index wins over the variables.
+    assert_eq!(
+        with_env(
+            &[
+                ("SLURM_ARRAY_TASK_ID", "0"),
+                ("SLURM_ARRAY_TASK_COUNT", "3")
+            ],
+            &["--index", "6"]
+        ),
+        [6]
+    );
+    let o = run(&["sweep", "run", s(&dir), "--index", "7"]);
+    assert_eq!(o.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&o.stderr).contains("--index 7: the plan has 7 points"));
+}
+
+#[test]
+fn a_failing_point_is_recorded_and_stops_nothing() {
+    let tmp = tempfile::tempdir().unwrap();
+    // dt = 0.9 is far above the stability limit: the run refuses it.
+    let file = write(
+        tmp.path(),
+        "f.toml",
+        "[run]\nn = 16\nrho = 0.8\nstrain = 0.05\ntransient = 0.01\n\
+         [grid]\nseed = [1, 2, 3]\n\
+         [[rule]]\nwhen = \"seed == 2\"\nset = { dt = 0.9 }\n",
+    );
+    let dir = tmp.path().join("f");
+    ok(&["sweep", "plan", s(&file), "--out", s(&dir)]);
+    let o = run(&["sweep", "run", s(&dir), "--jobs", "2"]);
+    assert_eq!(o.status.code(), Some(1), "{o:?}");
+    let m = manifest(&dir);
+    assert_eq!(m[1].1, "seed2_dt0.9");
+    let failed = std::fs::read_to_string(point(&dir, &m[1].1).join("failed")).unwrap();
+    assert!(failed.contains("stability limit"), "{failed}");
+    for i in [0, 2] {
+        assert!(point(&dir, &m[i].1).join("summary.json").exists());
+    }
+    let status = ok(&["sweep", "status", s(&dir)]);
+    assert!(status.contains("failed       1"), "{status}");
+    assert!(status.contains("failed 1 seed2_dt0.9: "), "{status}");
+    let out = ok(&["sweep", "collect", s(&dir)]);
+    assert!(
+        out.contains("2 rows (1 incomplete point(s) left out)"),
+        "{out}"
+    );
+    let rows = shearjam::table::read_table(&dir.join("summary.csv")).unwrap();
+    assert_eq!(rows.iter().map(|r| r.index).collect::<Vec<_>>(), [0, 2]);
+}
+
+/// Six points of about 1.5 to 5 s each, checkpointing every second.
+const SIX: &str =
+    "[run]\nn = 24\nsigma = 1e-4\nstrain = 2\ntransient = 0.05\ncheckpoint_every = 1\n\
+                   [grid]\nrho = [0.76, 0.78]\nseed = [1, 2, 3]\n";
+
+/// A running `sweep run` whose stdout lines are collected as they come.
+struct Running {
+    child: Child,
+    lines: Arc<Mutex<Vec<String>>>,
+}
+
+fn spawn_run(dir: &Path) -> Running {
+    let mut child = cli()
+        .args(["sweep", "run", s(dir), "--jobs", "2"])
+        .stdout(Stdio::piped())
+        .spawn()
+        .unwrap();
+    let lines = Arc::new(Mutex::new(Vec::new()));
+    let out = child.stdout.take().unwrap();
+    let sink = Arc::clone(&lines);
+    std::thread::spawn(move || {
+        for l in BufReader::new(out).lines() {
+            sink.lock().unwrap().push(l.unwrap());
+        }
+    });
+    Running { child, lines }
+}
+
+impl Running {
+    /// Waits until `ready` holds, then sends `signal`; returns the exit
+    /// status and the output.
+    fn signal_when(
+        mut self,
+        signal: &str,
+        mut ready: impl FnMut() -> bool,
+    ) -> (std::process::ExitStatus, String) {
+        let t0 = Instant::now();
+        while !ready() {
+            if let Some(status) = self.child.try_wait().unwrap() {
+                panic!(
+                    "the sweep ended ({status}) before the moment to send {signal}: make the points longer\n{}",
+                    self.lines.lock().unwrap().join("\n")
+                );
+            }
+            assert!(t0.elapsed() < Duration::from_secs(60), "timed out");
+            std::thread::sleep(Duration::from_millis(20));
+        }
+        let pid = self.child.id().to_string();
+        assert!(Command::new("kill")
+            .args([signal, &pid])
+            .status()
+            .unwrap()
+            .success());
+        let status = self.child.wait().unwrap();
+        std::thread::sleep(Duration::from_millis(100));
+        let text = self.lines.lock().unwrap().join("\n");
+        (status, text)
+    }
+}
+
+fn complete(dir: &Path) -> BTreeSet<String> {
+    manifest(dir)
+        .into_iter()
+        .filter(|(_, id)| point(dir, id).join("summary.json").exists())
+        .map(|(_, id)| id)
+        .collect()
+}
+
+/// An incomplete point with a checkpoint written after `since`.
+fn checkpointed_since(dir: &Path, since: SystemTime) -> bool {
+    manifest(dir).into_iter().any(|(_, id)| {
+        let p = point(dir, &id);
+        !p.join("summary.json").exists()
+            && std::fs::metadata(p.join("checkpoint"))
+                .and_then(|m| m.modified())
+                .is_ok_and(|t| t > since)
+    })
+}
+
+#[test]
+fn a_killed_sweep_resumes_to_the_uninterrupted_table() {
+    let tmp = tempfile::tempdir().unwrap();
+    let file = write(tmp.path(), "six.toml", SIX);
+    let (whole, cut) = (tmp.path().join("whole"), tmp.path().join("cut"));
+    let t0 = Instant::now();
+    ok(&["sweep", "plan", s(&file), "--out", s(&whole)]);
+    ok(&["sweep", "run", s(&whole), "--jobs", "2"]);
+    let whole_s = t0.elapsed().as_secs_f64();
+    ok(&["sweep", "collect", s(&whole)]);
+
+    ok(&["sweep", "plan", s(&file), "--out", s(&cut)]);
+    // 1. SIGKILL once a point is complete and another has a checkpoint.
+    let since = SystemTime::now();
+    let (status, _) = spawn_run(&cut).signal_when("-KILL", || {
+        !complete(&cut).is_empty() && checkpointed_since(&cut, since)
+    });
+    assert!(!status.success());
+    let before = complete(&cut);
+    assert!(before.len() < 6, "everything finished before the kill");
+    let st = ok(&["sweep", "status", s(&cut)]);
+    assert!(st.contains("running      0"), "{st}");
+    assert!(!st.contains("checkpointed 0"), "{st}");
+
+    // 2. SIGTERM while a resumed or new point runs: it checkpoints, exit 3.
+    let since = SystemTime::now();
+    let (status, out) = spawn_run(&cut).signal_when("-TERM", || checkpointed_since(&cut, since));
+    assert_eq!(status.code(), Some(3), "{out}");
+    assert!(out.contains("[sweep] stopped"), "{out}");
+    let index_of: BTreeMap<String, usize> =
+        manifest(&cut).into_iter().map(|(i, id)| (id, i)).collect();
+    for id in &before {
+        assert!(
+            !started(&out).contains(&index_of[id]),
+            "{id} was complete and started again:\n{out}"
+        );
+    }
+    let before = complete(&cut);
+
+    // 3. Run to the end.
+    let out = ok(&["sweep", "run", s(&cut), "--jobs", "2"]);
+    for id in &before {
+        assert!(
+            !started(&out).contains(&index_of[id]),
+            "{id} redone:\n{out}"
+        );
+    }
+    assert!(out.contains("(resuming its checkpoint)"), "{out}");
+    ok(&["sweep", "collect", s(&cut)]);
+
+    let a = std::fs::read(whole.join("summary.csv")).unwrap();
+    let b = std::fs::read(cut.join("summary.csv")).unwrap();
+    assert!(a == b, "the tables differ");
+    for (i, id) in manifest(&whole) {
+        for f in ["summary.json", "timeseries.csv", "gx.csv", "final.xyz"] {
+            let x = std::fs::read(point(&whole, &id).join(f)).unwrap();
+            let y = std::fs::read(point(&cut, &id).join(f)).unwrap();
+            assert!(x == y, "point {i}: {f} differs");
+        }
+        assert!(sessions(&point(&cut, &id)) <= 1, "point {i} finished twice");
+    }
+    // The table is what the analysis reads.
+    let rows = shearjam::table::read_table(&cut.join("summary.csv")).unwrap();
+    assert_eq!(rows.len(), 6);
+    for (r, (i, id)) in rows.iter().zip(manifest(&cut)) {
+        assert_eq!(r.index, i);
+        assert_eq!(r.dir.as_deref(), Some(Path::new(&format!("points/{id}"))));
+        assert_eq!((r.n, r.sigma), (24, 1e-4));
+    }
+    eprintln!(
+        "uninterrupted sweep {whole_s:.1} s; killed + stopped + resumed, whole test {:.1} s",
+        t0.elapsed().as_secs_f64()
+    );
+}
+
+// ---------------------------------------------------------------------------
+// A real single-node Slurm (ECOSYSTEM.md 2.6)
+// ---------------------------------------------------------------------------
+
+fn find_program(name: &str) -> Option<PathBuf> {
+    let path = std::env::var_os("PATH").unwrap_or_default();
+    std::env::split_paths(&path)
+        .chain(["/usr/sbin", "/sbin", "/usr/bin", "/bin"].map(PathBuf::from))
+        .map(|d| d.join(name))
+        .find(|p| p.is_file())
+}
+
+fn is_root() -> bool {
+    Command::new("id")
+        .arg("-u")
+        .output()
+        .map(|o| String::from_utf8_lossy(&o.stdout).trim() == "0")
+        .unwrap_or(false)
+}
+
+fn free_port() -> u16 {
+    TcpListener::bind("127.0.0.1:0")
+        .unwrap()
+        .local_addr()
+        .unwrap()
+        .port()
+}
+
+/// The daemons this test started, stopped by pid when dropped.
+struct Cluster {
+    dir: PathBuf,
+    conf: PathBuf,
+    slurmctld: Option<Child>,
+    slurmd: Option<Child>,
+    /// `runuser -u munge -- munged -F`, when this test started munged.
+    munged: Option<Child>,
+}
+
+impl Cluster {
+    fn command(&self, program: &str) -> Command {
+        let mut c = Command::new(program);
+        c.env("SLURM_CONF", &self.conf);
+        c
+    }
+
+    fn logs(&self) -> String {
+        let mut s = String::new();
+        for f in ["slurmctld.log", "slurmd.log", "munged.err"] {
+            let t = std::fs::read_to_string(self.dir.join("log").join(f)).unwrap_or_default();
+            let tail: Vec<&str> = t.lines().rev().take(15).collect();
+            s += &format!("--- {f} (last lines)\n");
+            for l in tail.into_iter().rev() {
+                s += l;
+                s += "\n";
+            }
+        }
+        s
+    }
+}
+
+fn stop(child: &mut Option<Child>) {
+    if let Some(mut c) = child.take() {
+        let _ = Command::new("kill").arg(c.id().to_string()).status();
+        let t0 = Instant::now();
+        while c.try_wait().ok().flatten().is_none() && t0.elapsed() < Duration::from_secs(10) {
+            std::thread::sleep(Duration::from_millis(50));
+        }
+        let _ = c.kill();
+        let _ = c.wait();
+    }
+}
+
+impl Drop for Cluster {
+    fn drop(&mut self) {
+        stop(&mut self.slurmd);
+        stop(&mut self.slurmctld);
+        if let Some(mut runuser) = self.munged.take() {
+            // munged is the child of runuser.
+            if let Ok(o) = Command::new("pgrep")
+                .args(["-P", &runuser.id().to_string()])
+                .output()
+            {
+                for pid in String::from_utf8_lossy(&o.stdout).split_whitespace() {
+                    let _ = Command::new("kill").arg(pid).status();
+                }
+            }
+            let t0 = Instant::now();
+            while runuser.try_wait().ok().flatten().is_none()
+                && t0.elapsed() < Duration::from_secs(10)
+            {
+                std::thread::sleep(Duration::from_millis(50));
+            }
+            let _ = runuser.kill();
+            let _ = runuser.wait();
+        }
+    }
+}
+
+fn munge_works() -> bool {
+    Command::new("munge")
+        .arg("-n")
+        .stdout(Stdio::null())
+        .stderr(Stdio::null())
+        .status()
+        .is_ok_and(|s| s.success())
+}
+
+/// munged (unless one already answers), slurmctld and slurmd for this host.
+fn start_cluster(root: &Path) -> Cluster {
+    let dir = root.to_path_buf();
+    for d in ["state", "spool", "log"] {
+        std::fs::create_dir_all(dir.join(d)).unwrap();
+    }
+    let log = |name: &str| std::fs::File::create(dir.join("log").join(name)).unwrap();
+    let mut cluster = Cluster {
+        dir: dir.clone(),
+        conf: dir.join("slurm.conf"),
+        slurmctld: None,
+        slurmd: None,
+        munged: None,
+    };
+    if !munge_works() {
+        std::fs::create_dir_all("/run/munge").unwrap();
+        assert!(Command::new("chown")
+            .args(["munge:munge", "/run/munge"])
+            .status()
+            .unwrap()
+            .success());
+        cluster.munged = Some(
+            Command::new("runuser")
+                .args(["-u", "munge", "--", "munged", "-F", "--force"])
+                .stdout(log("munged.out"))
+                .stderr(log("munged.err"))
+                .spawn()
+                .expect("runuser munged"),
+        );
+        let t0 = Instant::now();
+        while !munge_works() {
+            assert!(
+                t0.elapsed() < Duration::from_secs(15),
+                "munged did not answer:\n{}",
+                cluster.logs()
+            );
+            std::thread::sleep(Duration::from_millis(100));
+        }
+    }
+    let host = String::from_utf8(Command::new("hostname").arg("-s").output().unwrap().stdout)
+        .unwrap()
+        .trim()
+        .to_owned();
+    let cpus = std::thread::available_parallelism().map_or(1, |n| n.get());
+    let mem_mb = std::fs::read_to_string("/proc/meminfo")
+        .ok()
+        .and_then(|t| {
+            t.lines()
+                .find(|l| l.starts_with("MemTotal:"))
+                .and_then(|l| l.split_whitespace().nth(1))
+                .and_then(|kb| kb.parse::<u64>().ok())
+        })
+        .map_or(500, |kb| kb / 1024);
+    let real_memory = mem_mb.min(1000);
+    let (ctld_port, d_port) = (free_port(), free_port());
+    let d = dir.display();
+    // ECOSYSTEM.md 2.6, plus: our own ports (another Slurm on this machine
+    // must not collide), and MinJobAge = 10 so that `sbatch --wait` polls
+    // every 8 s instead of backing off to 32 s.
+    let conf = format!(
+        "ClusterName=shearjamtest\n\
+         SlurmctldHost={host}(127.0.0.1)\n\
+         SlurmctldPort={ctld_port}\n\
+         SlurmdPort={d_port}\n\
+         SlurmUser=root\nSlurmdUser=root\n\
+         AuthType=auth/munge\nCredType=cred/munge\n\
+         StateSaveLocation={d}/state\nSlurmdSpoolDir={d}/spool\n\
+         SlurmctldPidFile={d}/slurmctld.pid\nSlurmdPidFile={d}/slurmd.pid\n\
+         SlurmctldLogFile={d}/log/slurmctld.log\nSlurmdLogFile={d}/log/slurmd.log\n\
+         ProctrackType=proctrack/linuxproc\nTaskPlugin=task/none\n\
+         JobAcctGatherType=jobacct_gather/none\nAccountingStorageType=accounting_storage/none\n\
+         SchedulerType=sched/backfill\nSelectType=select/cons_tres\nSelectTypeParameters=CR_Core\n\
+         MpiDefault=none\nReturnToService=2\nMinJobAge=10\n\
+         NodeName={host} NodeAddr=127.0.0.1 CPUs={cpus} RealMemory={real_memory} State=UNKNOWN\n\
+         PartitionName=debug Nodes={host} Default=YES MaxTime=INFINITE State=UP\n"
+    );
+    std::fs::write(&cluster.conf, conf).unwrap();
+    cluster.slurmctld = Some(
+        cluster
+            .command("slurmctld")
+            .args(["-D", "-i"])
+            .stdout(log("slurmctld.out"))
+            .stderr(log("slurmctld.err"))
+            .spawn()
+            .expect("slurmctld"),
+    );
+    std::thread::sleep(Duration::from_secs(2));
+    cluster.slurmd = Some(
+        cluster
+            .command("slurmd")
+            .arg("-D")
+            .stdout(log("slurmd.out"))
+            .stderr(log("slurmd.err"))
+            .spawn()
+            .expect("slurmd"),
+    );
+    let t0 = Instant::now();
+    loop {
+        let o = cluster.command("sinfo").args(["-h", "-o", "%T"]).output();
+        if o.is_ok_and(|o| String::from_utf8_lossy(&o.stdout).contains("idle")) {
+            break;
+        }
+        assert!(
+            t0.elapsed() < Duration::from_secs(40),
+            "the node never became idle:\n{}",
+            cluster.logs()
+        );
+        std::thread::sleep(Duration::from_millis(500));
+    }
+    cluster
+}
+
+#[test]
+fn a_real_slurm_array_runs_the_sweep_to_the_local_table() {
+    let missing: Vec<&str> = [
+        "sbatch",
+        "sinfo",
+        "slurmctld",
+        "slurmd",
+        "munged",
+        "munge",
+        "runuser",
+    ]
+    .into_iter()
+    .filter(|p| find_program(p).is_none())
+    .collect();
+    if !missing.is_empty() {
+        eprintln!(
+            "SKIPPED a_real_slurm_array_runs_the_sweep_to_the_local_table: {} not installed (apt-get install slurm-wlm munge; .ci/run does it as root)",
+            missing.join(", ")
+        );
+        return;
+    }
+    if !is_root() {
+        eprintln!(
+            "SKIPPED a_real_slurm_array_runs_the_sweep_to_the_local_table: needs root to start munged, slurmctld and slurmd"
+        );
+        return;
+    }
+    let t0 = Instant::now();
+    let tmp = tempfile::tempdir().unwrap();
+    // Four points of 1.5 to 2 s, checkpointing every second.
+    let file = write(
+        tmp.path(),
+        "four.toml",
+        "[run]\nn = 24\nsigma = 1e-4\nstrain = 2\ntransient = 0.05\ncheckpoint_every = 1\n\
+         [grid]\nrho = [0.76, 0.78]\nseed = [1, 2]\n",
+    );
+    let (local, slurm) = (tmp.path().join("local"), tmp.path().join("slurm"));
+    ok(&["sweep", "plan", s(&file), "--out", s(&local)]);
+    ok(&["sweep", "run", s(&local)]);
+    ok(&["sweep", "collect", s(&local)]);
+    ok(&["sweep", "plan", s(&file), "--out", s(&slurm)]);
+    let script = ok(&[
+        "sweep",
+        "slurm",
+        s(&slurm),
+        "--throttle",
+        "2",
+        "--time",
+        "00:05:00",
+    ]);
+    for want in [
+        "#SBATCH --array=0-3%2",
+        "#SBATCH --signal=B:USR1@300",
+        "#SBATCH --time=00:05:00",
+        "/logs/%A_%a.out",
+        "exec '",
+        "--index \"$SLURM_ARRAY_TASK_ID\"",
+    ] {
+        assert!(script.contains(want), "{want:?} missing from\n{script}");
+    }
+    let job = write(tmp.path(), "job.sh", &script);
+
+    let cluster = start_cluster(&tmp.path().join("cluster"));
+    let up = t0.elapsed().as_secs_f64();
+    // Jobs run in the submit directory: submit from a scratch one.
+    let submit = tmp.path().join("submit");
+    std::fs::create_dir_all(&submit).unwrap();
+    // The text of the Slurm logs whose names are not in `skip`.
+    let logs_text = |skip: &BTreeSet<PathBuf>| -> String {
+        let mut names: Vec<PathBuf> = std::fs::read_dir(slurm.join("logs"))
+            .unwrap()
+            .map(|e| e.unwrap().path())
+            .filter(|p| !skip.contains(p))
+            .collect();
+        names.sort();
+        names
+            .iter()
+            .map(|l| std::fs::read_to_string(l).unwrap_or_default())
+            .collect::<Vec<_>>()
+            .join("\n")
+    };
+    let log_names = || -> BTreeSet<PathBuf> {
+        std::fs::read_dir(slurm.join("logs"))
+            .unwrap()
+            .map(|e| e.unwrap().path())
+            .collect()
+    };
+    let none = BTreeSet::new();
+
+    // 1. The signal Slurm sends before the time limit (here by hand, as
+    //    --signal=B:USR1 would) reaches the program through `exec`: the
+    //    running points checkpoint and the tasks exit 3.
+    let o = cluster
+        .command("sbatch")
+        .arg("--parsable")
+        .arg(&job)
+        .current_dir(&submit)
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let job_id = String::from_utf8_lossy(&o.stdout).trim().to_owned();
+    let t1 = Instant::now();
+    let since = SystemTime::now();
+    while !checkpointed_since(&slurm, since) {
+        assert!(
+            t1.elapsed() < Duration::from_secs(60),
+            "no array task checkpointed a point:\n{}\n{}",
+            logs_text(&none),
+            cluster.logs()
+        );
+        std::thread::sleep(Duration::from_millis(50));
+    }
+    let sc = cluster
+        .command("scancel")
+        .args(["--signal=USR1", "--batch", &job_id])
+        .status()
+        .unwrap();
+    let queued = || {
+        cluster
+            .command("squeue")
+            .args(["-h", "-j", &job_id])
+            .output()
+            .map(|o| !String::from_utf8_lossy(&o.stdout).trim().is_empty())
+            .unwrap_or(false)
+    };
+    while queued() {
+        assert!(
+            t1.elapsed() < Duration::from_secs(120),
+            "{}",
+            cluster.logs()
+        );
+        std::thread::sleep(Duration::from_millis(200));
+    }
+    let signalled_s = t1.elapsed().as_secs_f64();
+    let first = logs_text(&none);
+    let first_logs = log_names();
+    assert!(
+        first.contains("checkpointed by SIGUSR1"),
+        "scancel {sc}: no point checkpointed on SIGUSR1:\n{first}"
+    );
+    let before = complete(&slurm);
+    assert!(before.len() < 4, "all points finished despite the signal");
+
+    // 2. The same script again, with `sbatch --wait`: the checkpointed
+    //    points resume, the complete ones are skipped.
+    let mut sbatch = cluster
+        .command("sbatch")
+        .arg("--wait")
+        .arg(&job)
+        .current_dir(&submit)
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn()
+        .unwrap();
+    let t2 = Instant::now();
+    let status = loop {
+        if let Some(st) = sbatch.try_wait().unwrap() {
+            break st;
+        }
+        if t2.elapsed() > Duration::from_secs(150) {
+            let _ = sbatch.kill();
+            let _ = cluster.command("scancel").arg(&job_id).status();
+            panic!("sbatch --wait did not return in 150 s:\n{}", cluster.logs());
+        }
+        std::thread::sleep(Duration::from_millis(200));
+    };
+    let o = sbatch.wait_with_output().unwrap();
+    let wait_s = t2.elapsed().as_secs_f64();
+    assert!(
+        status.success(),
+        "sbatch --wait: {status}\n{}\n{}\n{}\n{}",
+        String::from_utf8_lossy(&o.stdout),
+        String::from_utf8_lossy(&o.stderr),
+        logs_text(&none),
+        cluster.logs()
+    );
+    drop(cluster);
+
+    let all = logs_text(&none);
+    assert_eq!(first_logs.len(), 4, "one log per array task:\n{all}");
+    assert_eq!(log_names().len(), 8, "one log per array task:\n{all}");
+    let second = logs_text(&first_logs);
+    assert!(second.contains("(resuming its checkpoint)"), "{all}");
+    let index_of: BTreeMap<String, usize> = manifest(&slurm)
+        .into_iter()
+        .map(|(i, id)| (id, i))
+        .collect();
+    for id in &before {
+        assert!(
+            !started(&second).contains(&index_of[id]),
+            "{id} redone:\n{all}"
+        );
+    }
+    ok(&["sweep", "collect", s(&slurm)]);
+    let a = std::fs::read(local.join("summary.csv")).unwrap();
+    let b = std::fs::read(slurm.join("summary.csv")).unwrap();
+    assert!(a == b, "the Slurm table differs from the local one");
+    eprintln!(
+        "slurm: cluster up in {up:.1} s; array of 4 (throttle 2) signalled and drained in {signalled_s:.1} s; resubmitted with sbatch --wait: {wait_s:.1} s; test {:.1} s",
+        t0.elapsed().as_secs_f64()
+    );
+}
