@@ -46,6 +46,9 @@ enum Command {
     /// or with GNU parallel), and collect the results into one table.
     #[command(subcommand)]
     Sweep(SweepCommand),
+    /// The paper's result in one command: a built-in sweep, the collapse fit,
+    /// the figures and DIR/report.md (--quick: about 15 minutes on 2 cores).
+    Reproduce(crate::reproduce::ReproduceArgs),
 }
 
 #[derive(Args, Debug)]
@@ -189,6 +192,11 @@ fn execute(cli: Cli) -> ExitCode {
         Command::Plot(args) => report(plot_command(args).map(|_| Status::Done)),
         Command::Analyze(args) => report(crate::analysis::command(args).map(|()| Status::Done)),
         Command::Sweep(cmd) => report_code(sweep_command(cmd)),
+        Command::Reproduce(args) => report(
+            signals::install()
+                .map_err(anyhow::Error::from)
+                .and_then(|stop| crate::reproduce::command(args, &stop)),
+        ),
     }
 }
 

@@ -11,6 +11,7 @@ pub mod config;
 pub mod io;
 pub mod plot;
 pub mod progress;
+pub mod reproduce;
 pub mod run;
 pub mod signals;
 pub mod stats;

@@ -1,0 +1,361 @@
+//! `shearjam reproduce`: the paper's result from one command.
+//!
+//! A built-in sweep (a quick one sized for a laptop, or the default one that
+//! takes hours) is planned, run in parallel and resumably, collected, fitted
+//! for the scaling collapse, and drawn; `DIR/report.md` puts the figures, the
+//! fitted exponents beside the paper's, how long it took and on what machine,
+//! and what differs and why, on one page. Running the command again continues
+//! an interrupted reproduction where it stopped.
+
+use crate::analysis::{self, FitOptions};
+use crate::checkpoint::write_atomic;
+use crate::plot;
+use crate::run::{RunError, Status};
+use crate::signals::StopFlag;
+use crate::sweep::{self, Selection};
+use crate::table::{self, CollapseFit, Estimate};
+use anyhow::{Context, Result};
+use clap::Args;
+use std::fmt::Write as _;
+use std::path::{Path, PathBuf};
+use std::time::Instant;
+
+/// `shearjam reproduce` arguments.
+#[derive(Args, Debug)]
+pub struct ReproduceArgs {
+    /// Where the sweep, the table, the fit, the figures and report.md go.
+    #[arg(long, value_name = "DIR")]
+    pub out: PathBuf,
+    /// The quick preset: about 15 minutes on 2 cores (N = 256).
+    #[arg(long)]
+    pub quick: bool,
+    /// A preset by name: quick, full, or tiny (seconds; for tests).
+    #[arg(long, value_name = "NAME", conflicts_with = "quick")]
+    pub preset: Option<String>,
+    /// Worker threads (default: all cores).
+    #[arg(long, value_name = "J")]
+    pub jobs: Option<usize>,
+}
+
+/// The quick preset: N = 256 (a size whose flow stays disordered at these
+/// stresses, SPEC.md section 3), densities on both sides of rho_c, three
+/// stresses a factor two apart, short runs.
+pub const QUICK: &str = r#"# shearjam reproduce --quick: the paper's model at N = 256
+[run]
+strain = 3
+transient = 1
+jam_tol = 1e-4
+checkpoint_every = 30
+
+[grid]
+n = 256
+rho = [0.78, 0.80, 0.82, 0.83, 0.84, 0.85, 0.86, 0.87, 0.88]
+sigma = [1e-3, 2e-3, 4e-3]
+seed = 1
+"#;
+
+/// The default preset: the paper's rule N = 1024 below rho = 0.844 and 2048
+/// above, stresses 2e-4 .. 4e-3, longer runs. Hours on a workstation.
+pub const FULL: &str = r#"# shearjam reproduce: the paper's sizes (N = 1024 below rho = 0.844, 2048 above)
+[run]
+strain = 10
+transient = 2
+jam_tol = 1e-5
+checkpoint_every = 120
+
+[grid]
+n = 1024
+rho = [0.80, 0.81, 0.82, 0.83, 0.835, 0.84, 0.845, 0.85, 0.86, 0.87, 0.88]
+sigma = { geomspace = [2e-4, 4e-3, 6] }
+seed = 1
+
+[[rule]]
+when = "rho >= 0.844"
+set = { n = 2048 }
+"#;
+
+/// A preset that finishes in seconds, for tests of the pipeline.
+pub const TINY: &str = r#"# shearjam reproduce --preset tiny: a pipeline check, not physics
+[run]
+strain = 0.6
+transient = 0.2
+jam_tol = 1e-4
+
+[grid]
+n = 32
+rho = [0.70, 0.76, 0.82, 0.88, 0.92]
+sigma = [2e-3, 4e-3, 8e-3]
+seed = 1
+"#;
+
+/// The paper's values (Olsson & Teitel 2007).
+const PAPER: [(&str, f64, &str); 4] = [
+    ("rho_c", 0.8415, "0.8415"),
+    ("beta", 1.65, "1.65 (1.7 ± 0.2)"),
+    ("Delta", 1.2, "1.2 ± 0.2"),
+    ("nu", 0.6, "0.6 ± 0.1"),
+];
+
+fn preset(args: &ReproduceArgs) -> Result<(&'static str, &'static str)> {
+    let name = match (&args.preset, args.quick) {
+        (Some(p), _) => p.as_str(),
+        (None, true) => "quick",
+        (None, false) => "full",
+    };
+    match name {
+        "quick" => Ok(("quick", QUICK)),
+        "full" => Ok(("full", FULL)),
+        "tiny" => Ok(("tiny", TINY)),
+        other => Err(RunError::Input(format!(
+            "--preset {other:?} is not accepted: expected \"quick\", \"full\" or \"tiny\""
+        ))
+        .into()),
+    }
+}
+
+/// Runs the whole pipeline; returns `Interrupted` when a signal stopped it
+/// (run the same command again to continue).
+pub fn command(args: ReproduceArgs, stop: &StopFlag) -> Result<Status> {
+    let started = Instant::now();
+    let (name, text) = preset(&args)?;
+    let out = &args.out;
+    std::fs::create_dir_all(out).with_context(|| format!("cannot create {}", out.display()))?;
+    let sweep_file = out.join("reproduce.toml");
+    match std::fs::read_to_string(&sweep_file) {
+        Ok(old) if old != text => {
+            return Err(RunError::Input(format!(
+                "--out {}: holds a reproduction with another preset; use another --out",
+                out.display()
+            ))
+            .into())
+        }
+        Ok(_) => {}
+        Err(_) => write_atomic(&sweep_file, text.as_bytes())?,
+    }
+    let sweep_dir = out.join("sweep");
+    let planned = sweep::plan(&sweep_file, &sweep_dir)?;
+    eprintln!(
+        "reproduce ({name}): {} state points in {}",
+        planned.points,
+        sweep_dir.display()
+    );
+    let jobs = args
+        .jobs
+        .unwrap_or_else(|| std::thread::available_parallelism().map_or(1, |n| n.get()));
+    let ran = sweep::run(&sweep_dir, Selection::All, jobs, stop)?;
+    let seconds = add_elapsed(out, started.elapsed().as_secs_f64())?;
+    if ran.interrupted > 0 || stop.requested() {
+        eprintln!(
+            "reproduce: interrupted; run the same command again to continue ({} points checkpointed)",
+            ran.interrupted
+        );
+        return Ok(Status::Interrupted);
+    }
+    let collected = sweep::collect(&sweep_dir)?;
+    let points = table::read_table(&collected.path)?;
+
+    let opts = FitOptions {
+        bootstrap: if name == "tiny" { 8 } else { 100 },
+        ..FitOptions::default()
+    };
+    let analysis = analysis::analyze_collapse(&points, &opts);
+    let fit = analysis.as_ref().ok().map(|a| a.fit.clone());
+    if let Some(f) = &fit {
+        let json = serde_json::to_string_pretty(f)? + "\n";
+        write_atomic(&out.join("fit.json"), json.as_bytes())?;
+    }
+    let figures = out.join("figures");
+    let plots = plot::plot_figures(&sweep_dir, &points, fit.as_ref(), &figures);
+
+    let report = render_report(&ReportInput {
+        name,
+        out,
+        points: &points,
+        failed: ran.failed,
+        analysis: &analysis,
+        plots: &plots,
+        seconds,
+        jobs,
+    });
+    write_atomic(&out.join("report.md"), report.as_bytes())?;
+    eprintln!("reproduce: report in {}", out.join("report.md").display());
+    Ok(Status::Done)
+}
+
+/// Adds this session's wall time to `DIR/reproduce.seconds`; returns the total.
+fn add_elapsed(out: &Path, seconds: f64) -> Result<f64> {
+    let path = out.join("reproduce.seconds");
+    let before: f64 = std::fs::read_to_string(&path)
+        .ok()
+        .and_then(|s| s.trim().parse().ok())
+        .unwrap_or(0.0);
+    let total = before + seconds;
+    write_atomic(&path, format!("{total}\n").as_bytes())?;
+    Ok(total)
+}
+
+fn machine() -> String {
+    let cpu = std::fs::read_to_string("/proc/cpuinfo")
+        .ok()
+        .and_then(|t| {
+            t.lines()
+                .find(|l| l.starts_with("model name"))
+                .and_then(|l| l.split(':').nth(1))
+                .map(|s| s.trim().to_string())
+        })
+        .unwrap_or_else(|| "unknown CPU".into());
+    let cores = std::thread::available_parallelism().map_or(1, |n| n.get());
+    format!(
+        "{cpu}, {cores} cores, {} {}",
+        std::env::consts::OS,
+        std::env::consts::ARCH
+    )
+}
+
+struct ReportInput<'a> {
+    name: &'a str,
+    out: &'a Path,
+    points: &'a [table::Point],
+    failed: usize,
+    analysis: &'a Result<analysis::CollapseAnalysis>,
+    plots: &'a Result<plot::PlotReport>,
+    seconds: f64,
+    jobs: usize,
+}
+
+fn fmt_est(e: &Estimate) -> String {
+    format!("{:.4} ± {:.4}", e.value, e.err)
+}
+
+fn render_report(r: &ReportInput) -> String {
+    let mut s = String::new();
+    let _ = writeln!(s, "# shearjam reproduce ({} preset)\n", r.name);
+    let _ = writeln!(
+        s,
+        "Olsson & Teitel, \"Critical Scaling of Shear Viscosity at the Jamming Transition\", \
+         PRL 99, 178001 (2007), reproduced with shearjam {}.\n",
+        env!("CARGO_PKG_VERSION")
+    );
+    let jammed = r.points.iter().filter(|p| p.jammed).count();
+    let _ = writeln!(
+        s,
+        "- state points: {} complete ({} jammed), {} failed; the sweep is in `sweep/`, its table in `sweep/summary.csv`",
+        r.points.len(),
+        jammed,
+        r.failed
+    );
+    let _ = writeln!(
+        s,
+        "- wall time: {:.1} min over all sessions, {} worker threads, on {}",
+        r.seconds / 60.0,
+        r.jobs,
+        machine()
+    );
+    let _ = writeln!(s, "- the sweep file: `reproduce.toml`\n");
+
+    let _ = writeln!(s, "## Fitted exponents\n");
+    let fit: Option<&CollapseFit> = r.analysis.as_ref().ok().map(|a| &a.fit);
+    let ours = match fit {
+        Some(f) => [Some(f.rho_c), Some(f.beta), Some(f.delta), f.nu],
+        None => [None; 4],
+    };
+    let _ = writeln!(
+        s,
+        "| quantity | shearjam | paper | (shearjam - paper) / error |"
+    );
+    let _ = writeln!(s, "|---|---|---|---|");
+    for ((label, paper, paper_text), est) in PAPER.iter().zip(ours) {
+        match est {
+            Some(e) => {
+                let z = if e.err > 0.0 {
+                    format!("{:+.1}", (e.value - paper) / e.err)
+                } else {
+                    "n/a".into()
+                };
+                let _ = writeln!(s, "| {label} | {} | {paper_text} | {z} |", fmt_est(&e));
+            }
+            None => {
+                let _ = writeln!(s, "| {label} | not fitted | {paper_text} | |");
+            }
+        }
+    }
+    s.push('\n');
+    match r.analysis {
+        Ok(a) => {
+            let f = &a.fit;
+            let _ = writeln!(
+                s,
+                "Collapse quality S = {:.3} (about 1 for a collapse within errors), {} points used, {} excluded, {} bootstrap resamples.\n",
+                f.quality,
+                f.used.len(),
+                f.excluded.len(),
+                f.n_bootstrap
+            );
+            let _ = writeln!(s, "```\n{}```\n", analysis::report(a, r.points));
+        }
+        Err(e) => {
+            let _ = writeln!(s, "The collapse fit failed: {e:#}\n");
+        }
+    }
+
+    let _ = writeln!(s, "## Figures\n");
+    match r.plots {
+        Ok(p) => {
+            for (fig, caption) in [
+                ("fig1a", "Fig. 1a: inverse viscosity against rho at the smallest sigma, per N"),
+                ("fig1b", "Fig. 1b: the same against rho_c - rho, log-log, with the fitted slope beta"),
+                ("fig2", "Fig. 2: inverse viscosity against sigma per rho, with the critical power law sigma^(beta/Delta)"),
+                ("fig3", "Fig. 3: the scaling collapse, both branches"),
+                ("fig4", "Fig. 4: the collapse of 1/xi, and g(x)/g(0) with xi at its minimum"),
+            ] {
+                let png = PathBuf::from("figures").join(format!("{fig}.png"));
+                if r.out.join(&png).exists() {
+                    let _ = writeln!(s, "![{caption}]({})\n\n{caption} (data: `figures/{fig}.csv`).\n", png.display());
+                } else {
+                    let _ = writeln!(s, "{caption}: not drawn (see the notes).\n");
+                }
+            }
+            if !p.notes.is_empty() {
+                let _ = writeln!(s, "Notes from the plots:\n");
+                for n in &p.notes {
+                    let _ = writeln!(s, "- {n}");
+                }
+                s.push('\n');
+            }
+        }
+        Err(e) => {
+            let _ = writeln!(s, "The figures failed: {e:#}\n");
+        }
+    }
+
+    let _ = writeln!(s, "## What differs from the paper, and why\n");
+    let nmax = r.points.iter().map(|p| p.n).max().unwrap_or(0);
+    let smin = r
+        .points
+        .iter()
+        .map(|p| p.sigma)
+        .fold(f64::INFINITY, f64::min);
+    let _ = writeln!(
+        s,
+        "- System size: at most N = {nmax} here against the paper's 1024-2048 (their Fig. 1a shows \
+         the N dependence). Finite systems jam below rho_c under stress control (SPEC.md section 2); \
+         jammed points are excluded from the fit, and they cut the rho > rho_c branch at small sigma."
+    );
+    let _ = writeln!(
+        s,
+        "- Stress range: sigma down to {smin:e} here against the paper's 1e-5; the collapse is fitted \
+         over a narrower window, so the exponents are less constrained and correction-to-scaling \
+         terms weigh more. Expect rho_c, beta and Delta within a few error bars, not the paper's precision."
+    );
+    let _ = writeln!(
+        s,
+        "- Run length: total strains of a few units here against up to 200; each point's error bar is \
+         a blocking error of one run (see each point's `summary.json`: `error_converged`, `stationary`)."
+    );
+    let _ = writeln!(
+        s,
+        "- Time step: chosen from the measured stability limit of each state (SPEC.md section 3) rather \
+         than the paper's dt ~ 1/N; runs with an unstable step are refused, not reported."
+    );
+    s
+}
