@@ -39,11 +39,11 @@ pub struct ReproduceArgs {
 
 /// The quick preset: N = 256 (a size whose flow stays disordered at these
 /// stresses, SPEC.md section 3), densities on both sides of rho_c, three
-/// stresses a factor two apart, strain 5 of which 1.5 is discarded.
+/// stresses a factor two apart, short runs.
 pub const QUICK: &str = r#"# shearjam reproduce --quick: the paper's model at N = 256
 [run]
-strain = 5
-transient = 1.5
+strain = 3
+transient = 1
 jam_tol = 1e-4
 checkpoint_every = 30
 
