@@ -295,7 +295,7 @@ fn a_failing_point_is_recorded_and_stops_nothing() {
 
 /// Six points of about 1.5 to 5 s each, checkpointing every second.
 const SIX: &str =
-    "[run]\nn = 24\nsigma = 1e-4\nstrain = 2\ntransient = 0.05\ncheckpoint_every = 1\n\
+    "[run]\nn = 24\nsigma = 1e-4\nstrain = 3\ntransient = 0.05\ncheckpoint_every = 1\n\
                    [grid]\nrho = [0.76, 0.78]\nseed = [1, 2, 3]\n";
 
 /// A running `sweep run` whose stdout lines are collected as they come.
@@ -699,7 +699,7 @@ fn a_real_slurm_array_runs_the_sweep_to_the_local_table() {
     let file = write(
         tmp.path(),
         "four.toml",
-        "[run]\nn = 24\nsigma = 1e-4\nstrain = 2\ntransient = 0.05\ncheckpoint_every = 1\n\
+        "[run]\nn = 24\nsigma = 1e-4\nstrain = 8\ntransient = 0.05\ncheckpoint_every = 1\n\
          [grid]\nrho = [0.76, 0.78]\nseed = [1, 2]\n",
     );
     let (local, slurm) = (tmp.path().join("local"), tmp.path().join("slurm"));
