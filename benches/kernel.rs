@@ -1,27 +1,33 @@
-//! Criterion benchmarks of the kernel: the force loop, the cell-list build and
-//! a whole Heun step, for N = 256 ... 65536 at rho = 0.84, in f32 and f64,
-//! with a cell list rebuilt at every force evaluation and with the Verlet
-//! list (skin 0.3) that `shearjam run` uses.
+//! Criterion benchmarks of the step and its parts, over N = 256 ... 65536 at
+//! rho = 0.84 (a relaxed sheared state at strain rate 1e-4, dt 0.1: the work
+//! `shearjam bench` gives LAMMPS), in f64 and f32 (and the fixed-point type
+//! at small N):
 //!
-//! Throughput is reported in particles per iteration, so criterion's
-//! "elem/s" for `heun_step` is particle-steps per second. Run with
-//! `cargo bench -p shearjam-benches`; `SHEARJAM_BENCH_MAX_N=4096` limits
-//! the sizes for a quick look.
+//! - `heun_step`: a whole step on the host's path (Verlet list, vectorised
+//!   force loop, compiled for the best instruction set the CPU has);
+//! - `heun_step_baseline`: the same step compiled for the target's baseline
+//!   (SSE2 on x86-64), to show what the vector instructions give;
+//! - `force_eval`: one force evaluation with all pair sums (the list valid);
+//! - `force_eval_cells`: the simple path, a cell list rebuilt and searched at
+//!   every evaluation with the generic per-pair closure (the reference the
+//!   fast path is tested against);
+//! - `list_build`: a Verlet-list build from scratch (cells, pairs, contact
+//!   distances).
+//!
+//! Throughput is in particles per iteration, so criterion's "elem/s" for
+//! `heun_step` is particle-steps per second. Run with
+//! `cargo bench -p shearjam-benches`; `SHEARJAM_BENCH_MAX_N=4096` limits the
+//! sizes for a quick look.
 
 use criterion::{criterion_group, criterion_main, BenchmarkId, Criterion, Throughput};
-use rand_core::SeedableRng;
-use rand_pcg::Pcg64;
-use shearjam_kernel::{
-    bidisperse_disk_area, bidisperse_radii, box_for_density, random_positions, CellList,
-    LeesEdwards, Neighbours, Params, Scalar, System, VerletList, WORK_PER_PARTICLE,
-};
+use shearjam::bench::sheared_state;
+use shearjam::dispatch::{self, Isa};
+use shearjam_kernel::{CellList, Fix, Neighbours, Scalar};
 use std::hint::black_box;
 use std::time::Duration;
 
 /// Enough cells for N = 65536 at rho = 0.84 (about 215 x 215 cells).
 type BigCells = CellList<65536, 16>;
-/// A Verlet list for N = 65536 (its own cells are bigger: cut-off + skin).
-type BigVerlet<S> = VerletList<S, 65536, { 8 * 65536 }, 65536, 16>;
 
 const SIZES: [usize; 5] = [256, 1024, 4096, 16384, 65536];
 
@@ -33,66 +39,48 @@ fn sizes() -> Vec<usize> {
     SIZES.iter().copied().filter(|&n| n <= max).collect()
 }
 
-/// A sheared state at rho = 0.84: a random start run for 400 steps under
-/// stress control at sigma = 1e-3 from a working strain of 0.1, so that the
-/// overlaps of the random start have relaxed and the Verlet list is rebuilt
-/// only now and then, as in a steady run.
-fn sheared_state<S: Scalar>(n: usize, list: &mut BigVerlet<S>) -> (System<S, Vec<S>>, S) {
-    let (lx, ly) = box_for_density(bidisperse_disk_area(n), 0.84, 1.0);
-    let geom = LeesEdwards::new(S::from_f64(lx), S::from_f64(ly), S::from_f64(0.1)).unwrap();
-    let (mut x, mut y, mut r) = (vec![S::zero(); n], vec![S::zero(); n], vec![S::zero(); n]);
-    random_positions(&mut Pcg64::seed_from_u64(42), &geom, &mut x, &mut y);
-    bidisperse_radii(&mut r);
-    let work = vec![S::zero(); WORK_PER_PARTICLE * n];
-    let mut sys = System::new(geom, Params::stress(S::from_f64(1e-3)), x, y, r, work).unwrap();
-    let mut dt = S::from_f64(0.01);
-    for k in 0..400 {
-        if k % 100 == 0 {
-            let st = sys.stiffness(list, 100).unwrap();
-            dt = S::from_f64((0.5 * st.stable_dt()).min(0.1));
-        }
-        sys.step(list, dt).unwrap();
-    }
-    (sys, dt)
-}
-
-fn bench_type<S: Scalar>(c: &mut Criterion) {
+fn bench_type<S: Scalar>(c: &mut Criterion, sizes: &[usize]) {
     let mut cells: Box<BigCells> = Box::default();
-    for n in sizes() {
-        let mut list: Box<BigVerlet<S>> = Box::new(VerletList::new(S::from_f64(0.3)));
-        let (mut sys, dt) = sheared_state::<S>(n, &mut list);
+    for &n in sizes {
+        let (mut sys, mut list) = sheared_state::<S>(n, 1e-4, 0.1, 2000, 4_928_459).unwrap();
+        let dt = S::from_f64(0.1);
         let long = n >= 16384;
         let mut group = c.benchmark_group(format!("kernel/{}", S::NAME));
         group.throughput(Throughput::Elements(n as u64));
-        group.sample_size(if long { 10 } else { 30 });
-        group.measurement_time(Duration::from_secs(if long { 4 } else { 3 }));
+        group.sample_size(if long { 10 } else { 20 });
+        group.measurement_time(Duration::from_secs(if long { 3 } else { 2 }));
         group.warm_up_time(Duration::from_millis(500));
 
-        group.bench_with_input(BenchmarkId::new("cell_list_build", n), &n, |b, _| {
-            let g = *sys.geometry();
-            b.iter(|| cells.rebuild(&g, sys.x(), sys.y(), sys.cutoff()).unwrap())
+        group.bench_with_input(BenchmarkId::new("heun_step", n), &n, |b, _| {
+            b.iter(|| black_box(dispatch::step(&mut sys, &mut list, dt).unwrap()))
+        });
+        group.bench_with_input(BenchmarkId::new("heun_step_baseline", n), &n, |b, _| {
+            b.iter(|| black_box(dispatch::step_at(Isa::Baseline, &mut sys, &mut list, dt).unwrap()))
         });
         group.bench_with_input(BenchmarkId::new("force_eval", n), &n, |b, _| {
-            // One force evaluation with its pair sums (includes the rebuild).
+            b.iter(|| black_box(sys.measure(&mut list).unwrap()))
+        });
+        group.bench_with_input(BenchmarkId::new("force_eval_cells", n), &n, |b, _| {
             b.iter(|| black_box(sys.measure(&mut *cells).unwrap()))
         });
-        group.bench_with_input(BenchmarkId::new("heun_step", n), &n, |b, _| {
-            b.iter(|| black_box(sys.step(&mut *cells, dt).unwrap()))
-        });
-        // The host's path: a Verlet list with skin 0.3, rebuilt when needed.
-        group.bench_with_input(BenchmarkId::new("force_eval_verlet", n), &n, |b, _| {
-            b.iter(|| black_box(sys.measure(&mut *list).unwrap()))
-        });
-        group.bench_with_input(BenchmarkId::new("heun_step_verlet", n), &n, |b, _| {
-            b.iter(|| black_box(sys.step(&mut *list, dt).unwrap()))
+        group.bench_with_input(BenchmarkId::new("list_build", n), &n, |b, _| {
+            let g = *sys.geometry();
+            b.iter(|| {
+                list.invalidate();
+                list.prepare(&g, sys.x(), sys.y(), sys.radius(), sys.cutoff())
+                    .unwrap()
+            })
         });
         group.finish();
     }
 }
 
 fn benches(c: &mut Criterion) {
-    bench_type::<f64>(c);
-    bench_type::<f32>(c);
+    let all = sizes();
+    bench_type::<f64>(c, &all);
+    bench_type::<f32>(c, &all);
+    let small: Vec<usize> = all.iter().copied().filter(|&n| n <= 1024).collect();
+    bench_type::<Fix>(c, &small);
 }
 
 criterion_group!(kernel, benches);

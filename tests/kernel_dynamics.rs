@@ -3,7 +3,7 @@
 //! stiffness estimate against the instability it predicts.
 
 use shearjam_kernel::{Params, Scalar};
-use shearjam_tests::{random_system, scalar_tests, Cells, VecSystem};
+use shearjam_tests::{random_system, scalar_tests, verlet_list, Cells, VecSystem};
 
 /// A stable time step for `sys` (half the Heun limit, at most 0.1).
 fn safe_dt<S: Scalar>(sys: &mut VecSystem<S>) -> f64 {
@@ -181,15 +181,14 @@ fn stiffness_limit_separates_stable_from_unstable() {
 /// in another order, so equal up to rounding (f64), over 300 sheared steps.
 #[test]
 fn verlet_list_run_follows_cell_list_run() {
-    use shearjam_kernel::VerletList;
     let base = relaxed::<f64>(200, 0.84, 21, 1e-3, 50);
     let dt = 0.5 * safe_dt(&mut base.clone());
     let (mut a, mut b) = (base.clone(), base);
     let mut cells = Cells::new();
-    let mut list: Box<VerletList<f64, 256, 2048, 1024, 24>> = Box::new(VerletList::new(0.3));
+    let mut list = verlet_list::<f64>(200);
     for _ in 0..300 {
         let ra = a.step(&mut cells, dt).unwrap();
-        let rb = b.step(&mut *list, dt).unwrap();
+        let rb = b.step(&mut list, dt).unwrap();
         assert_eq!(ra.contacts, rb.contacts);
     }
     let d = distance(&a, &b);

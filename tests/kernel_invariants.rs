@@ -6,9 +6,10 @@
 
 use proptest::prelude::*;
 use proptest::test_runner::{Config, FileFailurePersistence, TestCaseError, TestRunner};
-use shearjam_kernel::{BruteForce, Ensemble, Neighbours, Params, Potential, Scalar, VerletList};
+use shearjam_kernel::{BruteForce, Ensemble, Neighbours, Params, Potential, Scalar};
 use shearjam_tests::{
-    forces, lattice_system, random_system, scalar_tests, tol, with_state, Cells, VecSystem,
+    forces, lattice_system, random_system, scalar_tests, tol, verlet_list, with_state, Cells,
+    VecSystem,
 };
 
 fn runner(cases: u32) -> TestRunner {
@@ -234,8 +235,7 @@ scalar_tests! {
                 let mut g = *sys.geometry();
                 let rc = sys.cutoff();
                 let (mut x, mut y) = (sys.x().to_vec(), sys.y().to_vec());
-                let mut list: Box<VerletList<S, 256, 2048, 1024, 24>> =
-                    Box::new(VerletList::new(S::from_f64(0.3)));
+                let mut list = verlet_list::<S>(n);
                 let mut state = moves | 1;
                 let mut rand = move || {
                     state ^= state << 13;

@@ -49,6 +49,9 @@ enum Command {
     /// The paper's result in one command: a built-in sweep, the collapse fit,
     /// the figures and DIR/report.md (--quick: about 15 minutes on 2 cores).
     Reproduce(crate::reproduce::ReproduceArgs),
+    /// Time the Heun step (particle-steps per second) against LAMMPS on the
+    /// same work (--lammps), alternating the two; prints both and the ratio.
+    Bench(crate::bench::BenchArgs),
 }
 
 #[derive(Args, Debug)]
@@ -192,6 +195,7 @@ fn execute(cli: Cli) -> ExitCode {
         Command::Plot(args) => report(plot_command(args).map(|_| Status::Done)),
         Command::Analyze(args) => report(crate::analysis::command(args).map(|()| Status::Done)),
         Command::Sweep(cmd) => report_code(sweep_command(cmd)),
+        Command::Bench(args) => report(crate::bench::command(args).map(|()| Status::Done)),
         Command::Reproduce(args) => report(
             signals::install()
                 .map_err(anyhow::Error::from)

@@ -5,10 +5,13 @@
 //! binary is a thin wrapper around [`cli::main`].
 
 pub mod analysis;
+pub mod bench;
 pub mod checkpoint;
 pub mod cli;
 pub mod config;
+pub mod dispatch;
 pub mod io;
+pub mod neighbours;
 pub mod plot;
 pub mod progress;
 pub mod reproduce;

@@ -12,6 +12,7 @@ use crate::checkpoint::{self, CheckpointError};
 use crate::config::{EnsembleKind, RunConfig, ScalarKind};
 use crate::io::gsd::{GsdReader, GsdWriter, Snapshot};
 use crate::io::{self, xyz};
+use crate::neighbours::HostList;
 use crate::progress::Progress;
 use crate::signals::StopFlag;
 use crate::stats::{stationarity, Blocking, Gx};
@@ -21,7 +22,7 @@ use rand_pcg::Pcg64;
 use serde::{Deserialize, Serialize};
 use shearjam_kernel::{
     bidisperse_radii, box_for_density, random_positions, Ensemble, KernelError, LeesEdwards,
-    Neighbours, Params, Potential, Scalar, System, VerletList, WORK_PER_PARTICLE,
+    Neighbours, Params, Potential, Scalar, System, WORK_PER_PARTICLE,
 };
 use std::fs::{File, OpenOptions};
 use std::io::{BufWriter, Write};
@@ -38,8 +39,8 @@ const DT_MAX: f64 = 0.1;
 /// speed times dt, and the affine shear of a neighbour pair, below this
 /// fraction of the small radius.
 const MAX_STEP_DISPLACEMENT: f64 = 0.05;
-/// Skin of the Verlet list (pairs closer than the contact distance + SKIN).
-const SKIN: f64 = 0.3;
+/// The most particles a run accepts.
+const MAX_PARTICLES: usize = 1 << 24;
 /// Consecutive steps below the jamming tolerance that make a run jammed.
 const JAM_STEPS: u64 = 20;
 /// Largest number of coarse gamma-dot blocks kept for the stationarity test.
@@ -328,34 +329,18 @@ fn dispatch(
     resumed: bool,
 ) -> Result<Status> {
     let n = state.x.len();
-    let cells_needed = {
-        let rc = 2.0 * state.radius.iter().fold(0.0f64, |m, &r| m.max(r)) + SKIN;
-        let along = |l: f64| (l / (rc * (1.0 + 1e-9))).floor().max(1.0);
-        along(state.lx) * along(state.ly)
-    };
-    // Verlet lists with fixed capacities, in three sizes (boxed: the largest
-    // holds about 200 MB).
+    if n > MAX_PARTICLES {
+        return Err(RunError::Input(format!(
+            "n = {n} is out of range for a run: accepted up to {MAX_PARTICLES} particles"
+        ))
+        .into());
+    }
+    let cutoff = 2.0 * state.radius.iter().fold(0.0f64, |m, &r| m.max(r));
     macro_rules! go {
-        ($s:ty) => {
-            if n <= 4096 && cells_needed <= 4096.0 {
-                let mut l: Box<VerletList<$s, 4096, { 8 * 4096 }, 4096, 24>> =
-                    Box::new(VerletList::new(<$s>::from_f64(SKIN)));
-                run_loop::<$s, _>(state, out, opts, stop, resumed, &mut *l)
-            } else if n <= 65536 && cells_needed <= 65536.0 {
-                let mut l: Box<VerletList<$s, 65536, { 8 * 65536 }, 65536, 24>> =
-                    Box::new(VerletList::new(<$s>::from_f64(SKIN)));
-                run_loop::<$s, _>(state, out, opts, stop, resumed, &mut *l)
-            } else if n <= 1 << 20 && cells_needed <= (1u64 << 20) as f64 {
-                let mut l: Box<VerletList<$s, { 1 << 20 }, { 8 << 20 }, { 1 << 20 }, 24>> =
-                    Box::new(VerletList::new(<$s>::from_f64(SKIN)));
-                run_loop::<$s, _>(state, out, opts, stop, resumed, &mut *l)
-            } else {
-                Err(RunError::Input(format!(
-                    "n = {n} is out of range for a run: accepted up to 1048576 particles (the largest neighbour list)"
-                ))
-                .into())
-            }
-        };
+        ($s:ty) => {{
+            let mut l = HostList::<$s>::new(n, state.lx, state.ly, cutoff);
+            run_loop::<$s, _>(state, out, opts, stop, resumed, &mut l)
+        }};
     }
     match state.config.scalar {
         ScalarKind::F64 => go!(f64),
@@ -733,7 +718,7 @@ fn run_loop<S: Scalar, N: Neighbours<S>>(
 
         let time_before = st.time;
         let strain_before = sys.geometry().total_strain() - st.strain_start;
-        let rep = sys.step(cells, dt).context("Heun step")?;
+        let rep = crate::dispatch::step(&mut sys, cells, dt).context("Heun step")?;
         st.step += 1;
         st.time += st.dt;
         let gd = rep.gamma_dot.to_f64();

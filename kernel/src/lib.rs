@@ -46,6 +46,9 @@
 // Range checks are written `!(v > 0.0)` on purpose: NaN must fail them.
 #![allow(clippy::neg_cmp_op_on_partial_ord)]
 
+#[cfg(feature = "std")]
+extern crate std;
+
 mod error;
 mod geometry;
 mod init;
@@ -58,11 +61,11 @@ mod verlet;
 pub use error::KernelError;
 pub use geometry::{box_for_density, min_side, periodic_difference, wrap_into_box, LeesEdwards};
 pub use init::{bidisperse_disk_area, bidisperse_radii, random_positions, uniform01};
-pub use neighbours::{BruteForce, CellList, Neighbours};
+pub use neighbours::{BruteForce, CellList, ForceField, Neighbours};
 pub use potential::{pair_terms, PairTerms, Potential, Species};
 pub use scalar::{Fix, Scalar};
 pub use system::{Ensemble, Measurement, Params, StepReport, Stiffness, System, WORK_PER_PARTICLE};
-pub use verlet::VerletList;
+pub use verlet::{VerletList, LANES};
 
 /// The README's Rust examples, compiled and run as doc tests.
 #[cfg(doctest)]

@@ -13,7 +13,22 @@
 
 use crate::error::KernelError;
 use crate::geometry::LeesEdwards;
+use crate::potential::Potential;
 use crate::scalar::Scalar;
+use crate::system::Measurement;
+
+/// What a force evaluation computes, for [`Neighbours::accumulate_forces`].
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct ForceField<S> {
+    /// The pair potential.
+    pub potential: Potential,
+    /// Its energy scale.
+    pub eps: S,
+    /// Whether the pair sums beyond `dU/dgamma` (energy, virial,
+    /// `d2U/dgamma2`, contacts) are wanted; the forces and `dU/dgamma` always
+    /// are.
+    pub observables: bool,
+}
 
 /// A source of interacting pairs for a configuration.
 pub trait Neighbours<S: Scalar> {
@@ -46,6 +61,50 @@ pub trait Neighbours<S: Scalar> {
         cutoff: S,
         f: F,
     );
+
+    /// [`Self::rebuild`] for a system with these radii: what
+    /// [`crate::System`] calls. A structure that keeps per-pair data (the
+    /// contact distances of [`crate::VerletList`]) overrides it; the default
+    /// ignores the radii.
+    ///
+    /// # Errors
+    /// As [`Self::rebuild`].
+    fn prepare(
+        &mut self,
+        geom: &LeesEdwards<S>,
+        x: &[S],
+        y: &[S],
+        _radius: &[S],
+        cutoff: S,
+    ) -> Result<(), KernelError> {
+        self.rebuild(geom, x, y, cutoff)
+    }
+
+    /// A fast path for a whole force evaluation, if the structure has one:
+    /// adds every pair's force to `fx`, `fy` (lab frame, zeroed by the
+    /// caller) and returns the pair sums of [`Measurement`] (all but `sum_f2`
+    /// and `max_f2`; only `du_dgamma` unless `field.observables`). The pairs
+    /// are those [`Self::for_each_pair`] offers, with the contact distance
+    /// `radius[i] + radius[j]`.
+    ///
+    /// The default returns `None`, and the caller then loops over
+    /// [`Self::for_each_pair`]. [`crate::VerletList`] has a vectorised
+    /// loop whose results agree with that path to rounding.
+    #[allow(clippy::too_many_arguments)]
+    #[inline(always)]
+    fn accumulate_forces(
+        &self,
+        _geom: &LeesEdwards<S>,
+        _gamma: S,
+        _field: &ForceField<S>,
+        _x: &[S],
+        _y: &[S],
+        _radius: &[S],
+        _fx: &mut [S],
+        _fy: &mut [S],
+    ) -> Option<Measurement<S>> {
+        None
+    }
 }
 
 /// All pairs, `O(N^2)`: the reference the cell list is tested against, and

@@ -110,6 +110,20 @@ pub trait Scalar:
         w
     }
 
+    /// The nearest integer (ties to even), exact for magnitudes below
+    /// 2^51 (`f64`) or 2^22 (`f32`), without a library call or a branch: the
+    /// form a vectorised loop needs. Larger magnitudes give some nearby
+    /// value; nothing panics.
+    fn rint(self) -> Self;
+
+    /// The periodic difference by [`Scalar::rint`]: `self - l rint(self /
+    /// l)`, in `[-l/2, l/2]`, branch-free (for vectorised loops). It equals
+    /// [`Scalar::periodic`] except at exact ties `self = (k + 1/2) l`.
+    #[inline(always)]
+    fn periodic_rint(self, l: Self, inv_l: Self) -> Self {
+        self - l * (self * inv_l).rint()
+    }
+
     /// The periodic difference: the value shifted by a multiple of `l` into
     /// `[-l/2, l/2)`, given `l > 0` and `inv_l = 1/l`.
     #[inline(always)]
@@ -149,7 +163,23 @@ impl Scalar for f64 {
     }
     #[inline(always)]
     fn sqrt(self) -> Self {
-        libm::sqrt(self)
+        // The same correctly rounded result either way; std's is the
+        // compiler intrinsic, which vectorises, libm's is inline assembly.
+        #[cfg(feature = "std")]
+        {
+            std::primitive::f64::sqrt(self)
+        }
+        #[cfg(not(feature = "std"))]
+        {
+            libm::sqrt(self)
+        }
+    }
+    #[inline(always)]
+    fn rint(self) -> Self {
+        // Adding and subtracting 1.5 * 2^52 rounds to an integer in the
+        // current (nearest-even) rounding mode.
+        const MAGIC: f64 = 6_755_399_441_055_744.0;
+        (self + MAGIC) - MAGIC
     }
     #[inline(always)]
     fn floor(self) -> Self {
@@ -190,7 +220,20 @@ impl Scalar for f32 {
     }
     #[inline(always)]
     fn sqrt(self) -> Self {
-        libm::sqrtf(self)
+        #[cfg(feature = "std")]
+        {
+            std::primitive::f32::sqrt(self)
+        }
+        #[cfg(not(feature = "std"))]
+        {
+            libm::sqrtf(self)
+        }
+    }
+    #[inline(always)]
+    fn rint(self) -> Self {
+        // 1.5 * 2^23, as for f64.
+        const MAGIC: f32 = 12_582_912.0;
+        (self + MAGIC) - MAGIC
     }
     #[inline(always)]
     fn floor(self) -> Self {
@@ -245,6 +288,15 @@ impl Scalar for Fix {
     #[inline(always)]
     fn floor(self) -> Self {
         Fix::saturating_floor(self)
+    }
+    #[inline(always)]
+    fn rint(self) -> Self {
+        Fix::saturating_round_ties_even(self)
+    }
+    #[inline(always)]
+    fn periodic_rint(self, l: Self, inv_l: Self) -> Self {
+        // Exact integer arithmetic: the branch costs nothing here.
+        self.periodic(l, inv_l)
     }
     #[inline(always)]
     fn abs(self) -> Self {

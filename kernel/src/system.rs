@@ -16,9 +16,10 @@
 
 use crate::error::KernelError;
 use crate::geometry::LeesEdwards;
-use crate::neighbours::Neighbours;
+use crate::neighbours::{ForceField, Neighbours};
 use crate::potential::{pair_terms, Potential};
 use crate::scalar::Scalar;
+use crate::verlet::LANES;
 
 /// Scalars of work storage the system needs per particle.
 pub const WORK_PER_PARTICLE: usize = 8;
@@ -220,8 +221,11 @@ pub struct System<S: Scalar, B> {
     cutoff: S,
 }
 
-/// Evaluates forces (into `fx`, `fy`) and pair sums at strain `gamma`.
+/// Evaluates forces (into `fx`, `fy`) and pair sums at strain `gamma`:
+/// all of them if `observables`, else at least the forces and `dU/dgamma`
+/// (what a stage of the step needs).
 #[allow(clippy::too_many_arguments)]
+#[inline(always)]
 fn evaluate<S: Scalar, N: Neighbours<S>>(
     geom: &LeesEdwards<S>,
     gamma: S,
@@ -233,6 +237,7 @@ fn evaluate<S: Scalar, N: Neighbours<S>>(
     radius: &[S],
     fx: &mut [S],
     fy: &mut [S],
+    observables: bool,
 ) -> Measurement<S> {
     for v in fx.iter_mut() {
         *v = S::zero();
@@ -240,8 +245,21 @@ fn evaluate<S: Scalar, N: Neighbours<S>>(
     for v in fy.iter_mut() {
         *v = S::zero();
     }
-    let mut m = Measurement::default();
     let (potential, eps) = (params.potential, params.eps);
+    let field = ForceField {
+        potential,
+        eps,
+        observables,
+    };
+    if let Some(mut m) = nb.accumulate_forces(geom, gamma, &field, x, y, radius, fx, fy) {
+        if observables {
+            let (sum, max) = force_norms(fx, fy);
+            m.sum_f2 = sum;
+            m.max_f2 = max;
+        }
+        return m;
+    }
+    let mut m = Measurement::default();
     nb.for_each_pair(geom, gamma, x, y, cutoff, |i, j, rx, ry, r2| {
         let d = radius[i] + radius[j];
         if r2 >= d * d {
@@ -283,6 +301,40 @@ fn evaluate<S: Scalar, N: Neighbours<S>>(
     m.sum_f2 = sum;
     m.max_f2 = max;
     m
+}
+
+/// `max_i max(|a_i|, |b_i|)` in [`LANES`] partial maxima (NaN is ignored,
+/// as by [`Scalar::max`]).
+#[inline(always)]
+fn max_abs<S: Scalar>(a: &[S], b: &[S]) -> S {
+    let mut max = [S::zero(); LANES];
+    for (a, b) in a.chunks(LANES).zip(b.chunks(LANES)) {
+        for l in 0..a.len().min(b.len()) {
+            max[l] = max[l].max(a[l].abs()).max(b[l].abs());
+        }
+    }
+    max.iter().fold(S::zero(), |m, &v| m.max(v))
+}
+
+/// `(sum_i |F_i|^2, max_i |F_i|^2)` in [`LANES`] partial sums and maxima
+/// combined in a fixed order (vectorisable, and the same bits without SIMD).
+#[inline(always)]
+fn force_norms<S: Scalar>(fx: &[S], fy: &[S]) -> (S, S) {
+    let z = S::zero();
+    let (mut sum, mut max) = ([z; LANES], [z; LANES]);
+    for (a, b) in fx.chunks(LANES).zip(fy.chunks(LANES)) {
+        for l in 0..a.len().min(b.len()) {
+            let f2 = a[l] * a[l] + b[l] * b[l];
+            sum[l] += f2;
+            max[l] = max[l].max(f2);
+        }
+    }
+    let (mut s, mut m) = (z, z);
+    for l in 0..LANES {
+        s += sum[l];
+        m = m.max(max[l]);
+    }
+    (s, m)
 }
 
 /// The smallest radius accepted: `1e-6`, or larger for the fixed-point type
@@ -511,9 +563,16 @@ impl<S: Scalar, B: AsRef<[S]> + AsMut<[S]>> System<S, B> {
     ///
     /// # Errors
     /// A capacity error from the neighbour structure.
+    #[inline(always)]
     pub fn measure<N: Neighbours<S>>(&mut self, nb: &mut N) -> Result<Measurement<S>, KernelError> {
         let n = self.n;
-        nb.rebuild(&self.geom, self.x.as_ref(), self.y.as_ref(), self.cutoff)?;
+        nb.prepare(
+            &self.geom,
+            self.x.as_ref(),
+            self.y.as_ref(),
+            self.radius.as_ref(),
+            self.cutoff,
+        )?;
         let (fx, rest) = self.work.as_mut().split_at_mut(n);
         Ok(evaluate(
             &self.geom,
@@ -526,6 +585,7 @@ impl<S: Scalar, B: AsRef<[S]> + AsMut<[S]>> System<S, B> {
             self.radius.as_ref(),
             fx,
             &mut rest[..n],
+            true,
         ))
     }
 
@@ -539,6 +599,7 @@ impl<S: Scalar, B: AsRef<[S]> + AsMut<[S]>> System<S, B> {
     /// finite; [`KernelError::StepTooLarge`] (state unchanged) if a stage
     /// would move anything by more than a quarter of the box; a capacity error
     /// from the neighbour structure (state unchanged).
+    #[inline(always)]
     pub fn step<N: Neighbours<S>>(
         &mut self,
         nb: &mut N,
@@ -569,13 +630,12 @@ impl<S: Scalar, B: AsRef<[S]> + AsMut<[S]>> System<S, B> {
         let (yp, w) = w.split_at_mut(n);
         let (fxp, w) = w.split_at_mut(n);
         let fyp = &mut w[..n];
-        let mut fastest = S::zero();
         for i in 0..n {
             let (fx, fy) = (k1x[i], k1y[i]);
             k1x[i] = mobility * (fx - gamma0 * fy);
             k1y[i] = mobility * fy;
-            fastest = fastest.max(k1x[i].abs()).max(k1y[i].abs());
         }
+        let fastest = max_abs(k1x, k1y);
         // Checked in f64 before any product with dt, which could overflow a
         // fixed-point type.
         let (limit_f, cutoff_f) = (limit.to_f64(), self.cutoff.to_f64());
@@ -603,7 +663,7 @@ impl<S: Scalar, B: AsRef<[S]> + AsMut<[S]>> System<S, B> {
         // Stage 2: forces at the predicted state (the strain included).
         let mut geom_p = self.geom;
         geom_p.advance(dgamma_pred);
-        nb.rebuild(&geom_p, xp, yp, self.cutoff)?;
+        nb.prepare(&geom_p, xp, yp, self.radius.as_ref(), self.cutoff)?;
         let mp = evaluate(
             &geom_p,
             gamma_p,
@@ -615,31 +675,45 @@ impl<S: Scalar, B: AsRef<[S]> + AsMut<[S]>> System<S, B> {
             self.radius.as_ref(),
             fxp,
             fyp,
+            false,
         );
         let gdp = strain_rate(&self.params, self.geom.area(), mp.du_dgamma);
         let half_dt = dt * S::half();
-        let mut err = S::zero();
-        fastest = S::zero();
         for i in 0..n {
             let k2x = mobility * (fxp[i] - gamma_p * fyp[i]);
             let k2y = mobility * fyp[i];
-            err = err
-                .max((half_dt * (k2x - k1x[i])).abs())
-                .max((half_dt * (k2y - k1y[i])).abs());
-            // The step's mean velocity replaces the first stage's slope.
+            // The corrector's change, then the step's mean velocity, which
+            // replaces the first stage's slope.
+            fxp[i] = half_dt * (k2x - k1x[i]);
+            fyp[i] = half_dt * (k2y - k1y[i]);
             k1x[i] = (k1x[i] + k2x) * S::half();
             k1y[i] = (k1y[i] + k2y) * S::half();
-            fastest = fastest.max(k1x[i].abs()).max(k1y[i].abs());
         }
+        let fastest = max_abs(k1x, k1y);
         let gamma_dot = (gd0 + gdp) * S::half();
-        err = err.max((half_dt * (gdp - gd0)).abs());
+        let err = max_abs(fxp, fyp).max((half_dt * (gdp - gd0)).abs());
         too_large(fastest, gamma_dot)?;
 
         // Commit.
         let (xs, ys) = (self.x.as_mut(), self.y.as_mut());
+        let (lx, ly) = (self.geom.lx(), self.geom.ly());
         for i in 0..n {
-            xs[i] = self.geom.wrap_x(xs[i] + dt * k1x[i]);
-            ys[i] = self.geom.wrap_y(ys[i] + dt * k1y[i]);
+            xs[i] = xs[i] + dt * k1x[i];
+            ys[i] = ys[i] + dt * k1y[i];
+        }
+        // Wrapping: almost every particle is still inside, and checking that
+        // first vectorises; only the few outside pay for the wrap.
+        let inside = |c: S, l: S| c >= S::zero() && c < l;
+        let outside = |v: &[S], l: S| v.iter().fold(false, |o, &c| o | !inside(c, l));
+        if outside(xs, lx) {
+            for v in xs.iter_mut().filter(|c| !inside(**c, lx)) {
+                *v = self.geom.wrap_x(*v);
+            }
+        }
+        if outside(ys, ly) {
+            for v in ys.iter_mut().filter(|c| !inside(**c, ly)) {
+                *v = self.geom.wrap_y(*v);
+            }
         }
         self.geom.advance(dt * gamma_dot);
         let remaps = self.geom.remap(self.x.as_mut(), self.y.as_ref());
@@ -744,6 +818,7 @@ impl<S: Scalar, B: AsRef<[S]> + AsMut<[S]>> System<S, B> {
                 radius,
                 fxp,
                 fyp,
+                false,
             );
             let gdp = strain_rate(&self.params, self.geom.area(), mp.du_dgamma);
             // J v (for the unit vector v / |v|), into vx, vy, vg.

@@ -1,82 +1,187 @@
-//! A Verlet (neighbour) list with a skin, correct under Lees-Edwards shear.
+//! A Verlet (neighbour) list with a skin, correct under Lees-Edwards shear,
+//! and the fast force loop that runs over it.
 //!
-//! The list holds every pair closer than `cutoff + skin` when it was built
-//! (found with a cell list), and stays valid while no pair outside it can have
-//! come within the cut-off. A pair's separation changes by the two particles'
-//! lab displacements and, because the strain moves images, by
-//! `dgamma * dy` with `|dy| < cutoff + skin`; so the list is rebuilt when
-//! `2 max_i |d_i| + |gamma - gamma_ref| (cutoff + skin) >= skin`, with `d_i`
-//! the lab-frame displacement of particle i since the build (minimum image).
-//! A remap shifts reduced coordinates by a lot and so forces a rebuild; it
-//! happens about once per unit of strain.
+//! The list holds every pair closer than `cutoff + skin` when it was built,
+//! and stays valid while no pair outside it can have come within the cut-off.
+//! A pair's separation changes by the two particles' lab displacements and,
+//! because the strain moves images, by `dgamma * dy` with `|dy| < cutoff +
+//! skin`; so the list is rebuilt when `2 max_i |d_i| + |gamma - gamma_ref|
+//! (cutoff + skin) >= skin`, with `d_i` the lab-frame displacement of particle
+//! i since the build (minimum image). A remap shifts reduced coordinates by a
+//! lot and so forces a rebuild; it happens about once per unit of strain.
 //!
-//! Pairs are kept sorted, so the interacting pairs are visited in the same
-//! order whenever the list was built: a run's floating-point sums do not
-//! depend on its rebuild history.
+//! ## Storage
 //!
-//! `rebuild` is cheap when nothing needs doing (one pass over the particles),
-//! so a step calls it at every force evaluation. Storage is fixed: `MAX_N`
-//! reference positions, `MAX_PAIRS` pairs, and the cell list's capacities.
+//! The caller owns the storage, as for [`crate::System`]: a buffer of scalars
+//! (two per particle: the positions at the build) and a buffer of `u32` that
+//! holds, in this order, a compact cell list (one start offset per cell and
+//! one entry per particle, filled by a counting sort, so no cell can
+//! overflow) and the pairs (two `u32` each). Whatever is left after the cell
+//! list is pair capacity; [`VerletList::ints_needed`] sizes it. A host uses
+//! `Vec`s and grows them on [`KernelError::TooManyPairs`]; an embedded target
+//! uses arrays.
+//!
+//! ## Order and the force loop
+//!
+//! Pairs are stored as two index arrays sorted by `(i, j)`, so the
+//! interacting pairs are visited in the same order whenever the list was
+//! built: a run's floating-point sums do not depend on its rebuild history
+//! (bit-exact restarts).
+//!
+//! The force loop ([`Neighbours::accumulate_forces`]) works on blocks of
+//! pairs: a first, branch-free pass computes each pair's force and sums into
+//! small stack buffers (the minimum image by a rounding that needs no library
+//! call, the cut-off by a select rather than a branch), a form the compiler
+//! vectorises; a second pass scatters the forces to the particles. The pair
+//! sums are accumulated in [`LANES`] fixed partial sums, combined in a fixed
+//! order at the end, so the result is the same bits with or without SIMD.
 
 use crate::error::KernelError;
 use crate::geometry::LeesEdwards;
-use crate::neighbours::{CellList, Neighbours};
+use crate::neighbours::{ForceField, Neighbours};
+use crate::potential::Potential;
 use crate::scalar::Scalar;
+use crate::system::Measurement;
 
-/// A Verlet list for up to `MAX_N` particles and `MAX_PAIRS` pairs, built
-/// with a `CellList<MAX_CELLS, CELL_CAP>`.
-///
-/// At rho = 0.84 with skin 0.3 a list holds about 2.5 pairs per particle in a
-/// sheared state (up to about 4 in a random start): `MAX_PAIRS = 4 * MAX_N`
-/// is a safe choice.
+/// Partial sums the force loop keeps for each pair sum.
+pub const LANES: usize = 8;
+/// Pairs per block of the force loop (a multiple of [`LANES`]).
+const BLOCK: usize = 128;
+
+/// A Verlet list over caller-owned storage: `R` holds scalars (two per
+/// particle), `U` holds `u32`s (the cell list and two per pair). Any types
+/// that deref to slices work: `Vec`s, arrays, `&mut [T]`.
 #[derive(Clone, Debug)]
-pub struct VerletList<
-    S,
-    const MAX_N: usize,
-    const MAX_PAIRS: usize,
-    const MAX_CELLS: usize,
-    const CELL_CAP: usize,
-> {
-    cells: CellList<MAX_CELLS, CELL_CAP>,
-    pairs: heapless::Vec<(u32, u32), MAX_PAIRS>,
-    x_ref: heapless::Vec<S, MAX_N>,
-    y_ref: heapless::Vec<S, MAX_N>,
+pub struct VerletList<S, R, U> {
+    reals: R,
+    ints: U,
+    n: usize,
+    ncx: usize,
+    ncy: usize,
+    npairs: usize,
+    pair_cap: usize,
+    off_pi: usize,
+    off_pj: usize,
     gamma_ref: S,
     box_ref: (S, S),
     cutoff_ref: S,
     skin: S,
     valid: bool,
+    /// The contact distance of every pair is stored (the list was built by
+    /// [`Neighbours::prepare`], which has the radii).
+    has_d: bool,
     builds: u64,
 }
 
-impl<
-        S: Scalar,
-        const MAX_N: usize,
-        const MAX_PAIRS: usize,
-        const MAX_CELLS: usize,
-        const CELL_CAP: usize,
-    > VerletList<S, MAX_N, MAX_PAIRS, MAX_CELLS, CELL_CAP>
-{
+/// The cell index of a coordinate already in `[0, L)`.
+#[inline(always)]
+fn cell_index(v: f64, inv_h: f64, n: usize) -> usize {
+    let c = v * inv_h;
+    if c >= 0.0 {
+        let c = c as usize;
+        if c >= n {
+            n - 1
+        } else {
+            c
+        }
+    } else {
+        0
+    }
+}
+
+/// The offsets of a stencil `-k..=k` over `n` periodic cells, as a start and
+/// a count such that each cell is visited at most once.
+#[inline(always)]
+fn stencil(k: usize, n: usize) -> (usize, usize) {
+    if k.saturating_mul(2).saturating_add(1) >= n {
+        (0, n)
+    } else {
+        (n - k, 2 * k + 1)
+    }
+}
+
+/// `ceil(n * pairs_per_particle)`, saturating.
+fn pair_count(n: usize, pairs_per_particle: f64) -> usize {
+    let pairs = libm::ceil(n as f64 * pairs_per_particle.max(0.0));
+    if pairs < (usize::MAX / 4) as f64 {
+        pairs as usize
+    } else {
+        usize::MAX / 4
+    }
+}
+
+/// How many cells of side at least `h` fit along a side `l` (at least one).
+fn cells_along(l: f64, h: f64) -> usize {
+    let k = libm::floor(l / (h * (1.0 + 1e-9)));
+    if k >= 1.0 {
+        if k > (u32::MAX / 2) as f64 {
+            (u32::MAX / 2) as usize
+        } else {
+            k as usize
+        }
+    } else {
+        1
+    }
+}
+
+impl<S: Scalar, R: AsRef<[S]> + AsMut<[S]>, U: AsRef<[u32]> + AsMut<[u32]>> VerletList<S, R, U> {
     /// An empty list with the given skin (0.3 is a good value at rho ~ 0.84;
-    /// a non-positive or non-finite skin is taken as 0.3).
-    pub fn new(skin: S) -> Self {
+    /// a non-positive or non-finite skin is taken as 0.3) over the storage
+    /// `reals` (at least [`Self::reals_needed`] scalars) and `ints` (see
+    /// [`Self::ints_needed`]). Nothing is checked until the first rebuild.
+    pub fn new(skin: S, reals: R, ints: U) -> Self {
         let skin = if skin > S::zero() && skin.is_finite() {
             skin
         } else {
             S::from_f64(0.3)
         };
         Self {
-            cells: CellList::new(),
-            pairs: heapless::Vec::new(),
-            x_ref: heapless::Vec::new(),
-            y_ref: heapless::Vec::new(),
+            reals,
+            ints,
+            n: 0,
+            ncx: 0,
+            ncy: 0,
+            npairs: 0,
+            pair_cap: 0,
+            off_pi: 0,
+            off_pj: 0,
             gamma_ref: S::zero(),
             box_ref: (S::zero(), S::zero()),
             cutoff_ref: S::zero(),
             skin,
             valid: false,
+            has_d: false,
             builds: 0,
         }
+    }
+
+    /// Scalars of storage for `n` particles with room for the contact
+    /// distances of `pairs_per_particle` pairs per particle (as in
+    /// [`Self::ints_needed`]; the pair capacity is the smaller of the two).
+    pub fn reals_needed(n: usize, pairs_per_particle: f64) -> usize {
+        n.saturating_mul(2)
+            .saturating_add(pair_count(n, pairs_per_particle))
+    }
+
+    /// `u32`s of storage for `n` particles in an `lx` x `ly` box with
+    /// interaction range `cutoff` and this skin, with room for
+    /// `pairs_per_particle` pairs per particle. A sheared state at rho = 0.84
+    /// with skin 0.3 needs about 2.5; a random start up to about 4.
+    pub fn ints_needed(
+        n: usize,
+        lx: f64,
+        ly: f64,
+        cutoff: f64,
+        skin: f64,
+        pairs_per_particle: f64,
+    ) -> usize {
+        let h = cutoff + skin;
+        let cells = cells_along(lx, h).saturating_mul(cells_along(ly, h));
+        let pairs = pair_count(n, pairs_per_particle);
+        cells
+            .saturating_add(1)
+            .saturating_add(n)
+            .saturating_add(pairs.saturating_mul(2))
     }
 
     /// The skin.
@@ -85,7 +190,12 @@ impl<
     }
     /// Pairs in the list.
     pub fn pairs(&self) -> usize {
-        self.pairs.len()
+        self.npairs
+    }
+    /// The pair capacity at the last build (what the `u32` storage left for
+    /// pairs after the cell list).
+    pub fn pair_capacity(&self) -> usize {
+        self.pair_cap
     }
     /// How many times the list was built.
     pub fn builds(&self) -> u64 {
@@ -95,11 +205,31 @@ impl<
     pub fn invalidate(&mut self) {
         self.valid = false;
     }
+    /// The pairs, as the arrays of first and second indices (`i < j`,
+    /// sorted by `(i, j)`).
+    pub fn pair_indices(&self) -> (&[u32], &[u32]) {
+        let ints = self.ints.as_ref();
+        (
+            &ints[self.off_pi..self.off_pi + self.npairs],
+            &ints[self.off_pj..self.off_pj + self.npairs],
+        )
+    }
+    /// The storage, handed back (for example to grow it).
+    pub fn into_storage(self) -> (R, U) {
+        (self.reals, self.ints)
+    }
+    /// Bytes of storage this list holds (both buffers, whatever their use).
+    pub fn storage_bytes(&self) -> usize {
+        self.reals.as_ref().len() * core::mem::size_of::<S>()
+            + self.ints.as_ref().len() * core::mem::size_of::<u32>()
+    }
 
     /// True while the list still holds every pair within `cutoff`.
     fn still_valid(&self, geom: &LeesEdwards<S>, x: &[S], y: &[S], cutoff: S) -> bool {
+        let n = self.n;
         if !self.valid
-            || x.len() != self.x_ref.len()
+            || x.len() != n
+            || y.len() != n
             || cutoff != self.cutoff_ref
             || (geom.lx(), geom.ly()) != self.box_ref
         {
@@ -117,24 +247,416 @@ impl<
         // 2 max|d| < skin - affine  <=>  max|d|^2 < ((skin - affine)/2)^2
         let room = (self.skin - affine) * S::half();
         let room2 = room * room;
-        for i in 0..x.len() {
-            let dy = (y[i] - self.y_ref[i]).periodic(ly, ily);
-            let dx = (x[i] - self.x_ref[i] + gamma * dy).periodic(lx, ilx);
-            if !(dx * dx + dy * dy < room2) {
-                return false;
+        let (x_ref, y_ref) = self.reals.as_ref()[..2 * n].split_at(n);
+        // No early exit, so the loop vectorises; a NaN displacement counts
+        // as too far.
+        let mut far = 0u32;
+        for i in 0..n {
+            let dy = (y[i] - y_ref[i]).periodic_rint(ly, ily);
+            let dx = (x[i] - x_ref[i] + gamma * dy).periodic_rint(lx, ilx);
+            far |= u32::from(!(dx * dx + dy * dy < room2));
+        }
+        far == 0
+    }
+
+    /// Builds the list from scratch for the positions `x`, `y`, with the
+    /// pairs' contact distances if `radius` is given.
+    fn build(
+        &mut self,
+        geom: &LeesEdwards<S>,
+        x: &[S],
+        y: &[S],
+        radius: Option<&[S]>,
+        cutoff: S,
+    ) -> Result<(), KernelError> {
+        self.valid = false;
+        self.has_d = false;
+        self.npairs = 0;
+        let n = x.len().min(y.len());
+        let radius = radius.filter(|r| r.len() >= n);
+        if n > (u32::MAX / 2) as usize || self.reals.as_ref().len() < 2 * n {
+            return Err(KernelError::TooManyParticles {
+                n,
+                capacity: (self.reals.as_ref().len() / 2).min((u32::MAX / 2) as usize),
+            });
+        }
+        let reach = cutoff + self.skin;
+        let (lx, ly, rc) = (geom.lx().to_f64(), geom.ly().to_f64(), reach.to_f64());
+        let ncx = cells_along(lx, rc);
+        let ncy = cells_along(ly, rc);
+        let ncells = ncx.saturating_mul(ncy);
+        let len = self.ints.as_ref().len();
+        let room_for_cells = len.saturating_sub(n + 1);
+        if ncells > room_for_cells {
+            return Err(KernelError::TooManyCells {
+                needed: ncells,
+                capacity: room_for_cells,
+            });
+        }
+        let off_items = ncells + 1;
+        let off_pi = off_items + n;
+        let mut cap = (len - off_pi) / 2;
+        if radius.is_some() {
+            cap = cap.min(self.reals.as_ref().len() - 2 * n);
+        }
+        let off_pj = off_pi + cap;
+        self.ncx = ncx;
+        self.ncy = ncy;
+        self.pair_cap = cap;
+        self.off_pi = off_pi;
+        self.off_pj = off_pj;
+
+        let (inv_hx, inv_hy) = (ncx as f64 / lx, ncy as f64 / ly);
+        let cell_of = |i: usize| {
+            let cx = cell_index(geom.wrap_x(x[i]).to_f64(), inv_hx, ncx);
+            let cy = cell_index(geom.wrap_y(y[i]).to_f64(), inv_hy, ncy);
+            (cx, cy)
+        };
+        let ints = self.ints.as_mut();
+        let (refs, dist) = self.reals.as_mut().split_at_mut(2 * n);
+        let (starts, rest) = ints.split_at_mut(off_items);
+        let (items, rest) = rest.split_at_mut(n);
+        let (pi, pj) = rest.split_at_mut(cap);
+        let pj = &mut pj[..cap];
+
+        // A counting sort of the particles by cell: `starts[c]..starts[c+1]`
+        // indexes `items`, each cell's particles in increasing order.
+        for s in starts.iter_mut() {
+            *s = 0;
+        }
+        for i in 0..n {
+            let (cx, cy) = cell_of(i);
+            starts[cy * ncx + cx + 1] += 1;
+        }
+        for c in 0..ncells {
+            starts[c + 1] += starts[c];
+        }
+        for i in 0..n {
+            let (cx, cy) = cell_of(i);
+            let c = cy * ncx + cx;
+            items[starts[c] as usize] = i as u32;
+            starts[c] += 1;
+        }
+        for c in (1..=ncells).rev() {
+            starts[c] = starts[c - 1];
+        }
+        starts[0] = 0;
+
+        // Pairs, particle by particle in index order, so they come out sorted
+        // by i; each particle's few partners are then sorted by j.
+        let reach2 = reach * reach;
+        let gamma = geom.gamma();
+        let hx = lx / ncx as f64;
+        let widened = rc * (1.0 + gamma.to_f64().abs());
+        let kx_f = libm::ceil(widened / hx * (1.0 + 1e-9));
+        let kx = if kx_f < ncx as f64 {
+            kx_f as usize
+        } else {
+            ncx
+        };
+        let (x0, nx) = stencil(kx, ncx);
+        let (y0, ny) = stencil(1, ncy);
+        let mut np = 0usize;
+        for i in 0..n {
+            let (cx, cy) = cell_of(i);
+            let (xi, yi) = (x[i], y[i]);
+            let first = np;
+            let mut row = (cy + y0) % ncy;
+            for _ in 0..ny {
+                let mut col = (cx + x0) % ncx;
+                for _ in 0..nx {
+                    let c = row * ncx + col;
+                    for &j in &items[starts[c] as usize..starts[c + 1] as usize] {
+                        if (j as usize) <= i {
+                            continue;
+                        }
+                        let j = j as usize;
+                        let (rx, ry) = geom.separation_at(gamma, xi, yi, x[j], y[j]);
+                        if rx * rx + ry * ry < reach2 {
+                            if np == cap {
+                                return Err(KernelError::TooManyPairs { capacity: cap });
+                            }
+                            pi[np] = i as u32;
+                            pj[np] = j as u32;
+                            if let Some(r) = radius {
+                                dist[np] = r[i] + r[j];
+                            }
+                            np += 1;
+                        }
+                    }
+                    col += 1;
+                    if col == ncx {
+                        col = 0;
+                    }
+                }
+                row += 1;
+                if row == ncy {
+                    row = 0;
+                }
+            }
+            // Insertion sort of this particle's partners (a handful), their
+            // contact distances alongside.
+            let mine = &mut pj[first..np];
+            for a in 1..mine.len() {
+                let v = mine[a];
+                let dv = dist.get(first + a).copied();
+                let mut b = a;
+                while b > 0 && mine[b - 1] > v {
+                    mine[b] = mine[b - 1];
+                    if radius.is_some() {
+                        dist[first + b] = dist[first + b - 1];
+                    }
+                    b -= 1;
+                }
+                mine[b] = v;
+                if let (Some(_), Some(dv)) = (radius, dv) {
+                    dist[first + b] = dv;
+                }
             }
         }
-        true
+        self.npairs = np;
+        let (x_ref, y_ref) = refs.split_at_mut(n);
+        x_ref.copy_from_slice(&x[..n]);
+        y_ref.copy_from_slice(&y[..n]);
+        self.has_d = radius.is_some();
+        self.n = n;
+        self.gamma_ref = geom.gamma();
+        self.box_ref = (geom.lx(), geom.ly());
+        self.cutoff_ref = cutoff;
+        self.valid = true;
+        self.builds += 1;
+        Ok(())
     }
 }
 
-impl<
-        S: Scalar,
-        const MAX_N: usize,
-        const MAX_PAIRS: usize,
-        const MAX_CELLS: usize,
-        const CELL_CAP: usize,
-    > Neighbours<S> for VerletList<S, MAX_N, MAX_PAIRS, MAX_CELLS, CELL_CAP>
+/// Per-block results of the branch-free pair pass.
+struct Block<S> {
+    fx: [S; BLOCK],
+    fy: [S; BLOCK],
+    energy: [S; BLOCK],
+    du: [S; BLOCK],
+    virial: [S; BLOCK],
+    d2u: [S; BLOCK],
+    contact: [u32; BLOCK],
+}
+
+/// Lane-wise partial sums of the pair sums.
+struct Lanes<S> {
+    energy: [S; LANES],
+    du: [S; LANES],
+    virial: [S; LANES],
+    d2u: [S; LANES],
+    contacts: [u32; LANES],
+}
+
+#[inline(always)]
+fn add_lanes<S: Scalar>(acc: &mut [S; LANES], v: &[S]) {
+    let mut a = *acc;
+    let chunks = v.chunks_exact(LANES);
+    let rest = chunks.remainder();
+    for c in chunks {
+        for l in 0..LANES {
+            a[l] += c[l];
+        }
+    }
+    for (a, &b) in a.iter_mut().zip(rest) {
+        *a += b;
+    }
+    *acc = a;
+}
+
+#[inline(always)]
+fn total<S: Scalar>(acc: &[S; LANES]) -> S {
+    // A fixed pairwise order.
+    let mut s = [S::zero(); LANES / 2];
+    for (k, v) in s.iter_mut().enumerate() {
+        *v = acc[2 * k] + acc[2 * k + 1];
+    }
+    (s[0] + s[1]) + (s[2] + s[3])
+}
+
+/// The branch-free pass over one block of pairs: forces into `b.fx`, `b.fy`,
+/// `dU/dgamma` terms into `b.du` and, if `FULL`, the other pair sums'
+/// terms. `HERTZ` selects the potential.
+#[inline(always)]
+#[allow(clippy::too_many_arguments)]
+fn pair_block<S: Scalar, const FULL: bool, const HERTZ: bool>(
+    geom: &LeesEdwards<S>,
+    gamma: S,
+    eps: S,
+    pi: &[u32],
+    pj: &[u32],
+    dist: &[S],
+    x: &[S],
+    y: &[S],
+    b: &mut Block<S>,
+) {
+    let (lx, ly) = (geom.lx(), geom.ly());
+    let (ilx, ily) = (S::one() / lx, S::one() / ly);
+    let len = pi.len().min(pj.len()).min(dist.len()).min(BLOCK);
+    let (zero, one) = (S::zero(), S::one());
+    for k in 0..len {
+        let (i, j) = (pi[k] as usize, pj[k] as usize);
+        let (xi, yi) = (load(x, i), load(y, i));
+        let (xj, yj) = (load(x, j), load(y, j));
+        let dy = (yi - yj).periodic_rint(ly, ily);
+        let dx = (xi - xj + gamma * dy).periodic_rint(lx, ilx);
+        let r2 = dx * dx + dy * dy;
+        let d = dist[k];
+        let r = r2.sqrt();
+        let touching = r2 < d * d;
+        // One division gives both 1/r and 1/d; coincident centres (r = 0)
+        // get no direction, hence no force or stress, as on the simple path.
+        let has_dir = r > zero;
+        let rs = if has_dir { r } else { one };
+        let q = one / (rs * d);
+        let inv_d = rs * q;
+        let inv_r = d * q;
+        let delta = one - r * inv_d;
+        let delta = if touching { delta } else { zero };
+        let e_over_d = eps * inv_d;
+        let (energy, force, curvature) = if HERTZ {
+            let root = delta.sqrt();
+            (
+                eps * S::from_f64(0.4) * delta * delta * root,
+                e_over_d * delta * root,
+                S::from_f64(1.5) * e_over_d * inv_d * root,
+            )
+        } else {
+            (
+                eps * S::half() * delta * delta,
+                e_over_d * delta,
+                e_over_d * inv_d,
+            )
+        };
+        let fr = if has_dir { force * inv_r } else { zero };
+        let (fxk, fyk) = (fr * dx, fr * dy);
+        b.fx[k] = fxk;
+        b.fy[k] = fyk;
+        // V'(r) rx ry / r with V' = -force.
+        b.du[k] = zero - fxk * dy;
+        if FULL {
+            let (ux, uy) = (dx * inv_r, dy * inv_r);
+            let (uxy_r, uy2) = (ux * dy, uy * uy);
+            let curvature = if touching && has_dir { curvature } else { zero };
+            let force_dir = if has_dir { force } else { zero };
+            b.energy[k] = energy;
+            b.virial[k] = force_dir * r;
+            b.d2u[k] = curvature * uxy_r * uxy_r - force_dir * uy2 * uy2 * r;
+            b.contact[k] = u32::from(touching);
+        }
+    }
+}
+
+/// `&mut v[i]` for an index the list guarantees to be in range (see
+/// [`load`]).
+#[inline(always)]
+#[allow(unsafe_code)]
+fn at<S>(v: &mut [S], i: usize) -> &mut S {
+    debug_assert!(i < v.len());
+    // SAFETY: as for `load`: `accumulate_forces` checked `fx.len() >= n`
+    // and `fy.len() >= n`, and every stored index is below `n`.
+    unsafe { v.get_unchecked_mut(i) }
+}
+
+/// `v[i]` for an index the list guarantees to be in range.
+#[inline(always)]
+#[allow(unsafe_code)]
+fn load<S: Copy>(v: &[S], i: usize) -> S {
+    debug_assert!(i < v.len());
+    // SAFETY: every index stored in the pair arrays is below the particle
+    // count `n` of the build, and `accumulate_forces` returns before the loop
+    // unless every slice it indexes (x, y, radius, fx, fy) has at least `n`
+    // entries.
+    // An unchecked load is what lets the compiler turn the loop into vector
+    // gathers.
+    unsafe { *v.get_unchecked(i) }
+}
+
+impl<S: Scalar, R: AsRef<[S]> + AsMut<[S]>, U: AsRef<[u32]> + AsMut<[u32]>> VerletList<S, R, U> {
+    #[inline(always)]
+    #[allow(clippy::too_many_arguments)]
+    fn run_pairs<const FULL: bool, const HERTZ: bool>(
+        &self,
+        geom: &LeesEdwards<S>,
+        gamma: S,
+        eps: S,
+        x: &[S],
+        y: &[S],
+        fx: &mut [S],
+        fy: &mut [S],
+    ) -> Measurement<S> {
+        let (pi, pj) = self.pair_indices();
+        let dist = &self.reals.as_ref()[2 * self.n..2 * self.n + self.npairs];
+        let z = S::zero();
+        let mut b = Block {
+            fx: [z; BLOCK],
+            fy: [z; BLOCK],
+            energy: [z; BLOCK],
+            du: [z; BLOCK],
+            virial: [z; BLOCK],
+            d2u: [z; BLOCK],
+            contact: [0; BLOCK],
+        };
+        let mut acc = Lanes {
+            energy: [z; LANES],
+            du: [z; LANES],
+            virial: [z; LANES],
+            d2u: [z; LANES],
+            contacts: [0; LANES],
+        };
+        let mut start = 0;
+        while start < pi.len() {
+            let end = (start + BLOCK).min(pi.len());
+            let (bi, bj) = (&pi[start..end], &pj[start..end]);
+            let bd = &dist[start..end];
+            pair_block::<S, FULL, HERTZ>(geom, gamma, eps, bi, bj, bd, x, y, &mut b);
+            let len = end - start;
+            for k in 0..len {
+                let (i, j) = (bi[k] as usize, bj[k] as usize);
+                let (a, c) = (b.fx[k], b.fy[k]);
+                *at(fx, i) += a;
+                *at(fy, i) += c;
+                *at(fx, j) -= a;
+                *at(fy, j) -= c;
+            }
+            add_lanes(&mut acc.du, &b.du[..len]);
+            if FULL {
+                add_lanes(&mut acc.energy, &b.energy[..len]);
+                add_lanes(&mut acc.virial, &b.virial[..len]);
+                add_lanes(&mut acc.d2u, &b.d2u[..len]);
+                let mut c = acc.contacts;
+                let chunks = b.contact[..len].chunks_exact(LANES);
+                let rest = chunks.remainder();
+                for ch in chunks {
+                    for l in 0..LANES {
+                        c[l] += ch[l];
+                    }
+                }
+                for (a, &v) in c.iter_mut().zip(rest) {
+                    *a += v;
+                }
+                acc.contacts = c;
+            }
+            start = end;
+        }
+        let mut m = Measurement::default();
+        if FULL {
+            m.energy = total(&acc.energy);
+            m.du_dgamma = total(&acc.du);
+            m.virial = total(&acc.virial);
+            m.d2u_dgamma2 = total(&acc.d2u);
+            m.contacts = acc.contacts.iter().sum();
+        } else {
+            // The strain's equation of motion needs dU/dgamma at every stage.
+            m.du_dgamma = total(&acc.du);
+        }
+        m
+    }
+}
+
+impl<S: Scalar, R: AsRef<[S]> + AsMut<[S]>, U: AsRef<[u32]> + AsMut<[u32]>> Neighbours<S>
+    for VerletList<S, R, U>
 {
     fn rebuild(
         &mut self,
@@ -146,45 +668,21 @@ impl<
         if self.still_valid(geom, x, y, cutoff) {
             return Ok(());
         }
-        self.valid = false;
-        let n = x.len().min(y.len());
-        if n > MAX_N {
-            return Err(KernelError::TooManyParticles { n, capacity: MAX_N });
+        self.build(geom, x, y, None, cutoff)
+    }
+
+    fn prepare(
+        &mut self,
+        geom: &LeesEdwards<S>,
+        x: &[S],
+        y: &[S],
+        radius: &[S],
+        cutoff: S,
+    ) -> Result<(), KernelError> {
+        if self.has_d && self.still_valid(geom, x, y, cutoff) {
+            return Ok(());
         }
-        let reach = cutoff + self.skin;
-        self.cells.rebuild(geom, x, y, reach)?;
-        self.pairs.clear();
-        let mut overflow = false;
-        let pairs = &mut self.pairs;
-        self.cells
-            .for_each_pair(geom, geom.gamma(), x, y, reach, |i, j, _, _, _| {
-                if pairs.push((i as u32, j as u32)).is_err() {
-                    overflow = true;
-                }
-            });
-        if overflow {
-            return Err(KernelError::TooManyPairs {
-                capacity: MAX_PAIRS,
-            });
-        }
-        // A canonical order: the pairs that interact are then visited in the
-        // same order whenever the list was built, so a run's arithmetic does
-        // not depend on when its list was rebuilt (bit-exact restarts), and
-        // memory is walked in index order.
-        self.pairs.sort_unstable();
-        self.x_ref.clear();
-        self.y_ref.clear();
-        for i in 0..n {
-            // Cannot fail: n <= MAX_N was checked above.
-            let _ = self.x_ref.push(x[i]);
-            let _ = self.y_ref.push(y[i]);
-        }
-        self.gamma_ref = geom.gamma();
-        self.box_ref = (geom.lx(), geom.ly());
-        self.cutoff_ref = cutoff;
-        self.valid = true;
-        self.builds += 1;
-        Ok(())
+        self.build(geom, x, y, Some(radius), cutoff)
     }
 
     fn for_each_pair<F: FnMut(usize, usize, S, S, S)>(
@@ -197,11 +695,12 @@ impl<
         mut f: F,
     ) {
         let rc2 = cutoff * cutoff;
-        if x.len() < self.x_ref.len() || y.len() < self.x_ref.len() {
+        if !self.valid || x.len() < self.n || y.len() < self.n {
             // Not the configuration the list was built for: nothing to offer.
             return;
         }
-        for &(i, j) in self.pairs.iter() {
+        let (pi, pj) = self.pair_indices();
+        for (&i, &j) in pi.iter().zip(pj) {
             let (i, j) = (i as usize, j as usize);
             let (rx, ry) = geom.separation_at(gamma, x[i], y[i], x[j], y[j]);
             let r2 = rx * rx + ry * ry;
@@ -209,5 +708,47 @@ impl<
                 f(i, j, rx, ry, r2);
             }
         }
+    }
+
+    #[inline(always)]
+    fn accumulate_forces(
+        &self,
+        geom: &LeesEdwards<S>,
+        gamma: S,
+        field: &ForceField<S>,
+        x: &[S],
+        y: &[S],
+        radius: &[S],
+        fx: &mut [S],
+        fy: &mut [S],
+    ) -> Option<Measurement<S>> {
+        let n = self.n;
+        // Without the contact distances (a list built by `rebuild`, which
+        // has no radii) the caller's simple loop does the work.
+        if !self.valid
+            || !self.has_d
+            || x.len() < n
+            || y.len() < n
+            || radius.len() < n
+            || fx.len() < n
+            || fy.len() < n
+        {
+            return None;
+        }
+        let eps = field.eps;
+        Some(match (field.observables, field.potential) {
+            (true, Potential::Harmonic) => {
+                self.run_pairs::<true, false>(geom, gamma, eps, x, y, fx, fy)
+            }
+            (false, Potential::Harmonic) => {
+                self.run_pairs::<false, false>(geom, gamma, eps, x, y, fx, fy)
+            }
+            (true, Potential::Hertzian) => {
+                self.run_pairs::<true, true>(geom, gamma, eps, x, y, fx, fy)
+            }
+            (false, Potential::Hertzian) => {
+                self.run_pairs::<false, true>(geom, gamma, eps, x, y, fx, fy)
+            }
+        })
     }
 }

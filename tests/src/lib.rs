@@ -6,11 +6,24 @@ use rand_core::SeedableRng;
 use rand_pcg::Pcg64;
 use shearjam_kernel::{
     bidisperse_disk_area, bidisperse_radii, box_for_density, random_positions, CellList,
-    LeesEdwards, Neighbours, Params, Scalar, System, WORK_PER_PARTICLE,
+    LeesEdwards, Neighbours, Params, Scalar, System, VerletList, WORK_PER_PARTICLE,
 };
 
 /// The cell list the tests use: enough cells for N up to about 1000 at rho = 0.84.
 pub type Cells = CellList<1024, 24>;
+
+/// A Verlet list on `Vec`s.
+pub type List<S> = VerletList<S, Vec<S>, Vec<u32>>;
+
+/// A Verlet list with skin 0.3 and room for `n` particles in up to 1024
+/// cells with 8 pairs per particle (plenty for any test box).
+pub fn verlet_list<S: Scalar>(n: usize) -> List<S> {
+    VerletList::new(
+        S::from_f64(0.3),
+        vec![S::zero(); List::<S>::reals_needed(n, 8.0)],
+        vec![0u32; 1025 + n + 16 * n],
+    )
+}
 
 /// A system whose storage is `Vec`s.
 pub type VecSystem<S> = System<S, Vec<S>>;

@@ -1,0 +1,405 @@
+//! `shearjam bench`: our Heun step against LAMMPS on the same work.
+//!
+//! The work is the one `benches/lammps/in.shear` gives LAMMPS: N bidisperse
+//! harmonic disks at rho = 0.84, a fixed strain rate (1e-4 by default), dt =
+//! 0.1, skin 0.3, one thread. Both codes relax a random start untimed (2000
+//! steps, as the LAMMPS input does), then time a run of about `--seconds`.
+//! The two are alternated `--repeat` times, since the machines are noisy, and
+//! the medians and their ratio are printed. LAMMPS's figure is its own "Loop
+//! time" of the timed run (one force evaluation per step, overdamped Euler
+//! through `fix viscous`); ours is a whole Heun step (two force evaluations,
+//! the integration and the observables of [`shearjam_kernel::StepReport`]).
+
+use crate::neighbours::HostList;
+use crate::run::RunError;
+use anyhow::{bail, Context, Result};
+use clap::Args;
+use rand_core::SeedableRng;
+use rand_pcg::Pcg64;
+use shearjam_kernel::{
+    bidisperse_radii, box_for_density, random_positions, LeesEdwards, Params, Scalar, System,
+    WORK_PER_PARTICLE,
+};
+use std::fmt::Write as _;
+use std::path::{Path, PathBuf};
+use std::process::Command;
+use std::time::Instant;
+
+/// The LAMMPS input (a copy of the peer script's).
+const LAMMPS_INPUT: &str = include_str!("../../benches/lammps/in.shear");
+
+/// Arguments of `shearjam bench`.
+#[derive(Args, Debug)]
+pub struct BenchArgs {
+    /// Particle counts, comma separated.
+    #[arg(long, value_delimiter = ',', default_value = "1024,16384")]
+    n: Vec<usize>,
+    /// Scalar types to time, comma separated (f64, f32).
+    #[arg(long, value_delimiter = ',', default_value = "f64")]
+    scalar: Vec<String>,
+    /// Seconds per timed run (each code, each repeat).
+    #[arg(long, default_value_t = 1.5)]
+    seconds: f64,
+    /// Times each measurement is repeated, alternating the codes.
+    #[arg(long, default_value_t = 3)]
+    repeat: usize,
+    /// Time step (both codes).
+    #[arg(long, default_value_t = 0.1)]
+    dt: f64,
+    /// Strain rate (both codes).
+    #[arg(long, default_value_t = 1e-4)]
+    rate: f64,
+    /// Also run LAMMPS (`lmp` on the PATH, or --lmp).
+    #[arg(long)]
+    lammps: bool,
+    /// The LAMMPS executable.
+    #[arg(long, value_name = "PATH", default_value = "lmp")]
+    lmp: PathBuf,
+    /// Write the measurements as CSV here.
+    #[arg(long, value_name = "FILE")]
+    csv: Option<PathBuf>,
+    /// Draw particle-steps/s against N (SVG and PNG) into this directory.
+    #[arg(long, value_name = "DIR")]
+    plot: Option<PathBuf>,
+}
+
+/// One timed run.
+#[derive(Clone, Debug)]
+pub struct Timing {
+    /// Particle-steps per second.
+    pub rate: f64,
+    /// Steps timed.
+    pub steps: u64,
+    /// Neighbour-list builds during the timed steps.
+    pub builds: u64,
+    /// Pairs in the list per particle at the end.
+    pub pairs_per_particle: f64,
+    /// Bytes of state, work and neighbour storage per particle.
+    pub bytes_per_particle: f64,
+}
+
+/// The median of a non-empty list.
+fn median(mut v: Vec<f64>) -> f64 {
+    v.sort_by(f64::total_cmp);
+    let k = v.len();
+    if k % 2 == 1 {
+        v[k / 2]
+    } else {
+        0.5 * (v[k / 2 - 1] + v[k / 2])
+    }
+}
+
+/// A relaxed sheared state of `n` disks at rho = 0.84 in the rate ensemble,
+/// with its neighbour list: the random start and the untimed relaxation.
+pub fn sheared_state<S: Scalar>(
+    n: usize,
+    rate: f64,
+    dt: f64,
+    relax_steps: u64,
+    seed: u64,
+) -> Result<(System<S, Vec<S>>, HostList<S>)> {
+    let mut radius = vec![0.0f64; n];
+    bidisperse_radii(&mut radius);
+    let area: f64 = radius.iter().map(|r| std::f64::consts::PI * r * r).sum();
+    let (lx, ly) = box_for_density(area, 0.84, 1.0);
+    let g64 = LeesEdwards::new(lx, ly, 0.0)?;
+    let (mut x, mut y) = (vec![0.0; n], vec![0.0; n]);
+    random_positions(&mut Pcg64::seed_from_u64(seed), &g64, &mut x, &mut y);
+    crate::neighbours::spatial_sort(lx, ly, &mut x, &mut y, &mut radius);
+    let conv = |v: &[f64]| v.iter().map(|&a| S::from_f64(a)).collect::<Vec<S>>();
+    let geom = LeesEdwards::new(S::from_f64(lx), S::from_f64(ly), S::zero())?;
+    let mut sys = System::new(
+        geom,
+        Params::rate(S::from_f64(rate)),
+        conv(&x),
+        conv(&y),
+        conv(&radius),
+        vec![S::zero(); WORK_PER_PARTICLE * n],
+    )?;
+    let mut list = HostList::new(n, lx, ly, sys.cutoff().to_f64());
+    let dt = S::from_f64(dt);
+    for _ in 0..relax_steps {
+        crate::dispatch::step(&mut sys, &mut list, dt).context("relaxing the random start")?;
+    }
+    Ok((sys, list))
+}
+
+/// Times about `seconds` of Heun steps on a relaxed state.
+pub fn time_shearjam<S: Scalar>(n: usize, rate: f64, dt: f64, seconds: f64) -> Result<Timing> {
+    let (mut sys, mut list) = sheared_state::<S>(n, rate, dt, 2000, 4_928_459)?;
+    let dt = S::from_f64(dt);
+    // A short probe sets the step count.
+    let probe = Instant::now();
+    let mut probe_steps = 0u64;
+    while probe.elapsed().as_secs_f64() < 0.1 * seconds.min(1.0) || probe_steps < 5 {
+        crate::dispatch::step(&mut sys, &mut list, dt)?;
+        probe_steps += 1;
+    }
+    let per_step = probe.elapsed().as_secs_f64() / probe_steps as f64;
+    let steps = ((seconds / per_step).ceil() as u64).max(10);
+    let builds0 = list.inner().builds();
+    let t = Instant::now();
+    for _ in 0..steps {
+        crate::dispatch::step(&mut sys, &mut list, dt)?;
+    }
+    let elapsed = t.elapsed().as_secs_f64();
+    let state = (3 + WORK_PER_PARTICLE) * std::mem::size_of::<S>() * n;
+    Ok(Timing {
+        rate: n as f64 * steps as f64 / elapsed,
+        steps,
+        builds: list.inner().builds() - builds0,
+        pairs_per_particle: list.inner().pairs() as f64 / n as f64,
+        bytes_per_particle: (state + list.storage_bytes()) as f64 / n as f64,
+    })
+}
+
+/// The LAMMPS pair table for the three contact distances (as the peer
+/// script's make_table.py writes it).
+fn lammps_table() -> String {
+    const NPTS: usize = 2000;
+    const RLO: f64 = 1.0e-4;
+    let mut s = String::from("# harmonic soft-disk repulsion V=(eps/2)(1-r/d)^2, eps=1\n\n");
+    for (name, d) in [("SS", 1.0f64), ("SL", 1.2), ("LL", 1.4)] {
+        let _ = writeln!(s, "{name}\nN {NPTS} R {RLO} {d}\n");
+        for i in 0..NPTS {
+            let r = RLO + (d - RLO) * i as f64 / (NPTS - 1) as f64;
+            let x = 1.0 - r / d;
+            let _ = writeln!(
+                s,
+                "{} {:.12e} {:.12e} {:.12e}",
+                i + 1,
+                r,
+                0.5 * x * x,
+                x / d
+            );
+        }
+        s.push('\n');
+    }
+    s
+}
+
+/// Runs LAMMPS on the same work and returns its particle-steps per second
+/// over the timed run (its own "Loop time").
+pub fn time_lammps(lmp: &Path, n: usize, steps: u64, dt: f64, rate: f64) -> Result<f64> {
+    let work = tempfile::tempdir().context("cannot make a scratch directory for LAMMPS")?;
+    std::fs::write(work.path().join("disks.table"), lammps_table())?;
+    std::fs::write(work.path().join("in.shear"), LAMMPS_INPUT)?;
+    let out = Command::new(lmp)
+        .current_dir(work.path())
+        .args(["-in", "in.shear", "-log", "log.lammps", "-screen", "none"])
+        .args(["-var", "N", &n.to_string()])
+        .args(["-var", "nrun", &steps.to_string()])
+        .args(["-var", "dt", &dt.to_string()])
+        .args(["-var", "gdot", &rate.to_string()])
+        .env("OMP_NUM_THREADS", "1")
+        .output()
+        .with_context(|| {
+            format!(
+                "cannot run LAMMPS as {} (install it, e.g. apt-get install lammps, or pass --lmp PATH)",
+                lmp.display()
+            )
+        })?;
+    let log = std::fs::read_to_string(work.path().join("log.lammps")).unwrap_or_default();
+    if !out.status.success() {
+        bail!(
+            "LAMMPS failed ({}): {}",
+            out.status,
+            log.lines().rev().take(3).collect::<Vec<_>>().join(" / ")
+        );
+    }
+    let line = log
+        .lines()
+        .rfind(|l| l.starts_with("Loop time of"))
+        .context("no \"Loop time\" line in the LAMMPS log")?;
+    // "Loop time of 0.859 on 1 procs for 10000 steps with 1024 atoms"
+    let words: Vec<&str> = line.split_whitespace().collect();
+    let loop_s: f64 = words
+        .get(3)
+        .and_then(|w| w.parse().ok())
+        .context(line.to_string())?;
+    let done: f64 = words
+        .get(8)
+        .and_then(|w| w.parse().ok())
+        .context(line.to_string())?;
+    Ok(n as f64 * done / loop_s)
+}
+
+/// The machine, in a few words (from /proc/cpuinfo where there is one).
+pub fn machine() -> String {
+    let model = std::fs::read_to_string("/proc/cpuinfo")
+        .ok()
+        .and_then(|c| {
+            c.lines()
+                .find(|l| l.starts_with("model name"))
+                .and_then(|l| l.split(':').nth(1))
+                .map(|s| s.trim().to_string())
+        })
+        .unwrap_or_else(|| std::env::consts::ARCH.to_string());
+    format!("{model}, {}", crate::dispatch::isa())
+}
+
+/// `shearjam bench`.
+pub fn command(args: BenchArgs) -> Result<()> {
+    for &n in &args.n {
+        if !(16..=1 << 22).contains(&n) {
+            return Err(RunError::Input(format!(
+                "--n {n} is out of range: accepted 16 to 4194304"
+            ))
+            .into());
+        }
+    }
+    for s in &args.scalar {
+        if s != "f64" && s != "f32" {
+            return Err(
+                RunError::Input(format!("--scalar {s} is not accepted: f64 or f32")).into(),
+            );
+        }
+    }
+    if !(args.seconds > 0.0 && args.seconds <= 600.0) {
+        return Err(RunError::Input(format!(
+            "--seconds {} is out of range: accepted (0, 600]",
+            args.seconds
+        ))
+        .into());
+    }
+    if !(1..=100).contains(&args.repeat) {
+        return Err(RunError::Input(format!(
+            "--repeat {} is out of range: accepted 1 to 100",
+            args.repeat
+        ))
+        .into());
+    }
+    if !(args.dt > 0.0 && args.dt <= 0.5) {
+        return Err(RunError::Input(format!(
+            "--dt {} is out of range: accepted (0, 0.5]",
+            args.dt
+        ))
+        .into());
+    }
+    if !(args.rate.abs() <= 1.0) {
+        return Err(RunError::Input(format!(
+            "--rate {} is out of range: accepted [-1, 1]",
+            args.rate
+        ))
+        .into());
+    }
+    println!(
+        "shearjam bench: rho 0.84, harmonic, rate {:e}, dt {}, skin 0.3, one thread, {} repeats; {}",
+        args.rate,
+        args.dt,
+        args.repeat,
+        machine()
+    );
+    println!(
+        "{:>8} {:>6} {:>14} {:>10} {:>14} {:>8} {:>10} {:>8} {:>7}",
+        "N",
+        "scalar",
+        "shearjam/s",
+        "ns/step",
+        "lammps/s",
+        "ratio",
+        "bytes/pt",
+        "pairs/pt",
+        "builds"
+    );
+    let mut csv = String::from(
+        "n,scalar,shearjam_particle_steps_per_s,shearjam_min,shearjam_max,lammps_particle_steps_per_s,lammps_min,lammps_max,ratio,bytes_per_particle,pairs_per_particle,builds,steps\n",
+    );
+    let mut curves: Vec<(String, Vec<(f64, f64, f64, f64)>)> = Vec::new();
+    let mut lammps_curve = Vec::new();
+    for &n in &args.n {
+        let mut lammps_rates = Vec::new();
+        let mut ours: Vec<(String, Vec<Timing>)> = args
+            .scalar
+            .iter()
+            .map(|s| (s.clone(), Vec::new()))
+            .collect();
+        for _ in 0..args.repeat {
+            let mut steps = 0;
+            for (name, list) in ours.iter_mut() {
+                let t = if name == "f32" {
+                    time_shearjam::<f32>(n, args.rate, args.dt, args.seconds)?
+                } else {
+                    time_shearjam::<f64>(n, args.rate, args.dt, args.seconds)?
+                };
+                steps = steps.max(t.steps);
+                list.push(t);
+            }
+            if args.lammps {
+                // About as long as ours: LAMMPS is timed on steps / 3.
+                let lsteps = (steps / 3).max(100);
+                lammps_rates.push(time_lammps(&args.lmp, n, lsteps, args.dt, args.rate)?);
+            }
+        }
+        let lammps = (!lammps_rates.is_empty()).then(|| median(lammps_rates.clone()));
+        if let Some(l) = lammps {
+            let lo = lammps_rates.iter().cloned().fold(f64::INFINITY, f64::min);
+            let hi = lammps_rates.iter().cloned().fold(0.0, f64::max);
+            lammps_curve.push((n as f64, l, lo, hi));
+        }
+        for (name, list) in &ours {
+            let rates: Vec<f64> = list.iter().map(|t| t.rate).collect();
+            let ours = median(rates.clone());
+            let lo = rates.iter().cloned().fold(f64::INFINITY, f64::min);
+            let hi = rates.iter().cloned().fold(0.0, f64::max);
+            let last = list.last().expect("repeat >= 1");
+            let builds = list.iter().map(|t| t.builds).sum::<u64>();
+            let steps = list.iter().map(|t| t.steps).sum::<u64>();
+            let ratio = lammps.map(|l| ours / l);
+            println!(
+                "{:>8} {:>6} {:>14.4e} {:>10.2} {:>14} {:>8} {:>10.1} {:>8.2} {:>7}",
+                n,
+                name,
+                ours,
+                1e9 / ours,
+                lammps
+                    .map(|l| format!("{l:.4e}"))
+                    .unwrap_or_else(|| "-".into()),
+                ratio
+                    .map(|r| format!("{r:.2}"))
+                    .unwrap_or_else(|| "-".into()),
+                last.bytes_per_particle,
+                last.pairs_per_particle,
+                builds
+            );
+            let opt = |v: Option<f64>| v.map(|v| format!("{v:e}")).unwrap_or_default();
+            let lrange = |f: fn(f64, f64) -> f64, init: f64| {
+                (!lammps_rates.is_empty()).then(|| lammps_rates.iter().cloned().fold(init, f))
+            };
+            let _ = writeln!(
+                csv,
+                "{n},{name},{ours:e},{lo:e},{hi:e},{},{},{},{},{},{},{builds},{steps}",
+                opt(lammps),
+                opt(lrange(f64::min, f64::INFINITY)),
+                opt(lrange(f64::max, 0.0)),
+                opt(ratio),
+                last.bytes_per_particle,
+                last.pairs_per_particle
+            );
+            let label = format!("shearjam {name} (Heun)");
+            match curves.iter_mut().find(|(l, _)| *l == label) {
+                Some((_, c)) => c.push((n as f64, ours, lo, hi)),
+                None => curves.push((label, vec![(n as f64, ours, lo, hi)])),
+            }
+        }
+    }
+    if !lammps_curve.is_empty() {
+        curves.push(("LAMMPS (Euler, one force evaluation)".into(), lammps_curve));
+    }
+    if let Some(path) = &args.csv {
+        std::fs::write(path, &csv).with_context(|| format!("cannot write {}", path.display()))?;
+        println!("wrote {}", path.display());
+    }
+    if let Some(dir) = &args.plot {
+        let title = format!(
+            "rho 0.84, rate {:e}, dt {}; {}",
+            args.rate,
+            args.dt,
+            machine()
+        );
+        for f in crate::plot::plot_throughput(&curves, &title, dir)? {
+            println!("wrote {}", f.display());
+        }
+    }
+    Ok(())
+}

@@ -1,0 +1,138 @@
+//! The Heun step compiled for the best vector instructions this CPU has,
+//! picked at run time, so one binary is fast on a new machine and still runs
+//! on an old one.
+//!
+//! The kernel's step and force loop are `#[inline(always)]`: here they are
+//! inlined into functions compiled with AVX-512 or AVX2 enabled, and the
+//! compiler vectorises them for that width. The arithmetic is the same on
+//! every path (Rust never fuses a multiply and an add on its own, and the
+//! kernel's sums run in fixed lanes), so the paths give the same bits; the
+//! tests check that.
+//!
+//! `SHEARJAM_ISA=baseline|avx2|avx512` caps the choice (for comparisons).
+
+use shearjam_kernel::{KernelError, Neighbours, Scalar, StepReport, System};
+use std::sync::OnceLock;
+
+/// An instruction-set level the step is compiled for.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, PartialOrd, Ord)]
+pub enum Isa {
+    /// The target's baseline (SSE2 on x86-64).
+    Baseline,
+    /// AVX2 and FMA (x86-64-v3).
+    Avx2,
+    /// AVX-512 F/VL/DQ/BW/CD (x86-64-v4).
+    Avx512,
+}
+
+impl Isa {
+    /// Its name, as `SHEARJAM_ISA` takes it.
+    pub fn name(self) -> &'static str {
+        match self {
+            Isa::Baseline => "baseline",
+            Isa::Avx2 => "avx2",
+            Isa::Avx512 => "avx512",
+        }
+    }
+}
+
+/// What this CPU supports.
+pub fn detected() -> Isa {
+    #[cfg(target_arch = "x86_64")]
+    {
+        if is_x86_feature_detected!("avx512f")
+            && is_x86_feature_detected!("avx512vl")
+            && is_x86_feature_detected!("avx512dq")
+            && is_x86_feature_detected!("avx512bw")
+            && is_x86_feature_detected!("avx512cd")
+            && is_x86_feature_detected!("avx2")
+            && is_x86_feature_detected!("fma")
+        {
+            return Isa::Avx512;
+        }
+        if is_x86_feature_detected!("avx2") && is_x86_feature_detected!("fma") {
+            return Isa::Avx2;
+        }
+    }
+    Isa::Baseline
+}
+
+/// The level in use: what the CPU supports, capped by `SHEARJAM_ISA`.
+pub fn level() -> Isa {
+    static LEVEL: OnceLock<Isa> = OnceLock::new();
+    *LEVEL.get_or_init(|| {
+        let cap = match std::env::var("SHEARJAM_ISA").as_deref() {
+            Ok("baseline") => Isa::Baseline,
+            Ok("avx2") => Isa::Avx2,
+            _ => Isa::Avx512,
+        };
+        detected().min(cap)
+    })
+}
+
+/// The level in use, in words.
+pub fn isa() -> String {
+    format!("step compiled for {}", level().name())
+}
+
+/// [`System::step`] at [`level`].
+///
+/// # Errors
+/// As [`System::step`].
+#[inline]
+pub fn step<S: Scalar, N: Neighbours<S>>(
+    sys: &mut System<S, Vec<S>>,
+    nb: &mut N,
+    dt: S,
+) -> Result<StepReport<S>, KernelError> {
+    step_at(level(), sys, nb, dt)
+}
+
+/// [`System::step`] compiled for `isa` (the baseline where the CPU lacks it).
+///
+/// # Errors
+/// As [`System::step`].
+pub fn step_at<S: Scalar, N: Neighbours<S>>(
+    isa: Isa,
+    sys: &mut System<S, Vec<S>>,
+    nb: &mut N,
+    dt: S,
+) -> Result<StepReport<S>, KernelError> {
+    #[cfg(target_arch = "x86_64")]
+    {
+        let isa = isa.min(detected());
+        if isa == Isa::Avx512 {
+            // SAFETY: the CPU has these features (checked by `detected`).
+            return unsafe { x86::step_avx512(sys, nb, dt) };
+        }
+        if isa == Isa::Avx2 {
+            // SAFETY: as above.
+            return unsafe { x86::step_avx2(sys, nb, dt) };
+        }
+    }
+    let _ = isa;
+    sys.step(nb, dt)
+}
+
+#[cfg(target_arch = "x86_64")]
+mod x86 {
+    use super::*;
+
+    #[target_feature(enable = "avx512f,avx512vl,avx512dq,avx512bw,avx512cd,avx2,fma,bmi1,bmi2")]
+    pub(super) fn step_avx512<S: Scalar, N: Neighbours<S>>(
+        sys: &mut System<S, Vec<S>>,
+        nb: &mut N,
+        dt: S,
+    ) -> Result<StepReport<S>, KernelError> {
+        sys.step(nb, dt)
+    }
+
+    #[target_feature(enable = "avx2,fma,bmi1,bmi2")]
+    pub(super) fn step_avx2<S: Scalar, N: Neighbours<S>>(
+        sys: &mut System<S, Vec<S>>,
+        nb: &mut N,
+        dt: S,
+    ) -> Result<StepReport<S>, KernelError> {
+        sys.step(nb, dt)
+    }
+}
