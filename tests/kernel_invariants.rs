@@ -265,6 +265,65 @@ scalar_tests! {
             .unwrap();
     }
 
+    fn vectorised_force_loop_matches_the_simple_path<S>() {
+        // The Verlet list's branch-free loop against the generic per-pair
+        // closure over a cell list: forces and every pair sum, both
+        // potentials, strains across the whole window, after moves that
+        // keep the list and after ones that rebuild it.
+        let t = tol::<S>();
+        runner(48)
+            .run(&(configs(), any::<u64>()), |((n, rho, gamma, seed, pot), moves)| {
+                let mut simple = random_system::<S>(n, rho, gamma, seed, params(pot, 1e-3));
+                let mut fast = simple.clone();
+                let mut list = verlet_list::<S>(n);
+                let mut cells = Cells::new();
+                let mut state = moves | 1;
+                let mut rand = move || {
+                    state ^= state << 13;
+                    state ^= state >> 7;
+                    state ^= state << 17;
+                    (state >> 11) as f64 / (1u64 << 53) as f64 - 0.5
+                };
+                for round in 0..4 {
+                    let (ms, fxs, fys) = forces(&mut simple, &mut cells);
+                    let (mf, fxf, fyf) = forces(&mut fast, &mut list);
+                    ensure!(ms.contacts == mf.contacts, "round {round}: contacts {} vs {}", ms.contacts, mf.contacts);
+                    let fscale = fxs.iter().chain(&fys).fold(1e-3f64, |m, v| m.max(v.abs()));
+                    for i in 0..n {
+                        ensure!(close(fxs[i], fxf[i], t.same * 10.0, fscale) && close(fys[i], fyf[i], t.same * 10.0, fscale),
+                            "round {round}: force on {i}: ({}, {}) vs ({}, {})", fxs[i], fys[i], fxf[i], fyf[i]);
+                    }
+                    let scale = ms.virial.to_f64().abs() + 1e-3;
+                    for (what, a, b) in [
+                        ("energy", ms.energy, mf.energy),
+                        ("dU/dgamma", ms.du_dgamma, mf.du_dgamma),
+                        ("virial", ms.virial, mf.virial),
+                        ("d2U/dgamma2", ms.d2u_dgamma2, mf.d2u_dgamma2),
+                        ("sum |F|^2", ms.sum_f2, mf.sum_f2),
+                        ("max |F|^2", ms.max_f2, mf.max_f2),
+                    ] {
+                        let sc = if what.contains("F|") { fscale * fscale * n as f64 } else { scale };
+                        ensure!(close(a.to_f64(), b.to_f64(), t.same * 10.0, sc), "round {round}: {what} {:?} vs {:?}", a, b);
+                    }
+                    // Move both the same way: small moves keep the list,
+                    // the shear step of the last round rebuilds it.
+                    let g = *simple.geometry();
+                    let dg = if round == 2 { 0.3 } else { 0.01 * rand() };
+                    let step = |v: &[S], wrap: &dyn Fn(S) -> S, r: &mut dyn FnMut() -> f64| {
+                        v.iter().map(|&c| wrap(c + S::from_f64(0.02 * r()))).collect::<Vec<S>>()
+                    };
+                    let x = step(simple.x(), &|c| g.wrap_x(c), &mut rand);
+                    let y = step(simple.y(), &|c| g.wrap_y(c), &mut rand);
+                    let gam = g.gamma() + S::from_f64(dg);
+                    simple = with_state(&simple, gam, x.clone(), y.clone());
+                    fast = with_state(&fast, gam, x, y);
+                }
+                ensure!(list.builds() >= 2, "the shear step did not rebuild the list");
+                Ok(())
+            })
+            .unwrap();
+    }
+
     fn stresses_are_derivatives_of_the_energy<S>() {
         let t = tol::<S>();
         let (checked, cases) = (std::cell::Cell::new(0), 48);

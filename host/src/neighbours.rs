@@ -56,6 +56,20 @@ impl<S: Scalar> HostList<S> {
         self.list.storage_bytes()
     }
 
+    #[inline(never)]
+    fn prepare_slow(
+        &mut self,
+        geom: &LeesEdwards<S>,
+        x: &[S],
+        y: &[S],
+        radius: &[S],
+        cutoff: S,
+    ) -> Result<(), KernelError> {
+        self.with_growth(x.len().min(y.len()), |l| {
+            l.prepare(geom, x, y, radius, cutoff)
+        })
+    }
+
     fn grow(&mut self, n: usize) {
         let skin = self.list.skin();
         let placeholder = VerletList::new(skin, Vec::new(), Vec::new());
@@ -105,6 +119,7 @@ impl<S: Scalar> Neighbours<S> for HostList<S> {
         self.with_growth(x.len().min(y.len()), |l| l.rebuild(geom, x, y, cutoff))
     }
 
+    #[inline(always)]
     fn prepare(
         &mut self,
         geom: &LeesEdwards<S>,
@@ -113,9 +128,11 @@ impl<S: Scalar> Neighbours<S> for HostList<S> {
         radius: &[S],
         cutoff: S,
     ) -> Result<(), KernelError> {
-        self.with_growth(x.len().min(y.len()), |l| {
-            l.prepare(geom, x, y, radius, cutoff)
-        })
+        // The common case, inlined into the step: the list is still good.
+        if self.list.is_current(geom, x, y, cutoff, true) {
+            return Ok(());
+        }
+        self.prepare_slow(geom, x, y, radius, cutoff)
     }
 
     #[inline(always)]

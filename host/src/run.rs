@@ -379,6 +379,8 @@ fn initial_state(cfg: &RunConfig) -> Result<RunState> {
             let geom = LeesEdwards::new(lx, ly, 0.0).map_err(|e| RunError::Input(e.to_string()))?;
             let (mut x, mut y) = (vec![0.0; n], vec![0.0; n]);
             random_positions(&mut Pcg64::seed_from_u64(cfg.seed), &geom, &mut x, &mut y);
+            // Numbered in cell order, so the force loop reads memory in order.
+            crate::neighbours::spatial_sort(lx, ly, &mut x, &mut y, &mut radius);
             Snapshot {
                 lx,
                 ly,

@@ -67,6 +67,11 @@ pub trait Neighbours<S: Scalar> {
     /// contact distances of [`crate::VerletList`]) overrides it; the default
     /// ignores the radii.
     ///
+    /// After `prepare`, [`Self::for_each_pair`] offers at least every pair
+    /// closer than its contact distance `radius[i] + radius[j]` (the pairs
+    /// that interact), not necessarily every pair within `cutoff`: a
+    /// Verlet list keeps each pair within its own distance plus the skin.
+    ///
     /// # Errors
     /// As [`Self::rebuild`].
     fn prepare(

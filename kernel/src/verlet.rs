@@ -23,18 +23,20 @@
 //!
 //! ## Order and the force loop
 //!
-//! Pairs are stored as two index arrays sorted by `(i, j)`, so the
-//! interacting pairs are visited in the same order whenever the list was
-//! built: a run's floating-point sums do not depend on its rebuild history
-//! (bit-exact restarts).
+//! Pairs are stored as two index arrays sorted by `(i, j)` (with their
+//! contact distances alongside), so the interacting pairs are visited in the
+//! same order whenever the list was built.
 //!
 //! The force loop ([`Neighbours::accumulate_forces`]) works on blocks of
-//! pairs: a first, branch-free pass computes each pair's force and sums into
-//! small stack buffers (the minimum image by a rounding that needs no library
-//! call, the cut-off by a select rather than a branch), a form the compiler
-//! vectorises; a second pass scatters the forces to the particles. The pair
-//! sums are accumulated in [`LANES`] fixed partial sums, combined in a fixed
-//! order at the end, so the result is the same bits with or without SIMD.
+//! pairs: a first, branch-free pass computes each pair's force and pair-sum
+//! terms into small stack buffers (the minimum image by a rounding that needs
+//! no library call, the cut-off by a select rather than a branch), a form
+//! the compiler vectorises; a second, scalar pass scatters the forces to the
+//! particles and adds the pair sums in list order. A pair that does not touch
+//! contributes an exact `+0` to every force and sum, so the results depend
+//! on the interacting pairs and their order only, not on what else the list
+//! holds: a run's bits do not depend on when its list was rebuilt (bit-exact
+//! restarts), nor on the vector width (no sum is split into lanes).
 
 use crate::error::KernelError;
 use crate::geometry::LeesEdwards;
@@ -43,7 +45,8 @@ use crate::potential::Potential;
 use crate::scalar::Scalar;
 use crate::system::Measurement;
 
-/// Partial sums the force loop keeps for each pair sum.
+/// Partial sums kept by the kernel's vectorised reductions over particles
+/// (`sum |F|^2`, maxima) and of the contact count.
 pub const LANES: usize = 8;
 /// Pairs per block of the force loop (a multiple of [`LANES`]).
 const BLOCK: usize = 128;
@@ -224,7 +227,22 @@ impl<S: Scalar, R: AsRef<[S]> + AsMut<[S]>, U: AsRef<[u32]> + AsMut<[u32]>> Verl
             + self.ints.as_ref().len() * core::mem::size_of::<u32>()
     }
 
-    /// True while the list still holds every pair within `cutoff`.
+    /// True while the list still holds every pair within `cutoff` and,
+    /// if `with_distances`, the pairs' contact distances (one vectorised
+    /// pass over the particles; inlined into the caller's step).
+    #[inline(always)]
+    pub fn is_current(
+        &self,
+        geom: &LeesEdwards<S>,
+        x: &[S],
+        y: &[S],
+        cutoff: S,
+        with_distances: bool,
+    ) -> bool {
+        (self.has_d || !with_distances) && self.still_valid(geom, x, y, cutoff)
+    }
+
+    #[inline(always)]
     fn still_valid(&self, geom: &LeesEdwards<S>, x: &[S], y: &[S], cutoff: S) -> bool {
         let n = self.n;
         if !self.valid
@@ -261,6 +279,7 @@ impl<S: Scalar, R: AsRef<[S]> + AsMut<[S]>, U: AsRef<[u32]> + AsMut<[u32]>> Verl
 
     /// Builds the list from scratch for the positions `x`, `y`, with the
     /// pairs' contact distances if `radius` is given.
+    #[inline(never)]
     fn build(
         &mut self,
         geom: &LeesEdwards<S>,
@@ -345,6 +364,7 @@ impl<S: Scalar, R: AsRef<[S]> + AsMut<[S]>, U: AsRef<[u32]> + AsMut<[u32]>> Verl
         // Pairs, particle by particle in index order, so they come out sorted
         // by i; each particle's few partners are then sorted by j.
         let reach2 = reach * reach;
+        let skin = self.skin;
         let gamma = geom.gamma();
         let hx = lx / ncx as f64;
         let widened = rc * (1.0 + gamma.to_f64().abs());
@@ -372,14 +392,26 @@ impl<S: Scalar, R: AsRef<[S]> + AsMut<[S]>, U: AsRef<[u32]> + AsMut<[u32]>> Verl
                         }
                         let j = j as usize;
                         let (rx, ry) = geom.separation_at(gamma, xi, yi, x[j], y[j]);
-                        if rx * rx + ry * ry < reach2 {
+                        let r2 = rx * rx + ry * ry;
+                        // With the radii, each pair's own reach: its contact
+                        // distance plus the skin (a pair of small disks needs
+                        // 1.3, not the largest 1.7: a fifth fewer pairs).
+                        let (keep, d) = match radius {
+                            Some(r) => {
+                                let d = r[i] + r[j];
+                                let own = d + skin;
+                                (r2 < own * own, d)
+                            }
+                            None => (r2 < reach2, S::zero()),
+                        };
+                        if keep {
                             if np == cap {
                                 return Err(KernelError::TooManyPairs { capacity: cap });
                             }
                             pi[np] = i as u32;
                             pj[np] = j as u32;
-                            if let Some(r) = radius {
-                                dist[np] = r[i] + r[j];
+                            if radius.is_some() {
+                                dist[np] = d;
                             }
                             np += 1;
                         }
@@ -438,41 +470,6 @@ struct Block<S> {
     virial: [S; BLOCK],
     d2u: [S; BLOCK],
     contact: [u32; BLOCK],
-}
-
-/// Lane-wise partial sums of the pair sums.
-struct Lanes<S> {
-    energy: [S; LANES],
-    du: [S; LANES],
-    virial: [S; LANES],
-    d2u: [S; LANES],
-    contacts: [u32; LANES],
-}
-
-#[inline(always)]
-fn add_lanes<S: Scalar>(acc: &mut [S; LANES], v: &[S]) {
-    let mut a = *acc;
-    let chunks = v.chunks_exact(LANES);
-    let rest = chunks.remainder();
-    for c in chunks {
-        for l in 0..LANES {
-            a[l] += c[l];
-        }
-    }
-    for (a, &b) in a.iter_mut().zip(rest) {
-        *a += b;
-    }
-    *acc = a;
-}
-
-#[inline(always)]
-fn total<S: Scalar>(acc: &[S; LANES]) -> S {
-    // A fixed pairwise order.
-    let mut s = [S::zero(); LANES / 2];
-    for (k, v) in s.iter_mut().enumerate() {
-        *v = acc[2 * k] + acc[2 * k + 1];
-    }
-    (s[0] + s[1]) + (s[2] + s[3])
 }
 
 /// The branch-free pass over one block of pairs: forces into `b.fx`, `b.fy`,
@@ -598,13 +595,13 @@ impl<S: Scalar, R: AsRef<[S]> + AsMut<[S]>, U: AsRef<[u32]> + AsMut<[u32]>> Verl
             d2u: [z; BLOCK],
             contact: [0; BLOCK],
         };
-        let mut acc = Lanes {
-            energy: [z; LANES],
-            du: [z; LANES],
-            virial: [z; LANES],
-            d2u: [z; LANES],
-            contacts: [0; LANES],
-        };
+        let mut contacts = [0u32; LANES];
+        // The sums run in list order, one pair after another: a pair that
+        // does not touch adds an exact +0, so the sums see the interacting
+        // pairs in (i, j) order whatever else the list holds, and a run's
+        // bits do not depend on when its list was built (bit-exact
+        // restarts). The scatter loop is scalar anyway; the sums ride along.
+        let (mut energy, mut du, mut virial, mut d2u) = (z, z, z, z);
         let mut start = 0;
         while start < pi.len() {
             let end = (start + BLOCK).min(pi.len());
@@ -619,37 +616,37 @@ impl<S: Scalar, R: AsRef<[S]> + AsMut<[S]>, U: AsRef<[u32]> + AsMut<[u32]>> Verl
                 *at(fy, i) += c;
                 *at(fx, j) -= a;
                 *at(fy, j) -= c;
+                du += b.du[k];
+                if FULL {
+                    energy += b.energy[k];
+                    virial += b.virial[k];
+                    d2u += b.d2u[k];
+                }
             }
-            add_lanes(&mut acc.du, &b.du[..len]);
             if FULL {
-                add_lanes(&mut acc.energy, &b.energy[..len]);
-                add_lanes(&mut acc.virial, &b.virial[..len]);
-                add_lanes(&mut acc.d2u, &b.d2u[..len]);
-                let mut c = acc.contacts;
+                // Integer counts: any order gives the same sum.
                 let chunks = b.contact[..len].chunks_exact(LANES);
                 let rest = chunks.remainder();
                 for ch in chunks {
                     for l in 0..LANES {
-                        c[l] += ch[l];
+                        contacts[l] += ch[l];
                     }
                 }
-                for (a, &v) in c.iter_mut().zip(rest) {
+                for (a, &v) in contacts.iter_mut().zip(rest) {
                     *a += v;
                 }
-                acc.contacts = c;
             }
             start = end;
         }
-        let mut m = Measurement::default();
+        let mut m = Measurement {
+            du_dgamma: du,
+            ..Measurement::default()
+        };
         if FULL {
-            m.energy = total(&acc.energy);
-            m.du_dgamma = total(&acc.du);
-            m.virial = total(&acc.virial);
-            m.d2u_dgamma2 = total(&acc.d2u);
-            m.contacts = acc.contacts.iter().sum();
-        } else {
-            // The strain's equation of motion needs dU/dgamma at every stage.
-            m.du_dgamma = total(&acc.du);
+            m.energy = energy;
+            m.virial = virial;
+            m.d2u_dgamma2 = d2u;
+            m.contacts = contacts.iter().sum();
         }
         m
     }
@@ -671,6 +668,7 @@ impl<S: Scalar, R: AsRef<[S]> + AsMut<[S]>, U: AsRef<[u32]> + AsMut<[u32]>> Neig
         self.build(geom, x, y, None, cutoff)
     }
 
+    #[inline(always)]
     fn prepare(
         &mut self,
         geom: &LeesEdwards<S>,
@@ -679,7 +677,7 @@ impl<S: Scalar, R: AsRef<[S]> + AsMut<[S]>, U: AsRef<[u32]> + AsMut<[u32]>> Neig
         radius: &[S],
         cutoff: S,
     ) -> Result<(), KernelError> {
-        if self.has_d && self.still_valid(geom, x, y, cutoff) {
+        if self.is_current(geom, x, y, cutoff, true) {
             return Ok(());
         }
         self.build(geom, x, y, Some(radius), cutoff)
