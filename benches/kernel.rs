@@ -7,7 +7,8 @@
 //!   force loop, compiled for the best instruction set the CPU has);
 //! - `heun_step_baseline`: the same step compiled for the target's baseline
 //!   (SSE2 on x86-64), to show what the vector instructions give;
-//! - `force_eval`: one force evaluation with all pair sums (the list valid);
+//! - `force_eval`: one force evaluation with all pair sums (the list valid;
+//!   compiled for the best instruction set, as `heun_step`);
 //! - `force_eval_cells`: the simple path, a cell list rebuilt and searched at
 //!   every evaluation with the generic per-pair closure (the reference the
 //!   fast path is tested against);
@@ -58,7 +59,7 @@ fn bench_type<S: Scalar>(c: &mut Criterion, sizes: &[usize]) {
             b.iter(|| black_box(dispatch::step_at(Isa::Baseline, &mut sys, &mut list, dt).unwrap()))
         });
         group.bench_with_input(BenchmarkId::new("force_eval", n), &n, |b, _| {
-            b.iter(|| black_box(sys.measure(&mut list).unwrap()))
+            b.iter(|| black_box(dispatch::measure(&mut sys, &mut list).unwrap()))
         });
         group.bench_with_input(BenchmarkId::new("force_eval_cells", n), &n, |b, _| {
             b.iter(|| black_box(sys.measure(&mut *cells).unwrap()))

@@ -11,7 +11,9 @@
 //!
 //! `SHEARJAM_ISA=baseline|avx2|avx512` caps the choice (for comparisons).
 
-use shearjam_kernel::{KernelError, Neighbours, Scalar, StepReport, System};
+use shearjam_kernel::{
+    KernelError, Measurement, Neighbours, Scalar, StepReport, Stiffness, System,
+};
 use std::sync::OnceLock;
 
 /// An instruction-set level the step is compiled for.
@@ -75,6 +77,26 @@ pub fn isa() -> String {
     format!("step compiled for {}", level().name())
 }
 
+/// Runs `f` compiled for `isa` (the baseline where the CPU lacks it): the
+/// kernel's `#[inline(always)]` step and force loop inline into it.
+#[inline(always)]
+pub fn at_level<R>(isa: Isa, f: impl FnOnce() -> R) -> R {
+    #[cfg(target_arch = "x86_64")]
+    {
+        let isa = isa.min(detected());
+        if isa == Isa::Avx512 {
+            // SAFETY: the CPU has these features (checked by `detected`).
+            return unsafe { x86::avx512(f) };
+        }
+        if isa == Isa::Avx2 {
+            // SAFETY: as above.
+            return unsafe { x86::avx2(f) };
+        }
+    }
+    let _ = isa;
+    f()
+}
+
 /// [`System::step`] at [`level`].
 ///
 /// # Errors
@@ -98,41 +120,42 @@ pub fn step_at<S: Scalar, N: Neighbours<S>>(
     nb: &mut N,
     dt: S,
 ) -> Result<StepReport<S>, KernelError> {
-    #[cfg(target_arch = "x86_64")]
-    {
-        let isa = isa.min(detected());
-        if isa == Isa::Avx512 {
-            // SAFETY: the CPU has these features (checked by `detected`).
-            return unsafe { x86::step_avx512(sys, nb, dt) };
-        }
-        if isa == Isa::Avx2 {
-            // SAFETY: as above.
-            return unsafe { x86::step_avx2(sys, nb, dt) };
-        }
-    }
-    let _ = isa;
-    sys.step(nb, dt)
+    at_level(isa, || sys.step(nb, dt))
+}
+
+/// [`System::measure`] (one force evaluation with every observable) at
+/// [`level`].
+///
+/// # Errors
+/// As [`System::measure`].
+pub fn measure<S: Scalar, N: Neighbours<S>>(
+    sys: &mut System<S, Vec<S>>,
+    nb: &mut N,
+) -> Result<Measurement<S>, KernelError> {
+    at_level(level(), || sys.measure(nb))
+}
+
+/// [`System::stiffness`] at [`level`].
+///
+/// # Errors
+/// As [`System::stiffness`].
+pub fn stiffness<S: Scalar, N: Neighbours<S>>(
+    sys: &mut System<S, Vec<S>>,
+    nb: &mut N,
+    max_iterations: u32,
+) -> Result<Stiffness, KernelError> {
+    at_level(level(), || sys.stiffness(nb, max_iterations))
 }
 
 #[cfg(target_arch = "x86_64")]
 mod x86 {
-    use super::*;
-
     #[target_feature(enable = "avx512f,avx512vl,avx512dq,avx512bw,avx512cd,avx2,fma,bmi1,bmi2")]
-    pub(super) fn step_avx512<S: Scalar, N: Neighbours<S>>(
-        sys: &mut System<S, Vec<S>>,
-        nb: &mut N,
-        dt: S,
-    ) -> Result<StepReport<S>, KernelError> {
-        sys.step(nb, dt)
+    pub(super) fn avx512<R>(f: impl FnOnce() -> R) -> R {
+        f()
     }
 
     #[target_feature(enable = "avx2,fma,bmi1,bmi2")]
-    pub(super) fn step_avx2<S: Scalar, N: Neighbours<S>>(
-        sys: &mut System<S, Vec<S>>,
-        nb: &mut N,
-        dt: S,
-    ) -> Result<StepReport<S>, KernelError> {
-        sys.step(nb, dt)
+    pub(super) fn avx2<R>(f: impl FnOnce() -> R) -> R {
+        f()
     }
 }

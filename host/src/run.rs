@@ -612,9 +612,8 @@ fn run_loop<S: Scalar, N: Neighbours<S>>(
     let mut outputs = open_outputs(out, &st, resumed)?;
     if !resumed {
         // The first stability estimate decides (or checks) dt.
-        let m = sys.measure(cells).map_err(kernel_input)?;
-        let stiff = sys
-            .stiffness(cells, STIFFNESS_ITERATIONS)
+        let m = crate::dispatch::measure(&mut sys, cells).map_err(kernel_input)?;
+        let stiff = crate::dispatch::stiffness(&mut sys, cells, STIFFNESS_ITERATIONS)
             .map_err(kernel_input)?;
         st.lambda_max = stiff.lambda_max;
         let gd0 = if stress {
@@ -678,12 +677,11 @@ fn run_loop<S: Scalar, N: Neighbours<S>>(
 
         // Re-check the stability limit now and then.
         if st.step > 0 && st.step % RECHECK_STEPS == 0 {
-            let stiff = sys
-                .stiffness(cells, STIFFNESS_ITERATIONS)
+            let stiff = crate::dispatch::stiffness(&mut sys, cells, STIFFNESS_ITERATIONS)
                 .context("stiffness estimate")?;
             st.lambda_max = stiff.lambda_max;
             if st.dt_auto {
-                let m = sys.measure(cells)?;
+                let m = crate::dispatch::measure(&mut sys, cells)?;
                 let gd = if stress {
                     cfg.d_gamma * (area * cfg.sigma - m.du_dgamma.to_f64())
                 } else {
@@ -838,7 +836,7 @@ fn run_loop<S: Scalar, N: Neighbours<S>>(
     }
 
     // Final products: last frame, final.xyz, gx.csv, summary.json.
-    let final_energy = sys.measure(cells)?.energy.to_f64();
+    let final_energy = crate::dispatch::measure(&mut sys, cells)?.energy.to_f64();
     if st.last_frame_step != Some(st.step) {
         write_frame(&mut outputs, &mut st)?;
     }

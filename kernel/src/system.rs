@@ -698,8 +698,8 @@ impl<S: Scalar, B: AsRef<[S]> + AsMut<[S]>> System<S, B> {
         let (xs, ys) = (self.x.as_mut(), self.y.as_mut());
         let (lx, ly) = (self.geom.lx(), self.geom.ly());
         for i in 0..n {
-            xs[i] = xs[i] + dt * k1x[i];
-            ys[i] = ys[i] + dt * k1y[i];
+            xs[i] += dt * k1x[i];
+            ys[i] += dt * k1y[i];
         }
         // Wrapping: almost every particle is still inside, and checking that
         // first vectorises; only the few outside pay for the wrap.
@@ -744,6 +744,7 @@ impl<S: Scalar, B: AsRef<[S]> + AsMut<[S]>> System<S, B> {
     ///
     /// # Errors
     /// A capacity error from the neighbour structure.
+    #[inline(always)]
     pub fn stiffness<N: Neighbours<S>>(
         &mut self,
         nb: &mut N,

@@ -223,8 +223,7 @@ impl<S: Scalar, R: AsRef<[S]> + AsMut<[S]>, U: AsRef<[u32]> + AsMut<[u32]>> Verl
     }
     /// Bytes of storage this list holds (both buffers, whatever their use).
     pub fn storage_bytes(&self) -> usize {
-        self.reals.as_ref().len() * core::mem::size_of::<S>()
-            + self.ints.as_ref().len() * core::mem::size_of::<u32>()
+        core::mem::size_of_val(self.reals.as_ref()) + core::mem::size_of_val(self.ints.as_ref())
     }
 
     /// True while the list still holds every pair within `cutoff` and,
