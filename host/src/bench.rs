@@ -78,6 +78,9 @@ pub struct Timing {
     pub bytes_per_particle: f64,
 }
 
+/// A relaxed system and its neighbour list.
+pub type Bench<S> = (System<S, Vec<S>>, HostList<S>);
+
 /// The median of a non-empty list.
 fn median(mut v: Vec<f64>) -> f64 {
     v.sort_by(f64::total_cmp);
@@ -97,7 +100,7 @@ pub fn sheared_state<S: Scalar>(
     dt: f64,
     relax_steps: u64,
     seed: u64,
-) -> Result<(System<S, Vec<S>>, HostList<S>)> {
+) -> Result<Bench<S>> {
     let mut radius = vec![0.0f64; n];
     bidisperse_radii(&mut radius);
     let area: f64 = radius.iter().map(|r| std::f64::consts::PI * r * r).sum();
@@ -276,7 +279,7 @@ pub fn command(args: BenchArgs) -> Result<()> {
         ))
         .into());
     }
-    if !(args.rate.abs() <= 1.0) {
+    if args.rate.is_nan() || args.rate.abs() > 1.0 {
         return Err(RunError::Input(format!(
             "--rate {} is out of range: accepted [-1, 1]",
             args.rate
@@ -305,7 +308,7 @@ pub fn command(args: BenchArgs) -> Result<()> {
     let mut csv = String::from(
         "n,scalar,shearjam_particle_steps_per_s,shearjam_min,shearjam_max,lammps_particle_steps_per_s,lammps_min,lammps_max,ratio,bytes_per_particle,pairs_per_particle,builds,steps\n",
     );
-    let mut curves: Vec<(String, Vec<(f64, f64, f64, f64)>)> = Vec::new();
+    let mut curves: Vec<crate::plot::Curve> = Vec::new();
     let mut lammps_curve = Vec::new();
     for &n in &args.n {
         let mut lammps_rates = Vec::new();

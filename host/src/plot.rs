@@ -2174,6 +2174,75 @@ fn draw_panel<DB: DrawingBackend>(
     Ok(())
 }
 
+/// A labelled curve of `(n, median, min, max)` points.
+pub type Curve = (String, Vec<(f64, f64, f64, f64)>);
+
+/// Draws `throughput.svg` and `throughput.png` into `out`: particle-steps
+/// per second against N, one curve per code. Each curve is a label and
+/// `(n, median, min, max)` points; the bars span min to max.
+pub fn plot_throughput(curves: &[Curve], title: &str, out: &Path) -> Result<Vec<PathBuf>> {
+    register_font()?;
+    std::fs::create_dir_all(out)
+        .with_context(|| format!("cannot create the figure directory {}", out.display()))?;
+    let mut panel = Panel::new(
+        title.into(),
+        Axis::log("N"),
+        Axis::log("particle-steps per second"),
+    );
+    for (k, (label, points)) in curves.iter().enumerate() {
+        let rows = points
+            .iter()
+            .map(|&(n, median, lo, hi)| Row {
+                index: k,
+                rho: 0.84,
+                sigma: 0.0,
+                n: n as usize,
+                branch: Branch::Unknown,
+                x: n,
+                y: median,
+                // Symmetric bars in the log plot would misstate a skewed
+                // spread: the larger side is drawn.
+                y_err: Some((hi - median).max(median - lo)).filter(|e| e.is_finite()),
+                used: None,
+            })
+            .collect();
+        panel.series.push(Series {
+            label: label.clone(),
+            style: Style::nth(k),
+            fill: Fill::Always,
+            mode: Mode::Points,
+            rows,
+            in_legend: true,
+            join: true,
+        });
+    }
+    let mut text = String::from("code,n,particle_steps_per_s,min,max\n");
+    for (label, points) in curves {
+        for &(n, m, lo, hi) in points {
+            let _ = writeln!(
+                text,
+                "{},{},{},{},{}",
+                csv_text(label),
+                n,
+                num(m),
+                num(lo),
+                num(hi)
+            );
+        }
+    }
+    let fig = Figure {
+        name: "throughput",
+        size: (BASE.0 + 260.0, BASE.1),
+        panels: vec![(panel, 1.0)],
+        csvs: vec![Csv {
+            name: "throughput.csv".into(),
+            text,
+        }],
+        notes: Vec::new(),
+    };
+    write_figure(&fig, out)
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -2273,74 +2342,4 @@ mod tests {
             assert_ne!(font.glyph_id(c).0, 0, "the font has no glyph for {c:?}");
         }
     }
-}
-
-/// Draws `throughput.svg` and `throughput.png` into `out`: particle-steps
-/// per second against N, one curve per code. Each curve is a label and
-/// `(n, median, min, max)` points; the bars span min to max.
-pub fn plot_throughput(
-    curves: &[(String, Vec<(f64, f64, f64, f64)>)],
-    title: &str,
-    out: &Path,
-) -> Result<Vec<PathBuf>> {
-    register_font()?;
-    std::fs::create_dir_all(out)
-        .with_context(|| format!("cannot create the figure directory {}", out.display()))?;
-    let mut panel = Panel::new(
-        title.into(),
-        Axis::log("N"),
-        Axis::log("particle-steps per second"),
-    );
-    for (k, (label, points)) in curves.iter().enumerate() {
-        let rows = points
-            .iter()
-            .map(|&(n, median, lo, hi)| Row {
-                index: k,
-                rho: 0.84,
-                sigma: 0.0,
-                n: n as usize,
-                branch: Branch::Unknown,
-                x: n,
-                y: median,
-                // Symmetric bars in the log plot would misstate a skewed
-                // spread: the larger side is drawn.
-                y_err: Some((hi - median).max(median - lo)).filter(|e| e.is_finite()),
-                used: None,
-            })
-            .collect();
-        panel.series.push(Series {
-            label: label.clone(),
-            style: Style::nth(k),
-            fill: Fill::Always,
-            mode: Mode::Points,
-            rows,
-            in_legend: true,
-            join: true,
-        });
-    }
-    let mut text = String::from("code,n,particle_steps_per_s,min,max\n");
-    for (label, points) in curves {
-        for &(n, m, lo, hi) in points {
-            let _ = writeln!(
-                text,
-                "{},{},{},{},{}",
-                csv_text(label),
-                n,
-                num(m),
-                num(lo),
-                num(hi)
-            );
-        }
-    }
-    let fig = Figure {
-        name: "throughput",
-        size: (BASE.0 + 260.0, BASE.1),
-        panels: vec![(panel, 1.0)],
-        csvs: vec![Csv {
-            name: "throughput.csv".into(),
-            text,
-        }],
-        notes: Vec::new(),
-    };
-    write_figure(&fig, out)
 }
