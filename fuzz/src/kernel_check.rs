@@ -4,12 +4,15 @@
 //! Arbitrary positions, radii, strains, box sizes and parameters go to
 //! validation; whatever validates must step without panicking, give no NaN
 //! from finite input, and its cell list must find exactly the brute-force
-//! pairs.
+//! pairs. The same steps on the Verlet list and its vectorised force loop
+//! (over storage sized by its own `*_needed` functions) must not panic
+//! either, and give the same contact count as the simple path at sane
+//! strains wherever no pair sits at an exact half-box tie.
 
 use arbitrary::Arbitrary;
 use shearjam_kernel::{
     BruteForce, CellList, Ensemble, Fix, LeesEdwards, Neighbours, Params, Potential, Scalar,
-    System, WORK_PER_PARTICLE,
+    System, VerletList, WORK_PER_PARTICLE,
 };
 
 /// Largest system a fuzz input may describe (bigger ones are cut).
@@ -124,6 +127,52 @@ fn check_type<S: Scalar>(input: &KernelInput) {
         assert!(a == b, "cell list pairs differ from brute force");
     }
 
+    // The Verlet list and its fast loop on the same state: an error value
+    // or a measurement, never a panic; the same contacts as brute force.
+    let mut fast = sys.clone();
+    let storage_ok = g.lx().to_f64().is_finite() && g.ly().to_f64().is_finite();
+    let ints = VerletList::<S, Vec<S>, Vec<u32>>::ints_needed(
+        n,
+        g.lx().to_f64(),
+        g.ly().to_f64(),
+        sys.cutoff().to_f64(),
+        0.3,
+        4.0,
+    );
+    if storage_ok && ints < 1 << 22 {
+        let reals = VerletList::<S, Vec<S>, Vec<u32>>::reals_needed(n, 4.0);
+        let mut list = VerletList::new(S::from_f64(0.3), vec![S::zero(); reals], vec![0u32; ints]);
+        if let (Ok(a), Ok(b)) = (
+            fast.measure(&mut list),
+            sys.clone().measure(&mut BruteForce),
+        ) {
+            // At huge strains (before the first remap) both paths' sheared
+            // separations lose their precision, each in its own way.
+            let comparable = !half_box_ties(&sys) && g.gamma().to_f64().abs() < 4.0;
+            assert!(
+                !comparable || a.contacts == b.contacts,
+                "Verlet list contacts {} vs brute force {}",
+                a.contacts,
+                b.contacts
+            );
+            for v in [a.energy, a.du_dgamma, a.virial, a.d2u_dgamma2, a.sum_f2] {
+                assert!(v.is_finite(), "non-finite fast-path sum {a:?}");
+            }
+            let dt = S::from_f64(input.dt);
+            for _ in 0..3 {
+                if fast.step(&mut list, dt).is_err() {
+                    break;
+                }
+                for (&xi, &yi) in fast.x().iter().zip(fast.y()) {
+                    assert!(
+                        xi.is_finite() && yi.is_finite(),
+                        "non-finite position (Verlet)"
+                    );
+                }
+            }
+        }
+    }
+
     // Steps from finite input give finite output, or an error value.
     let dt = S::from_f64(input.dt);
     for _ in 0..3 {
@@ -154,4 +203,18 @@ fn check_type<S: Scalar>(input: &KernelInput) {
     if let Ok(st) = sys.stiffness(&mut BruteForce, 20) {
         assert!(!st.lambda_max.is_nan(), "NaN stiffness");
     }
+}
+
+/// True if some pair's y separation is an exact half box, where the two
+/// minimum-image conventions (floor and round-to-even) pick different images
+/// and so different sheared x separations.
+fn half_box_ties<S: Scalar, B: AsRef<[S]> + AsMut<[S]>>(sys: &System<S, B>) -> bool {
+    let ly = sys.geometry().ly().to_f64();
+    let y = sys.y();
+    (0..y.len()).any(|i| {
+        (0..i).any(|j| {
+            let d = (y[i].to_f64() - y[j].to_f64()).abs();
+            d == 0.5 * ly || d == 1.5 * ly
+        })
+    })
 }

@@ -110,6 +110,10 @@ pub trait Scalar:
         w
     }
 
+    /// Magnitudes below which [`Scalar::rint`] is exact (2^51 for `f64`,
+    /// 2^22 for `f32`; unbounded for the fixed-point type).
+    const RINT_EXACT: f64;
+
     /// The nearest integer (ties to even), exact for magnitudes below
     /// 2^51 (`f64`) or 2^22 (`f32`), without a library call or a branch: the
     /// form a vectorised loop needs. Larger magnitudes give some nearby
@@ -141,6 +145,7 @@ pub trait Scalar:
 impl Scalar for f64 {
     const NAME: &'static str = "f64";
     const MAX_MAGNITUDE: f64 = 1e150;
+    const RINT_EXACT: f64 = 2_251_799_813_685_248.0;
     #[inline(always)]
     fn zero() -> Self {
         0.0
@@ -198,6 +203,7 @@ impl Scalar for f64 {
 impl Scalar for f32 {
     const NAME: &'static str = "f32";
     const MAX_MAGNITUDE: f64 = 1e18;
+    const RINT_EXACT: f64 = 4_194_304.0;
     #[inline(always)]
     fn zero() -> Self {
         0.0
@@ -251,6 +257,7 @@ impl Scalar for f32 {
 
 impl Scalar for Fix {
     const NAME: &'static str = "I32F32";
+    const RINT_EXACT: f64 = f64::INFINITY;
     // Products of two lengths must stay below 2^31.
     const MAX_MAGNITUDE: f64 = 1.0e9;
     #[inline(always)]

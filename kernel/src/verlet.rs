@@ -103,6 +103,18 @@ fn stencil(k: usize, n: usize) -> (usize, usize) {
     }
 }
 
+/// True if the rounding minimum image ([`Scalar::periodic_rint`]) is exact
+/// for every separation in this box at strain `gamma`: reduced x
+/// separations reach `|gamma| ly` plus a couple of box lengths (positions of
+/// a predictor stage may sit a little outside), which must stay far below
+/// the rounding's exact range. Past it (a box built at a huge strain, before
+/// its first remap) the callers take the simple path.
+#[inline(always)]
+fn rint_is_exact<S: Scalar>(geom: &LeesEdwards<S>, gamma: S) -> bool {
+    let (lx, ly) = (geom.lx().to_f64(), geom.ly().to_f64());
+    (gamma.to_f64().abs() * ly + 4.0 * lx) / lx < S::RINT_EXACT * 0.25
+}
+
 /// `ceil(n * pairs_per_particle)`, saturating.
 fn pair_count(n: usize, pairs_per_particle: f64) -> usize {
     let pairs = libm::ceil(n as f64 * pairs_per_particle.max(0.0));
@@ -255,6 +267,9 @@ impl<S: Scalar, R: AsRef<[S]> + AsMut<[S]>, U: AsRef<[u32]> + AsMut<[u32]>> Verl
         let (lx, ly) = (geom.lx(), geom.ly());
         let (ilx, ily) = (S::one() / lx, S::one() / ly);
         let gamma = geom.gamma();
+        if !rint_is_exact(geom, gamma) {
+            return false;
+        }
         let reach = self.cutoff_ref + self.skin;
         let dg = (gamma - self.gamma_ref).abs();
         let affine = dg * reach;
@@ -724,6 +739,7 @@ impl<S: Scalar, R: AsRef<[S]> + AsMut<[S]>, U: AsRef<[u32]> + AsMut<[u32]>> Neig
         // has no radii) the caller's simple loop does the work.
         if !self.valid
             || !self.has_d
+            || !rint_is_exact(geom, gamma)
             || x.len() < n
             || y.len() < n
             || radius.len() < n
