@@ -40,6 +40,17 @@ fn params<S: Scalar>(potential: Potential, sigma: f64) -> Params<S> {
     }
 }
 
+/// A xorshift generator of uniform values in [-0.5, 0.5) from `seed`.
+fn centred_uniform(seed: u64) -> impl FnMut() -> f64 {
+    let mut state = seed | 1;
+    move || {
+        state ^= state << 13;
+        state ^= state >> 7;
+        state ^= state << 17;
+        (state >> 11) as f64 / (1u64 << 53) as f64 - 0.5
+    }
+}
+
 fn close(a: f64, b: f64, rel: f64, scale: f64) -> bool {
     (a - b).abs() <= rel * scale.max(a.abs()).max(b.abs())
 }
@@ -236,13 +247,7 @@ scalar_tests! {
                 let rc = sys.cutoff();
                 let (mut x, mut y) = (sys.x().to_vec(), sys.y().to_vec());
                 let mut list = verlet_list::<S>(n);
-                let mut state = moves | 1;
-                let mut rand = move || {
-                    state ^= state << 13;
-                    state ^= state >> 7;
-                    state ^= state << 17;
-                    (state >> 11) as f64 / (1u64 << 53) as f64 - 0.5
-                };
+                let mut rand = centred_uniform(moves);
                 for round in 0..12 {
                     // Small random moves and a little shear: some rounds keep
                     // the list, some force a rebuild.
@@ -277,13 +282,7 @@ scalar_tests! {
                 let mut fast = simple.clone();
                 let mut list = verlet_list::<S>(n);
                 let mut cells = Cells::new();
-                let mut state = moves | 1;
-                let mut rand = move || {
-                    state ^= state << 13;
-                    state ^= state >> 7;
-                    state ^= state << 17;
-                    (state >> 11) as f64 / (1u64 << 53) as f64 - 0.5
-                };
+                let mut rand = centred_uniform(moves);
                 for round in 0..4 {
                     let (ms, fxs, fys) = forces(&mut simple, &mut cells);
                     let (mf, fxf, fyf) = forces(&mut fast, &mut list);

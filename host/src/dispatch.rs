@@ -77,24 +77,66 @@ pub fn isa() -> String {
     format!("step compiled for {}", level().name())
 }
 
-/// Runs `f` compiled for `isa` (the baseline where the CPU lacks it): the
-/// kernel's `#[inline(always)]` step and force loop inline into it.
-#[inline(always)]
-pub fn at_level<R>(isa: Isa, f: impl FnOnce() -> R) -> R {
-    #[cfg(target_arch = "x86_64")]
-    {
-        let isa = isa.min(detected());
-        if isa == Isa::Avx512 {
-            // SAFETY: the CPU has these features (checked by `detected`).
-            return unsafe { x86::avx512(f) };
+/// Defines `$name`, which runs `$call` (a kernel method that is
+/// `#[inline(always)]`) compiled for the given level, with one
+/// `#[target_feature]` function per level: the kernel code inlines into
+/// each. (A closure passed to one such function would not be guaranteed to
+/// inline, and then runs at the baseline.)
+macro_rules! dispatched {
+    ($(#[$doc:meta])* $name:ident<$($g:ident: $b:path),*>($($arg:ident: $ty:ty),*) -> $ret:ty = $call:expr) => {
+        $(#[$doc])*
+        pub fn $name<$($g: $b),*>(isa: Isa, $($arg: $ty),*) -> $ret {
+            #[cfg(target_arch = "x86_64")]
+            {
+                #[target_feature(enable = "avx512f,avx512vl,avx512dq,avx512bw,avx512cd,avx2,fma,bmi1,bmi2")]
+                fn avx512<$($g: $b),*>($($arg: $ty),*) -> $ret {
+                    $call
+                }
+                #[target_feature(enable = "avx2,fma,bmi1,bmi2")]
+                fn avx2<$($g: $b),*>($($arg: $ty),*) -> $ret {
+                    $call
+                }
+                let isa = isa.min(detected());
+                if isa == Isa::Avx512 {
+                    // SAFETY: the CPU has these features (checked by `detected`).
+                    return unsafe { avx512($($arg),*) };
+                }
+                if isa == Isa::Avx2 {
+                    // SAFETY: as above.
+                    return unsafe { avx2($($arg),*) };
+                }
+            }
+            let _ = isa;
+            $call
         }
-        if isa == Isa::Avx2 {
-            // SAFETY: as above.
-            return unsafe { x86::avx2(f) };
-        }
-    }
-    let _ = isa;
-    f()
+    };
+}
+
+dispatched! {
+    /// [`System::step`] compiled for `isa` (the baseline where the CPU lacks it).
+    ///
+    /// # Errors
+    /// As [`System::step`].
+    step_at<S: Scalar, N: Neighbours<S>>(sys: &mut System<S, Vec<S>>, nb: &mut N, dt: S)
+        -> Result<StepReport<S>, KernelError> = sys.step(nb, dt)
+}
+
+dispatched! {
+    /// [`System::measure`] compiled for `isa`.
+    ///
+    /// # Errors
+    /// As [`System::measure`].
+    measure_at<S: Scalar, N: Neighbours<S>>(sys: &mut System<S, Vec<S>>, nb: &mut N)
+        -> Result<Measurement<S>, KernelError> = sys.measure(nb)
+}
+
+dispatched! {
+    /// [`System::stiffness`] compiled for `isa`.
+    ///
+    /// # Errors
+    /// As [`System::stiffness`].
+    stiffness_at<S: Scalar, N: Neighbours<S>>(sys: &mut System<S, Vec<S>>, nb: &mut N, max_iterations: u32)
+        -> Result<Stiffness, KernelError> = sys.stiffness(nb, max_iterations)
 }
 
 /// [`System::step`] at [`level`].
@@ -110,19 +152,6 @@ pub fn step<S: Scalar, N: Neighbours<S>>(
     step_at(level(), sys, nb, dt)
 }
 
-/// [`System::step`] compiled for `isa` (the baseline where the CPU lacks it).
-///
-/// # Errors
-/// As [`System::step`].
-pub fn step_at<S: Scalar, N: Neighbours<S>>(
-    isa: Isa,
-    sys: &mut System<S, Vec<S>>,
-    nb: &mut N,
-    dt: S,
-) -> Result<StepReport<S>, KernelError> {
-    at_level(isa, || sys.step(nb, dt))
-}
-
 /// [`System::measure`] (one force evaluation with every observable) at
 /// [`level`].
 ///
@@ -132,7 +161,7 @@ pub fn measure<S: Scalar, N: Neighbours<S>>(
     sys: &mut System<S, Vec<S>>,
     nb: &mut N,
 ) -> Result<Measurement<S>, KernelError> {
-    at_level(level(), || sys.measure(nb))
+    measure_at(level(), sys, nb)
 }
 
 /// [`System::stiffness`] at [`level`].
@@ -144,18 +173,5 @@ pub fn stiffness<S: Scalar, N: Neighbours<S>>(
     nb: &mut N,
     max_iterations: u32,
 ) -> Result<Stiffness, KernelError> {
-    at_level(level(), || sys.stiffness(nb, max_iterations))
-}
-
-#[cfg(target_arch = "x86_64")]
-mod x86 {
-    #[target_feature(enable = "avx512f,avx512vl,avx512dq,avx512bw,avx512cd,avx2,fma,bmi1,bmi2")]
-    pub(super) fn avx512<R>(f: impl FnOnce() -> R) -> R {
-        f()
-    }
-
-    #[target_feature(enable = "avx2,fma,bmi1,bmi2")]
-    pub(super) fn avx2<R>(f: impl FnOnce() -> R) -> R {
-        f()
-    }
+    stiffness_at(level(), sys, nb, max_iterations)
 }

@@ -190,26 +190,26 @@ impl<const MAX_CELLS: usize, const CELL_CAP: usize> CellList<MAX_CELLS, CELL_CAP
             .map(|c| c.as_slice())
             .unwrap_or(&[])
     }
+}
 
-    /// How many cells of side at least `cutoff` fit along a side `l`.
-    fn cells_along(l: f64, cutoff: f64) -> usize {
-        // A hair of margin so that rounding never makes a cell thinner than
-        // the cut-off; at least one cell.
-        let k = libm::floor(l / (cutoff * (1.0 + 1e-9)));
-        if k >= 1.0 {
-            if k > usize::MAX as f64 {
-                usize::MAX
-            } else {
-                k as usize
-            }
+/// How many cells of side at least `h` fit along a side `l`: at least one,
+/// at most `u32::MAX / 2`, with a hair of margin so that rounding never makes
+/// a cell thinner than `h`.
+pub(crate) fn cells_along(l: f64, h: f64) -> usize {
+    let k = libm::floor(l / (h * (1.0 + 1e-9)));
+    if k >= 1.0 {
+        if k > (u32::MAX / 2) as f64 {
+            (u32::MAX / 2) as usize
         } else {
-            1
+            k as usize
         }
+    } else {
+        1
     }
 }
 
 #[inline(always)]
-fn cell_index(v: f64, inv_h: f64, n: usize) -> usize {
+pub(crate) fn cell_index(v: f64, inv_h: f64, n: usize) -> usize {
     let c = v * inv_h;
     if c >= 0.0 {
         let c = c as usize;
@@ -226,7 +226,7 @@ fn cell_index(v: f64, inv_h: f64, n: usize) -> usize {
 /// The offsets of a stencil `-k..=k` over `n` periodic cells, as a start and a
 /// count such that each cell is visited at most once.
 #[inline(always)]
-fn stencil(k: usize, n: usize) -> (usize, usize) {
+pub(crate) fn stencil(k: usize, n: usize) -> (usize, usize) {
     if k.saturating_mul(2).saturating_add(1) >= n {
         (0, n)
     } else {
@@ -252,8 +252,8 @@ impl<S: Scalar, const MAX_CELLS: usize, const CELL_CAP: usize> Neighbours<S>
             });
         }
         let (lx, ly, rc) = (geom.lx().to_f64(), geom.ly().to_f64(), cutoff.to_f64());
-        let ncx = Self::cells_along(lx, rc);
-        let ncy = Self::cells_along(ly, rc);
+        let ncx = cells_along(lx, rc);
+        let ncy = cells_along(ly, rc);
         let needed = ncx.saturating_mul(ncy);
         if needed > MAX_CELLS {
             return Err(KernelError::TooManyCells {

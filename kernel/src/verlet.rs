@@ -40,7 +40,7 @@
 
 use crate::error::KernelError;
 use crate::geometry::LeesEdwards;
-use crate::neighbours::{ForceField, Neighbours};
+use crate::neighbours::{cell_index, cells_along, stencil, ForceField, Neighbours};
 use crate::potential::Potential;
 use crate::scalar::Scalar;
 use crate::system::Measurement;
@@ -76,33 +76,6 @@ pub struct VerletList<S, R, U> {
     builds: u64,
 }
 
-/// The cell index of a coordinate already in `[0, L)`.
-#[inline(always)]
-fn cell_index(v: f64, inv_h: f64, n: usize) -> usize {
-    let c = v * inv_h;
-    if c >= 0.0 {
-        let c = c as usize;
-        if c >= n {
-            n - 1
-        } else {
-            c
-        }
-    } else {
-        0
-    }
-}
-
-/// The offsets of a stencil `-k..=k` over `n` periodic cells, as a start and
-/// a count such that each cell is visited at most once.
-#[inline(always)]
-fn stencil(k: usize, n: usize) -> (usize, usize) {
-    if k.saturating_mul(2).saturating_add(1) >= n {
-        (0, n)
-    } else {
-        (n - k, 2 * k + 1)
-    }
-}
-
 /// True if the rounding minimum image ([`Scalar::periodic_rint`]) is exact
 /// for every separation in this box at strain `gamma`: reduced x
 /// separations reach `|gamma| ly` plus a couple of box lengths (positions of
@@ -122,20 +95,6 @@ fn pair_count(n: usize, pairs_per_particle: f64) -> usize {
         pairs as usize
     } else {
         usize::MAX / 4
-    }
-}
-
-/// How many cells of side at least `h` fit along a side `l` (at least one).
-fn cells_along(l: f64, h: f64) -> usize {
-    let k = libm::floor(l / (h * (1.0 + 1e-9)));
-    if k >= 1.0 {
-        if k > (u32::MAX / 2) as f64 {
-            (u32::MAX / 2) as usize
-        } else {
-            k as usize
-        }
-    } else {
-        1
     }
 }
 
