@@ -52,6 +52,7 @@ fn recover(truth: &Truth, seeds: &[u64], k: f64) {
             ..FitOptions::default()
         };
         let a = analyze_collapse(&points, &opts).expect("the fit runs");
+        assert!(!a.undetermined, "seed {seed}: {:?}", a.notes);
         let f: &CollapseFit = &a.fit;
         let nu = f.nu.expect("nu is fitted");
         eprintln!(
@@ -302,4 +303,34 @@ fn the_command_refuses_bad_tables_with_one_line() {
         assert!(err.contains(needle), "{args:?}: {err}");
         assert!(err.starts_with("error: "), "{err}");
     }
+}
+
+/// Two real tables of the quick preset (N = 256, strain 3): one whose fit
+/// has a sharp minimum, one (the same points, other trajectories near
+/// jamming) whose bootstrap replicates all land on the best fit. The second
+/// is flagged undetermined, the first is not, and the synthetic fits above
+/// never are.
+#[test]
+fn a_flat_minimum_is_reported_as_undetermined() {
+    let dir = Path::new(env!("CARGO_MANIFEST_DIR")).join("fixtures/tables");
+    let fit = |name: &str| {
+        let points = shearjam::table::read_table(&dir.join(name)).unwrap();
+        analyze_collapse(&points, &FitOptions::default()).expect("the fit runs")
+    };
+    let good = fit("quick-determined.csv");
+    assert!(!good.undetermined, "{:?}", good.notes);
+    assert!(good.fit.rho_c.err > 1e-4);
+    let flat = fit("quick-undetermined.csv");
+    assert!(
+        flat.undetermined,
+        "{:?} {:?}",
+        flat.fit.rho_c, flat.fit.delta
+    );
+    assert!(flat.notes.iter().any(|n| n.starts_with("UNDETERMINED")));
+    let synthetic = synthetic::points(&Truth::default(), 1);
+    assert!(
+        !analyze_collapse(&synthetic, &FitOptions::default())
+            .unwrap()
+            .undetermined
+    );
 }

@@ -198,6 +198,12 @@ pub struct CollapseAnalysis {
     pub delta_xi: Option<Estimate>,
     /// Bootstrap replicates whose fit ended in a rejected region (left out).
     pub bootstrap_failed: usize,
+    /// The bootstrap replicates barely moved from the best fit (a spread
+    /// below 1e-3 of the searched rho_c range, or of Delta): the measure is
+    /// flat around it (the points that overlap change in jumps), so the
+    /// spread says nothing and rho_c, beta and Delta are not determined by
+    /// these data.
+    pub undetermined: bool,
     /// Remarks for the report (assumed errors, why nu is missing, ...).
     pub notes: Vec<String>,
     /// Wall time of the whole analysis.
@@ -983,6 +989,16 @@ pub fn analyze_collapse(points: &[Point], opts: &FitOptions) -> Result<CollapseA
             "S = {cost:.2} > 1: the bootstrap noise was widened by sqrt(S) = {scale:.2}"
         ));
     }
+    // Replicates that all land on the best fit: a measure flat around it
+    // (which points overlap changes in jumps), not a sharp minimum.
+    let (sd_rc, sd_d) = (std_dev(&rcs), std_dev(&ds));
+    let undetermined =
+        rcs.len() >= 2 && (sd_rc < 1e-3 * (range.1 - range.0) || sd_d < 1e-3 * delta.abs());
+    if undetermined {
+        notes.push(format!(
+            "UNDETERMINED: the bootstrap replicates barely move from the best fit (spread {sd_rc:.1e} in rho_c, below 1e-3 of the searched range, or {sd_d:.1e} in Delta, below 1e-3 of it): the measure is flat there (which points overlap changes in jumps), so the quoted errors mean nothing and these data do not determine rho_c, beta and Delta; add stresses or run longer"
+        ));
+    }
     let est = |v: f64, s: &[f64]| Estimate {
         value: v,
         err: std_dev(s),
@@ -1006,6 +1022,7 @@ pub fn analyze_collapse(points: &[Point], opts: &FitOptions) -> Result<CollapseA
         nu_used,
         delta_xi: delta_xi_fit.map(|d| est(d, &dxs)),
         bootstrap_failed: failed,
+        undetermined,
         notes,
         elapsed: t0.elapsed(),
     })

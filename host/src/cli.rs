@@ -47,7 +47,7 @@ enum Command {
     #[command(subcommand)]
     Sweep(SweepCommand),
     /// The paper's result in one command: a built-in sweep, the collapse fit,
-    /// the figures and DIR/report.md (--quick: about 15 minutes on 2 cores).
+    /// the figures and DIR/report.md (--quick: a few minutes on 2 cores).
     Reproduce(crate::reproduce::ReproduceArgs),
     /// Time the Heun step (particle-steps per second) against LAMMPS on the
     /// same work (--lammps), alternating the two; prints both and the ratio.

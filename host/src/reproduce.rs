@@ -26,7 +26,7 @@ pub struct ReproduceArgs {
     /// Where the sweep, the table, the fit, the figures and report.md go.
     #[arg(long, value_name = "DIR")]
     pub out: PathBuf,
-    /// The quick preset: about 15 minutes on 2 cores (N = 256).
+    /// The quick preset: a few minutes on 2 cores (N = 256).
     #[arg(long)]
     pub quick: bool,
     /// A preset by name: quick, full, or tiny (seconds; for tests).
@@ -255,6 +255,15 @@ fn render_report(r: &ReportInput) -> String {
 
     let _ = writeln!(s, "## Fitted exponents\n");
     let fit: Option<&CollapseFit> = r.analysis.as_ref().ok().map(|a| &a.fit);
+    let undetermined = r.analysis.as_ref().is_ok_and(|a| a.undetermined);
+    if undetermined {
+        let _ = writeln!(
+            s,
+            "**The fit is undetermined**: most bootstrap replicates stayed exactly at the best fit, \
+             so the measure is flat there and the numbers below are not results (see the notes \
+             of the fit). Add stresses or run longer.\n"
+        );
+    }
     let ours = match fit {
         Some(f) => [Some(f.rho_c), Some(f.beta), Some(f.delta), f.nu],
         None => [None; 4],
@@ -266,6 +275,13 @@ fn render_report(r: &ReportInput) -> String {
     let _ = writeln!(s, "|---|---|---|---|");
     for ((label, paper, paper_text), est) in PAPER.iter().zip(ours) {
         match est {
+            Some(e) if undetermined && *label != "nu" => {
+                let _ = writeln!(
+                    s,
+                    "| {label} | {:.4} (undetermined) | {paper_text} | n/a |",
+                    e.value
+                );
+            }
             Some(e) => {
                 let z = if e.err > 0.0 {
                     format!("{:+.1}", (e.value - paper) / e.err)
