@@ -223,6 +223,29 @@ pub(crate) fn cell_index(v: f64, inv_h: f64, n: usize) -> usize {
     }
 }
 
+/// The column and row stencils (each a start and a count, as [`stencil`])
+/// of an `ncx` x `ncy` grid over a box of width `lx` for pairs closer than
+/// `reach` at strain `gamma`: one row either side, and as many columns as a
+/// reduced x separation of up to `reach (1 + |gamma|)` needs.
+#[inline]
+pub(crate) fn sheared_stencil(
+    lx: f64,
+    ncx: usize,
+    ncy: usize,
+    reach: f64,
+    gamma: f64,
+) -> ((usize, usize), (usize, usize)) {
+    let hx = lx / ncx as f64;
+    let widened = reach * (1.0 + libm::fabs(gamma));
+    let kx_f = libm::ceil(widened / hx * (1.0 + 1e-9));
+    let kx = if kx_f < ncx as f64 {
+        kx_f as usize
+    } else {
+        ncx
+    };
+    (stencil(kx, ncx), stencil(1, ncy))
+}
+
 /// The offsets of a stencil `-k..=k` over `n` periodic cells, as a start and a
 /// count such that each cell is visited at most once.
 #[inline(always)]
@@ -300,16 +323,13 @@ impl<S: Scalar, const MAX_CELLS: usize, const CELL_CAP: usize> Neighbours<S>
             return;
         }
         let rc2 = cutoff * cutoff;
-        let hx = geom.lx().to_f64() / ncx as f64;
-        let reach = cutoff.to_f64() * (1.0 + gamma.to_f64().abs());
-        let kx_f = libm::ceil(reach / hx * (1.0 + 1e-9));
-        let kx = if kx_f < ncx as f64 {
-            kx_f as usize
-        } else {
-            ncx
-        };
-        let (x0, nx) = stencil(kx, ncx);
-        let (y0, ny) = stencil(1, ncy);
+        let ((x0, nx), (y0, ny)) = sheared_stencil(
+            geom.lx().to_f64(),
+            ncx,
+            ncy,
+            cutoff.to_f64(),
+            gamma.to_f64(),
+        );
         for cy in 0..ncy {
             for cx in 0..ncx {
                 let home = &self.cells[cy * ncx + cx];

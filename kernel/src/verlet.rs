@@ -40,7 +40,7 @@
 
 use crate::error::KernelError;
 use crate::geometry::LeesEdwards;
-use crate::neighbours::{cell_index, cells_along, stencil, ForceField, Neighbours};
+use crate::neighbours::{cell_index, cells_along, sheared_stencil, ForceField, Neighbours};
 use crate::potential::Potential;
 use crate::scalar::Scalar;
 use crate::system::Measurement;
@@ -339,16 +339,7 @@ impl<S: Scalar, R: AsRef<[S]> + AsMut<[S]>, U: AsRef<[u32]> + AsMut<[u32]>> Verl
         let reach2 = reach * reach;
         let skin = self.skin;
         let gamma = geom.gamma();
-        let hx = lx / ncx as f64;
-        let widened = rc * (1.0 + gamma.to_f64().abs());
-        let kx_f = libm::ceil(widened / hx * (1.0 + 1e-9));
-        let kx = if kx_f < ncx as f64 {
-            kx_f as usize
-        } else {
-            ncx
-        };
-        let (x0, nx) = stencil(kx, ncx);
-        let (y0, ny) = stencil(1, ncy);
+        let ((x0, nx), (y0, ny)) = sheared_stencil(lx, ncx, ncy, rc, gamma.to_f64());
         let mut np = 0usize;
         for i in 0..n {
             let (cx, cy) = cell_of(i);
