@@ -603,6 +603,22 @@ fn guides_csv(panel: &Panel) -> Option<String> {
     Some(s)
 }
 
+/// The CSVs beside a panel of points: `NAME.csv` with the plotted rows and,
+/// when the panel has guide lines, `NAME_lines.csv` with them as drawn.
+fn panel_csvs(name: &str, panel: &Panel, rows: &[&Row], with_used: bool) -> Vec<Csv> {
+    let mut csvs = vec![Csv {
+        name: format!("{name}.csv"),
+        text: rows_csv(rows, with_used),
+    }];
+    if let Some(text) = guides_csv(panel) {
+        csvs.push(Csv {
+            name: format!("{name}_lines.csv"),
+            text,
+        });
+    }
+    csvs
+}
+
 /// A label as one CSV field (quoted when needed), markup removed.
 fn csv_text(label: &str) -> String {
     let plain: String = label.chars().filter(|c| !matches!(c, '{' | '}')).collect();
@@ -747,16 +763,7 @@ fn fig1b(data: &Data) -> Result<Figure, String> {
         });
     }
     let rows = panel_rows(&panel);
-    let mut csvs = vec![Csv {
-        name: "fig1b.csv".into(),
-        text: rows_csv(&rows, false),
-    }];
-    if let Some(text) = guides_csv(&panel) {
-        csvs.push(Csv {
-            name: "fig1b_lines.csv".into(),
-            text,
-        });
-    }
+    let csvs = panel_csvs("fig1b", &panel, &rows, false);
     let notes = vec![format!(
         "fig1b: {} points below rho_c at sigma = {sigma:e}; the slope-beta line is fitted to the largest N's points",
         rows.len()
@@ -885,16 +892,7 @@ fn fig2(data: &Data) -> Result<Figure, String> {
         rows.len(),
         panel.series.len()
     ));
-    let mut csvs = vec![Csv {
-        name: "fig2.csv".into(),
-        text: rows_csv(&rows, false),
-    }];
-    if let Some(text) = guides_csv(&panel) {
-        csvs.push(Csv {
-            name: "fig2_lines.csv".into(),
-            text,
-        });
-    }
+    let csvs = panel_csvs("fig2", &panel, &rows, false);
     Ok(Figure {
         name: "fig2",
         size: (BASE.0 + 120.0, BASE.1),
@@ -986,16 +984,7 @@ fn fig3(data: &Data) -> Result<Figure, String> {
             String::new()
         }
     ));
-    let mut csvs = vec![Csv {
-        name: "fig3.csv".into(),
-        text: rows_csv(&rows, true),
-    }];
-    if let Some(text) = guides_csv(&panel) {
-        csvs.push(Csv {
-            name: "fig3_lines.csv".into(),
-            text,
-        });
-    }
+    let csvs = panel_csvs("fig3", &panel, &rows, true);
     Ok(Figure {
         name: "fig3",
         size: (BASE.0 + 120.0, BASE.1),
@@ -1224,16 +1213,7 @@ fn fig4(data: &Data, sweep_dir: &Path) -> Result<Figure, String> {
                 "fig4: {} points with xi in the collapse",
                 rows.len()
             ));
-            csvs.push(Csv {
-                name: "fig4.csv".into(),
-                text: rows_csv(&rows, false),
-            });
-            if let Some(text) = guides_csv(&main) {
-                csvs.push(Csv {
-                    name: "fig4_lines.csv".into(),
-                    text,
-                });
-            }
+            csvs.extend(panel_csvs("fig4", &main, &rows, false));
         }
     }
     let (gx, gx_csv) = gx_panel(data, sweep_dir, &mut own_notes);
