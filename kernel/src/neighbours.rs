@@ -223,27 +223,52 @@ pub(crate) fn cell_index(v: f64, inv_h: f64, n: usize) -> usize {
     }
 }
 
-/// The column and row stencils (each a start and a count, as [`stencil`])
-/// of an `ncx` x `ncy` grid over a box of width `lx` for pairs closer than
-/// `reach` at strain `gamma`: one row either side, and as many columns as a
-/// reduced x separation of up to `reach (1 + |gamma|)` needs.
-#[inline]
-pub(crate) fn sheared_stencil(
-    lx: f64,
+/// The cells around a cell that may hold a partner closer than `reach` at
+/// strain `gamma`, in an `ncx` x `ncy` grid over a box of width `lx`: one
+/// row either side, and as many columns as a reduced x separation of up to
+/// `reach (1 + |gamma|)` needs, each cell at most once.
+#[derive(Clone, Copy, Debug)]
+pub(crate) struct Stencil {
     ncx: usize,
     ncy: usize,
-    reach: f64,
-    gamma: f64,
-) -> ((usize, usize), (usize, usize)) {
-    let hx = lx / ncx as f64;
-    let widened = reach * (1.0 + libm::fabs(gamma));
-    let kx_f = libm::ceil(widened / hx * (1.0 + 1e-9));
-    let kx = if kx_f < ncx as f64 {
-        kx_f as usize
-    } else {
-        ncx
-    };
-    (stencil(kx, ncx), stencil(1, ncy))
+    x0: usize,
+    nx: usize,
+    y0: usize,
+    ny: usize,
+}
+
+impl Stencil {
+    pub(crate) fn new(lx: f64, ncx: usize, ncy: usize, reach: f64, gamma: f64) -> Self {
+        let hx = lx / ncx as f64;
+        let widened = reach * (1.0 + libm::fabs(gamma));
+        let kx_f = libm::ceil(widened / hx * (1.0 + 1e-9));
+        let kx = if kx_f < ncx as f64 {
+            kx_f as usize
+        } else {
+            ncx
+        };
+        let ((x0, nx), (y0, ny)) = (stencil(kx, ncx), stencil(1, ncy));
+        Self {
+            ncx,
+            ncy,
+            x0,
+            nx,
+            y0,
+            ny,
+        }
+    }
+
+    /// The indices (`row * ncx + column`) of the cells around cell
+    /// `(cx, cy)`, row by row; stepped with a wrap, no `%` per cell.
+    #[inline(always)]
+    pub(crate) fn around(&self, cx: usize, cy: usize) -> impl Iterator<Item = usize> + '_ {
+        let wrap = |v: usize, n: usize| if v >= n { v - n } else { v };
+        let (row0, col0) = ((cy + self.y0) % self.ncy, (cx + self.x0) % self.ncx);
+        (0..self.ny).flat_map(move |dr| {
+            let row = wrap(row0 + dr, self.ncy);
+            (0..self.nx).map(move |dc| row * self.ncx + wrap(col0 + dc, self.ncx))
+        })
+    }
 }
 
 /// The offsets of a stencil `-k..=k` over `n` periodic cells, as a start and a
@@ -323,7 +348,7 @@ impl<S: Scalar, const MAX_CELLS: usize, const CELL_CAP: usize> Neighbours<S>
             return;
         }
         let rc2 = cutoff * cutoff;
-        let ((x0, nx), (y0, ny)) = sheared_stencil(
+        let st = Stencil::new(
             geom.lx().to_f64(),
             ncx,
             ncy,
@@ -332,36 +357,20 @@ impl<S: Scalar, const MAX_CELLS: usize, const CELL_CAP: usize> Neighbours<S>
         );
         for cy in 0..ncy {
             for cx in 0..ncx {
-                let home = &self.cells[cy * ncx + cx];
-                // First stencil row and column, stepped with a wrap (no `%`
-                // in the inner loops).
-                let (row0, col0) = ((cy + y0) % ncy, (cx + x0) % ncx);
-                for &i in home.iter() {
+                for &i in self.cells[cy * ncx + cx].iter() {
                     let i = i as usize;
                     let (xi, yi) = (x[i], y[i]);
-                    let mut ry_cell = row0;
-                    for _ in 0..ny {
-                        let mut rx_cell = col0;
-                        for _ in 0..nx {
-                            for &j in self.cells[ry_cell * ncx + rx_cell].iter() {
-                                let j = j as usize;
-                                if j <= i {
-                                    continue;
-                                }
-                                let (rx, ry) = geom.separation_at(gamma, xi, yi, x[j], y[j]);
-                                let r2 = rx * rx + ry * ry;
-                                if r2 < rc2 {
-                                    f(i, j, rx, ry, r2);
-                                }
+                    for c in st.around(cx, cy) {
+                        for &j in self.cells[c].iter() {
+                            let j = j as usize;
+                            if j <= i {
+                                continue;
                             }
-                            rx_cell += 1;
-                            if rx_cell == ncx {
-                                rx_cell = 0;
+                            let (rx, ry) = geom.separation_at(gamma, xi, yi, x[j], y[j]);
+                            let r2 = rx * rx + ry * ry;
+                            if r2 < rc2 {
+                                f(i, j, rx, ry, r2);
                             }
-                        }
-                        ry_cell += 1;
-                        if ry_cell == ncy {
-                            ry_cell = 0;
                         }
                     }
                 }

@@ -40,7 +40,7 @@
 
 use crate::error::KernelError;
 use crate::geometry::LeesEdwards;
-use crate::neighbours::{cell_index, cells_along, sheared_stencil, ForceField, Neighbours};
+use crate::neighbours::{cell_index, cells_along, ForceField, Neighbours, Stencil};
 use crate::potential::Potential;
 use crate::scalar::Scalar;
 use crate::system::Measurement;
@@ -339,74 +339,60 @@ impl<S: Scalar, R: AsRef<[S]> + AsMut<[S]>, U: AsRef<[u32]> + AsMut<[u32]>> Verl
         let reach2 = reach * reach;
         let skin = self.skin;
         let gamma = geom.gamma();
-        let ((x0, nx), (y0, ny)) = sheared_stencil(lx, ncx, ncy, rc, gamma.to_f64());
+        let st = Stencil::new(lx, ncx, ncy, rc, gamma.to_f64());
         let mut np = 0usize;
         for i in 0..n {
             let (cx, cy) = cell_of(i);
             let (xi, yi) = (x[i], y[i]);
             let first = np;
-            let mut row = (cy + y0) % ncy;
-            for _ in 0..ny {
-                let mut col = (cx + x0) % ncx;
-                for _ in 0..nx {
-                    let c = row * ncx + col;
-                    for &j in &items[starts[c] as usize..starts[c + 1] as usize] {
-                        if (j as usize) <= i {
-                            continue;
-                        }
-                        let j = j as usize;
-                        let (rx, ry) = geom.separation_at(gamma, xi, yi, x[j], y[j]);
-                        let r2 = rx * rx + ry * ry;
-                        // With the radii, each pair's own reach: its contact
-                        // distance plus the skin (a pair of small disks needs
-                        // 1.3, not the largest 1.7: a fifth fewer pairs).
-                        let (keep, d) = match radius {
-                            Some(r) => {
-                                let d = r[i] + r[j];
-                                let own = d + skin;
-                                (r2 < own * own, d)
-                            }
-                            None => (r2 < reach2, S::zero()),
-                        };
-                        if keep {
-                            if np == cap {
-                                return Err(KernelError::TooManyPairs { capacity: cap });
-                            }
-                            pi[np] = i as u32;
-                            pj[np] = j as u32;
-                            if radius.is_some() {
-                                dist[np] = d;
-                            }
-                            np += 1;
-                        }
+            for c in st.around(cx, cy) {
+                for &j in &items[starts[c] as usize..starts[c + 1] as usize] {
+                    if (j as usize) <= i {
+                        continue;
                     }
-                    col += 1;
-                    if col == ncx {
-                        col = 0;
+                    let j = j as usize;
+                    let (rx, ry) = geom.separation_at(gamma, xi, yi, x[j], y[j]);
+                    let r2 = rx * rx + ry * ry;
+                    // With the radii, each pair's own reach: its contact
+                    // distance plus the skin (a pair of small disks needs
+                    // 1.3, not the largest 1.7: a fifth fewer pairs).
+                    let (keep, d) = match radius {
+                        Some(r) => {
+                            let d = r[i] + r[j];
+                            let own = d + skin;
+                            (r2 < own * own, d)
+                        }
+                        None => (r2 < reach2, S::zero()),
+                    };
+                    if keep {
+                        if np == cap {
+                            return Err(KernelError::TooManyPairs { capacity: cap });
+                        }
+                        pi[np] = i as u32;
+                        pj[np] = j as u32;
+                        if radius.is_some() {
+                            dist[np] = d;
+                        }
+                        np += 1;
                     }
-                }
-                row += 1;
-                if row == ncy {
-                    row = 0;
                 }
             }
             // Insertion sort of this particle's partners (a handful), their
             // contact distances alongside.
-            let mine = &mut pj[first..np];
-            for a in 1..mine.len() {
-                let v = mine[a];
-                let dv = dist.get(first + a).copied();
+            let with_d = radius.is_some();
+            for a in (first + 1)..np {
+                let (v, dv) = (pj[a], if with_d { dist[a] } else { S::zero() });
                 let mut b = a;
-                while b > 0 && mine[b - 1] > v {
-                    mine[b] = mine[b - 1];
-                    if radius.is_some() {
-                        dist[first + b] = dist[first + b - 1];
+                while b > first && pj[b - 1] > v {
+                    pj[b] = pj[b - 1];
+                    if with_d {
+                        dist[b] = dist[b - 1];
                     }
                     b -= 1;
                 }
-                mine[b] = v;
-                if let (Some(_), Some(dv)) = (radius, dv) {
-                    dist[first + b] = dv;
+                pj[b] = v;
+                if with_d {
+                    dist[b] = dv;
                 }
             }
         }
