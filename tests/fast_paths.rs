@@ -8,7 +8,7 @@ use shearjam::bench::sheared_state;
 use shearjam::dispatch::{self, Isa};
 use shearjam::neighbours::{spatial_sort, HostList};
 use shearjam_kernel::{
-    BruteForce, KernelError, LeesEdwards, Neighbours, Params, Scalar, VerletList,
+    BruteForce, CapacityError, Integrator, LeesEdwards, Neighbours, Params, Scalar, VerletList,
 };
 use shearjam_tests::{random_system, VecSystem};
 use std::process::{Command, Output, Stdio};
@@ -33,7 +33,14 @@ fn same_bits_at_every_isa<S: Scalar>() {
         sys.set_params(params).unwrap();
         let mut reports = Vec::new();
         for _ in 0..300 {
-            let r = dispatch::step_at(isa, &mut sys, &mut list, S::from_f64(0.05)).unwrap();
+            let r = dispatch::step_at(
+                isa,
+                &mut sys,
+                &mut list,
+                S::from_f64(0.05),
+                Integrator::Heun,
+            )
+            .unwrap();
             reports.push((
                 r.energy.to_f64().to_bits(),
                 r.p_xy.to_f64().to_bits(),
@@ -79,7 +86,7 @@ fn host_list_grows_to_a_dense_random_start() {
     let (lx, ly) = (g.lx(), g.ly());
     let mut list = HostList::<f64>::new(400, lx, ly, sys.cutoff());
     let before = list.storage_bytes();
-    list.prepare(&g, sys.x(), sys.y(), sys.radius(), sys.cutoff())
+    list.rebuild(&g, sys.x(), sys.y(), sys.radius(), sys.cutoff())
         .unwrap();
     assert!(
         list.inner().pairs() as f64 / 400.0 > 3.0,
@@ -125,38 +132,44 @@ fn list_storage_that_is_too_small_is_an_error() {
 
     let mut few_reals = L::new(0.3, vec![0.0; 100], vec![0; ints]);
     assert!(matches!(
-        few_reals.prepare(&g, x, y, r, rc),
-        Err(KernelError::TooManyParticles {
+        few_reals.rebuild(&g, x, y, r, rc),
+        Err(CapacityError::TooManyParticles {
             n: 200,
             capacity: 50
         })
     ));
     let mut few_cells = L::new(0.3, vec![0.0; reals], vec![0; 210]);
     assert!(matches!(
-        few_cells.prepare(&g, x, y, r, rc),
-        Err(KernelError::TooManyCells { .. })
+        few_cells.rebuild(&g, x, y, r, rc),
+        Err(CapacityError::TooManyCells { .. })
     ));
     let cells_only = L::ints_needed(200, g.lx(), g.ly(), rc, 0.3, 0.0);
     let mut few_pairs = L::new(0.3, vec![0.0; reals], vec![0; cells_only + 20]);
     assert!(matches!(
-        few_pairs.prepare(&g, x, y, r, rc),
-        Err(KernelError::TooManyPairs { capacity: 10 })
+        few_pairs.rebuild(&g, x, y, r, rc),
+        Err(CapacityError::TooManyPairs { capacity: 10 })
     ));
     // Room for pair indices but not for their contact distances.
     let mut few_dists = L::new(0.3, vec![0.0; 400 + 10], vec![0; ints]);
     assert!(matches!(
-        few_dists.prepare(&g, x, y, r, rc),
-        Err(KernelError::TooManyPairs { capacity: 10 })
+        few_dists.rebuild(&g, x, y, r, rc),
+        Err(CapacityError::TooManyPairs { capacity: 10 })
     ));
-    // Without the radii (plain `rebuild`) the distances need no room.
-    few_dists.rebuild(&g, x, y, rc).unwrap();
+    // Enough storage: each pair kept within its own contact distance plus
+    // the skin, fewer than within the largest cut-off plus the skin.
     let mut enough = L::new(0.3, vec![0.0; reals], vec![0; ints]);
-    enough.rebuild(&g, x, y, rc).unwrap();
-    assert_eq!(enough.pairs(), few_dists.pairs());
-    // With them, each pair's own reach: fewer pairs.
-    enough.invalidate();
-    enough.prepare(&g, x, y, r, rc).unwrap();
-    assert!(enough.pairs() < few_dists.pairs());
+    enough.rebuild(&g, x, y, r, rc).unwrap();
+    let mut within_cutoff = 0;
+    BruteForce.for_each_pair(&g, g.gamma(), x, y, rc + 0.3, |_, _, _, _, _| {
+        within_cutoff += 1
+    });
+    let mut within_own = 0;
+    BruteForce.for_each_pair(&g, g.gamma(), x, y, rc + 0.3, |i, j, _, _, r2| {
+        let own = r[i] + r[j] + 0.3;
+        within_own += usize::from(r2 < own * own)
+    });
+    assert_eq!(enough.pairs(), within_own);
+    assert!(enough.pairs() < within_cutoff);
 }
 
 /// The spatial sort renumbers particles (the same set of (x, y, r)) into

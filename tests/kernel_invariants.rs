@@ -6,7 +6,7 @@
 
 use proptest::prelude::*;
 use proptest::test_runner::{Config, FileFailurePersistence, TestCaseError, TestRunner};
-use shearjam_kernel::{BruteForce, Ensemble, Neighbours, Params, Potential, Scalar};
+use shearjam_kernel::{BruteForce, Ensemble, LeesEdwards, Neighbours, Params, Potential, Scalar};
 use shearjam_tests::{
     forces, lattice_system, random_system, scalar_tests, tol, verlet_list, with_state, Cells,
     VecSystem,
@@ -229,7 +229,7 @@ scalar_tests! {
                         v
                     };
                     let mut cells = Cells::new();
-                    cells.rebuild(&g, sys.x(), sys.y(), rc).unwrap();
+                    cells.rebuild(&g, sys.x(), sys.y(), sys.radius(), rc).unwrap();
                     let from_cells = collect(&|f| cells.for_each_pair(&g, g.gamma(), sys.x(), sys.y(), rc, f));
                     let from_brute = collect(&|f| BruteForce.for_each_pair(&g, g.gamma(), sys.x(), sys.y(), rc, f));
                     ensure!(from_cells == from_brute, "cells found {} pairs, brute force {}", from_cells.len(), from_brute.len());
@@ -246,6 +246,7 @@ scalar_tests! {
                 let mut g = *sys.geometry();
                 let rc = sys.cutoff();
                 let (mut x, mut y) = (sys.x().to_vec(), sys.y().to_vec());
+                let r = sys.radius();
                 let mut list = verlet_list::<S>(n);
                 let mut rand = centred_uniform(moves);
                 for round in 0..12 {
@@ -255,13 +256,24 @@ scalar_tests! {
                         x[i] = g.wrap_x(x[i] + S::from_f64(0.03 * rand()));
                         y[i] = g.wrap_y(y[i] + S::from_f64(0.03 * rand()));
                     }
-                    g.advance(S::from_f64(0.02 * rand()));
-                    list.rebuild(&g, &x, &y, rc).unwrap();
+                    g = LeesEdwards::new(g.lx(), g.ly(), g.gamma() + S::from_f64(0.02 * rand())).unwrap();
+                    list.rebuild(&g, &x, &y, r, rc).unwrap();
+                    // The list's contract: every pair closer than its
+                    // contact distance (the pairs that interact), once.
+                    let touching = |i: usize, j: usize, r2: S| r2 < (r[i] + r[j]) * (r[i] + r[j]);
                     let mut a = Vec::new();
-                    list.for_each_pair(&g, g.gamma(), &x, &y, rc, |i, j, rx, ry, _| a.push((i, j, rx.to_f64(), ry.to_f64())));
+                    list.for_each_pair(&g, g.gamma(), &x, &y, rc, |i, j, rx, ry, r2| {
+                        if touching(i, j, r2) {
+                            a.push((i, j, rx.to_f64(), ry.to_f64()))
+                        }
+                    });
                     a.sort_by_key(|p| (p.0, p.1));
                     let mut b = Vec::new();
-                    BruteForce.for_each_pair(&g, g.gamma(), &x, &y, rc, |i, j, rx, ry, _| b.push((i, j, rx.to_f64(), ry.to_f64())));
+                    BruteForce.for_each_pair(&g, g.gamma(), &x, &y, rc, |i, j, rx, ry, r2| {
+                        if touching(i, j, r2) {
+                            b.push((i, j, rx.to_f64(), ry.to_f64()))
+                        }
+                    });
                     ensure!(a == b, "round {round}: list {} pairs, brute force {} ({} builds)", a.len(), b.len(), list.builds());
                 }
                 ensure!(list.builds() < 12, "the list was rebuilt every round");

@@ -104,7 +104,10 @@ fn check_type<S: Scalar>(input: &KernelInput) {
     // The cell list finds exactly the brute-force pairs.
     let mut cells: Box<CellList<256, 8>> = Box::default();
     let g = *sys.geometry();
-    if cells.rebuild(&g, sys.x(), sys.y(), sys.cutoff()).is_ok() {
+    if cells
+        .rebuild(&g, sys.x(), sys.y(), sys.radius(), sys.cutoff())
+        .is_ok()
+    {
         let mut a = Vec::new();
         let mut b = Vec::new();
         cells.for_each_pair(

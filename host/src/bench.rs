@@ -17,8 +17,8 @@ use clap::Args;
 use rand_core::SeedableRng;
 use rand_pcg::Pcg64;
 use shearjam_kernel::{
-    bidisperse_radii, box_for_density, random_positions, LeesEdwards, Params, Scalar, System,
-    WORK_PER_PARTICLE,
+    bidisperse_radii, box_for_density, random_positions, Integrator, LeesEdwards, Params, Scalar,
+    System, WORK_PER_PARTICLE,
 };
 use std::fmt::Write as _;
 use std::path::{Path, PathBuf};
@@ -122,7 +122,8 @@ pub fn sheared_state<S: Scalar>(
     let mut list = HostList::new(n, lx, ly, sys.cutoff().to_f64());
     let dt = S::from_f64(dt);
     for _ in 0..relax_steps {
-        crate::dispatch::step(&mut sys, &mut list, dt).context("relaxing the random start")?;
+        crate::dispatch::step(&mut sys, &mut list, dt, Integrator::Heun)
+            .context("relaxing the random start")?;
     }
     Ok((sys, list))
 }
@@ -135,7 +136,7 @@ pub fn time_shearjam<S: Scalar>(n: usize, rate: f64, dt: f64, seconds: f64) -> R
     let probe = Instant::now();
     let mut probe_steps = 0u64;
     while probe.elapsed().as_secs_f64() < 0.1 * seconds.min(1.0) || probe_steps < 5 {
-        crate::dispatch::step(&mut sys, &mut list, dt)?;
+        crate::dispatch::step(&mut sys, &mut list, dt, Integrator::Heun)?;
         probe_steps += 1;
     }
     let per_step = probe.elapsed().as_secs_f64() / probe_steps as f64;
@@ -143,7 +144,7 @@ pub fn time_shearjam<S: Scalar>(n: usize, rate: f64, dt: f64, seconds: f64) -> R
     let builds0 = list.inner().builds();
     let t = Instant::now();
     for _ in 0..steps {
-        crate::dispatch::step(&mut sys, &mut list, dt)?;
+        crate::dispatch::step(&mut sys, &mut list, dt, Integrator::Heun)?;
     }
     let elapsed = t.elapsed().as_secs_f64();
     let state = (3 + WORK_PER_PARTICLE) * std::mem::size_of::<S>() * n;

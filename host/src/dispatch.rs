@@ -12,7 +12,8 @@
 //! `SHEARJAM_ISA=baseline|avx2|avx512` caps the choice (for comparisons).
 
 use shearjam_kernel::{
-    KernelError, Measurement, Neighbours, Scalar, StepReport, Stiffness, System,
+    CapacityError, Integrator, Measurement, Neighbours, Scalar, StepError, StepReport, Stiffness,
+    System,
 };
 use std::sync::OnceLock;
 
@@ -113,12 +114,12 @@ macro_rules! dispatched {
 }
 
 dispatched! {
-    /// [`System::step`] compiled for `isa` (the baseline where the CPU lacks it).
+    /// [`System::step_with`] compiled for `isa` (the baseline where the CPU lacks it).
     ///
     /// # Errors
-    /// As [`System::step`].
-    step_at<S: Scalar, N: Neighbours<S>>(sys: &mut System<S, Vec<S>>, nb: &mut N, dt: S)
-        -> Result<StepReport<S>, KernelError> = sys.step(nb, dt)
+    /// As [`System::step_with`].
+    step_at<S: Scalar, N: Neighbours<S>>(sys: &mut System<S, Vec<S>>, nb: &mut N, dt: S, method: Integrator)
+        -> Result<StepReport<S>, StepError> = sys.step_with(nb, dt, method)
 }
 
 dispatched! {
@@ -127,29 +128,30 @@ dispatched! {
     /// # Errors
     /// As [`System::measure`].
     measure_at<S: Scalar, N: Neighbours<S>>(sys: &mut System<S, Vec<S>>, nb: &mut N)
-        -> Result<Measurement<S>, KernelError> = sys.measure(nb)
+        -> Result<Measurement<S>, CapacityError> = sys.measure(nb)
 }
 
 dispatched! {
-    /// [`System::stiffness`] compiled for `isa`.
+    /// [`System::stiffness_for`] compiled for `isa`.
     ///
     /// # Errors
-    /// As [`System::stiffness`].
-    stiffness_at<S: Scalar, N: Neighbours<S>>(sys: &mut System<S, Vec<S>>, nb: &mut N, max_iterations: u32)
-        -> Result<Stiffness, KernelError> = sys.stiffness(nb, max_iterations)
+    /// As [`System::stiffness_for`].
+    stiffness_at<S: Scalar, N: Neighbours<S>>(sys: &mut System<S, Vec<S>>, nb: &mut N, max_iterations: u32, method: Integrator)
+        -> Result<Stiffness, CapacityError> = sys.stiffness_for(nb, max_iterations, method)
 }
 
-/// [`System::step`] at [`level`].
+/// [`System::step_with`] at [`level`].
 ///
 /// # Errors
-/// As [`System::step`].
+/// As [`System::step_with`].
 #[inline]
 pub fn step<S: Scalar, N: Neighbours<S>>(
     sys: &mut System<S, Vec<S>>,
     nb: &mut N,
     dt: S,
-) -> Result<StepReport<S>, KernelError> {
-    step_at(level(), sys, nb, dt)
+    method: Integrator,
+) -> Result<StepReport<S>, StepError> {
+    step_at(level(), sys, nb, dt, method)
 }
 
 /// [`System::measure`] (one force evaluation with every observable) at
@@ -160,18 +162,19 @@ pub fn step<S: Scalar, N: Neighbours<S>>(
 pub fn measure<S: Scalar, N: Neighbours<S>>(
     sys: &mut System<S, Vec<S>>,
     nb: &mut N,
-) -> Result<Measurement<S>, KernelError> {
+) -> Result<Measurement<S>, CapacityError> {
     measure_at(level(), sys, nb)
 }
 
-/// [`System::stiffness`] at [`level`].
+/// [`System::stiffness_for`] at [`level`].
 ///
 /// # Errors
-/// As [`System::stiffness`].
+/// As [`System::stiffness_for`].
 pub fn stiffness<S: Scalar, N: Neighbours<S>>(
     sys: &mut System<S, Vec<S>>,
     nb: &mut N,
     max_iterations: u32,
-) -> Result<Stiffness, KernelError> {
-    stiffness_at(level(), sys, nb, max_iterations)
+    method: Integrator,
+) -> Result<Stiffness, CapacityError> {
+    stiffness_at(level(), sys, nb, max_iterations, method)
 }

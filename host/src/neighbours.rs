@@ -3,7 +3,7 @@
 //! run allocates what its particle count needs and no fixed tier.
 
 use shearjam_kernel::{
-    ForceField, KernelError, LeesEdwards, Measurement, Neighbours, Scalar, VerletList,
+    CapacityError, ForceField, LeesEdwards, Measurement, Neighbours, Scalar, VerletList,
 };
 
 /// Skin of the Verlet list (pairs closer than the contact distance + SKIN).
@@ -57,16 +57,16 @@ impl<S: Scalar> HostList<S> {
     }
 
     #[inline(never)]
-    fn prepare_slow(
+    fn rebuild_slow(
         &mut self,
         geom: &LeesEdwards<S>,
         x: &[S],
         y: &[S],
         radius: &[S],
         cutoff: S,
-    ) -> Result<(), KernelError> {
+    ) -> Result<(), CapacityError> {
         self.with_growth(x.len().min(y.len()), |l| {
-            l.prepare(geom, x, y, radius, cutoff)
+            l.rebuild(geom, x, y, radius, cutoff)
         })
     }
 
@@ -84,19 +84,19 @@ impl<S: Scalar> HostList<S> {
 }
 
 impl<S: Scalar> HostList<S> {
-    /// Runs `build` (a rebuild or a prepare), growing the storage by half
+    /// Runs `build` (a rebuild), growing the storage by half
     /// and retrying on a capacity error: a handful of times at most, and
     /// only when the pair count first exceeds what was allotted.
     fn with_growth(
         &mut self,
         n: usize,
-        mut build: impl FnMut(&mut VerletList<S, Vec<S>, Vec<u32>>) -> Result<(), KernelError>,
-    ) -> Result<(), KernelError> {
+        mut build: impl FnMut(&mut VerletList<S, Vec<S>, Vec<u32>>) -> Result<(), CapacityError>,
+    ) -> Result<(), CapacityError> {
         for _ in 0..64 {
             match build(&mut self.list) {
-                Err(KernelError::TooManyPairs { .. })
-                | Err(KernelError::TooManyCells { .. })
-                | Err(KernelError::TooManyParticles { .. })
+                Err(CapacityError::TooManyPairs { .. })
+                | Err(CapacityError::TooManyCells { .. })
+                | Err(CapacityError::TooManyParticles { .. })
                     if n <= (u32::MAX / 2) as usize =>
                 {
                     self.grow(n)
@@ -109,30 +109,20 @@ impl<S: Scalar> HostList<S> {
 }
 
 impl<S: Scalar> Neighbours<S> for HostList<S> {
-    fn rebuild(
-        &mut self,
-        geom: &LeesEdwards<S>,
-        x: &[S],
-        y: &[S],
-        cutoff: S,
-    ) -> Result<(), KernelError> {
-        self.with_growth(x.len().min(y.len()), |l| l.rebuild(geom, x, y, cutoff))
-    }
-
     #[inline(always)]
-    fn prepare(
+    fn rebuild(
         &mut self,
         geom: &LeesEdwards<S>,
         x: &[S],
         y: &[S],
         radius: &[S],
         cutoff: S,
-    ) -> Result<(), KernelError> {
+    ) -> Result<(), CapacityError> {
         // The common case, inlined into the step: the list is still good.
-        if self.list.is_current(geom, x, y, cutoff, true) {
+        if self.list.is_current(geom, x, y, cutoff) {
             return Ok(());
         }
-        self.prepare_slow(geom, x, y, radius, cutoff)
+        self.rebuild_slow(geom, x, y, radius, cutoff)
     }
 
     #[inline(always)]

@@ -21,8 +21,8 @@ use rand_core::SeedableRng;
 use rand_pcg::Pcg64;
 use serde::{Deserialize, Serialize};
 use shearjam_kernel::{
-    bidisperse_radii, box_for_density, random_positions, Ensemble, KernelError, LeesEdwards,
-    Neighbours, Params, Potential, Scalar, System, WORK_PER_PARTICLE,
+    bidisperse_radii, box_for_density, random_positions, Ensemble, Integrator, KernelError,
+    LeesEdwards, Neighbours, Params, Potential, Scalar, System, WORK_PER_PARTICLE,
 };
 use std::fs::{File, OpenOptions};
 use std::io::{BufWriter, Write};
@@ -485,8 +485,8 @@ fn read_init(path: &Path) -> Result<Snapshot> {
 }
 
 /// A kernel error during setup is the user's input; during the run, a failure.
-fn kernel_input(e: KernelError) -> anyhow::Error {
-    RunError::Input(e.to_string()).into()
+fn kernel_input(e: impl Into<KernelError>) -> anyhow::Error {
+    RunError::Input(e.into().to_string()).into()
 }
 
 struct Outputs {
@@ -586,13 +586,12 @@ fn run_loop<S: Scalar, N: Neighbours<S>>(
     let cfg = st.config.clone();
     let n = st.x.len();
     let conv = |v: &[f64]| v.iter().map(|&a| S::from_f64(a)).collect::<Vec<S>>();
-    let mut geom = LeesEdwards::new(
+    let geom = LeesEdwards::new(
         S::from_f64(st.lx),
         S::from_f64(st.ly),
         S::from_f64(st.gamma),
     )
     .map_err(kernel_input)?;
-    geom.set_strain(S::from_f64(st.gamma), st.remaps);
     let mut sys = System::new(
         geom,
         params::<S>(&cfg),
@@ -613,8 +612,9 @@ fn run_loop<S: Scalar, N: Neighbours<S>>(
     if !resumed {
         // The first stability estimate decides (or checks) dt.
         let m = crate::dispatch::measure(&mut sys, cells).map_err(kernel_input)?;
-        let stiff = crate::dispatch::stiffness(&mut sys, cells, STIFFNESS_ITERATIONS)
-            .map_err(kernel_input)?;
+        let stiff =
+            crate::dispatch::stiffness(&mut sys, cells, STIFFNESS_ITERATIONS, Integrator::Heun)
+                .map_err(kernel_input)?;
         st.lambda_max = stiff.lambda_max;
         let gd0 = if stress {
             cfg.d_gamma * (area * cfg.sigma - m.du_dgamma.to_f64())
@@ -677,8 +677,9 @@ fn run_loop<S: Scalar, N: Neighbours<S>>(
 
         // Re-check the stability limit now and then.
         if st.step > 0 && st.step % RECHECK_STEPS == 0 {
-            let stiff = crate::dispatch::stiffness(&mut sys, cells, STIFFNESS_ITERATIONS)
-                .context("stiffness estimate")?;
+            let stiff =
+                crate::dispatch::stiffness(&mut sys, cells, STIFFNESS_ITERATIONS, Integrator::Heun)
+                    .context("stiffness estimate")?;
             st.lambda_max = stiff.lambda_max;
             if st.dt_auto {
                 let m = crate::dispatch::measure(&mut sys, cells)?;
@@ -718,7 +719,8 @@ fn run_loop<S: Scalar, N: Neighbours<S>>(
 
         let time_before = st.time;
         let strain_before = sys.geometry().total_strain() - st.strain_start;
-        let rep = crate::dispatch::step(&mut sys, cells, dt).context("Heun step")?;
+        let rep =
+            crate::dispatch::step(&mut sys, cells, dt, Integrator::Heun).context("Heun step")?;
         st.step += 1;
         st.time += st.dt;
         let gd = rep.gamma_dot.to_f64();

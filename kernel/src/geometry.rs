@@ -1,4 +1,4 @@
-//! Lees-Edwards geometry in reduced coordinates (SPEC.md section 1).
+//! Lees-Edwards geometry in reduced coordinates (`docs/model.md`, section 2).
 //!
 //! A particle is stored at reduced coordinates `(x, y)`, both periodic in
 //! `[0, L)`; its lab position is `(x + gamma y, y)`. The separation of a pair is
@@ -12,7 +12,7 @@
 //! no lab position (mod Lx). The number of remaps is counted, so the total
 //! strain `remaps * Lx/Ly + gamma` is known without accumulating a sum.
 
-use crate::error::KernelError;
+use crate::error::ConfigError;
 use crate::scalar::Scalar;
 
 /// A sheared periodic box: its sides, the working strain and the remap count.
@@ -42,15 +42,15 @@ impl<S: Scalar> LeesEdwards<S> {
     /// A box `lx` x `ly` at strain `gamma` (any value; see [`Self::remap`]).
     ///
     /// # Errors
-    /// [`KernelError::BadParameter`] if a side is not finite, below
+    /// [`ConfigError::BadParameter`] if a side is not finite, below
     /// [`min_side`] or too large for the scalar type, or gamma is not finite.
-    pub fn new(lx: S, ly: S, gamma: S) -> Result<Self, KernelError> {
+    pub fn new(lx: S, ly: S, gamma: S) -> Result<Self, ConfigError> {
         let limit = S::MAX_MAGNITUDE.sqrt_f64();
         let smallest = min_side::<S>();
         for (name, v) in [("lx", lx), ("ly", ly)] {
             let f = v.to_f64();
             if !v.is_finite() || !(f >= smallest) || f > limit {
-                return Err(KernelError::BadParameter {
+                return Err(ConfigError::BadParameter {
                     name,
                     value: f,
                     min: smallest,
@@ -60,7 +60,7 @@ impl<S: Scalar> LeesEdwards<S> {
         }
         let g = gamma.to_f64();
         if !gamma.is_finite() || g.abs() > limit {
-            return Err(KernelError::BadParameter {
+            return Err(ConfigError::BadParameter {
                 name: "gamma",
                 value: g,
                 min: -limit,
@@ -112,8 +112,9 @@ impl<S: Scalar> LeesEdwards<S> {
         self.lx * self.inv_ly * S::half()
     }
 
-    /// Sets the working strain and remap count (used to restore a state).
-    pub fn set_strain(&mut self, gamma: S, remaps: i64) {
+    /// Sets the working strain and remap count (used to restore a state);
+    /// public through the checked [`crate::System::set_strain`].
+    pub(crate) fn set_strain(&mut self, gamma: S, remaps: i64) {
         self.gamma = gamma;
         self.remaps = remaps;
     }
@@ -149,9 +150,11 @@ impl<S: Scalar> LeesEdwards<S> {
         (x + self.gamma * y, y)
     }
 
-    /// Advances the working strain by `dgamma` (no remap).
+    /// Advances the working strain by `dgamma` (no remap). Crate-private: a
+    /// caller builds a box at another strain with [`Self::new`], which checks
+    /// it.
     #[inline(always)]
-    pub fn advance(&mut self, dgamma: S) {
+    pub(crate) fn advance(&mut self, dgamma: S) {
         self.gamma += dgamma;
     }
 

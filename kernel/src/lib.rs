@@ -11,8 +11,15 @@
 //!   [`VerletList`] (a skin list built from cells, rebuilt only when needed)
 //!   and [`BruteForce`].
 //! - [`System`]: forces, energy, pressure, shear stress, contacts,
-//!   `d2U/dgamma2`, the Heun [`System::step`] and the [`System::stiffness`]
-//!   estimate that bounds a stable time step.
+//!   `d2U/dgamma2` ([`System::measure`]), the step ([`System::step_with`]:
+//!   Heun, or the ROS2 W-method with the strain implicit, see
+//!   [`Integrator`]) and the [`System::stiffness_for`] estimate that bounds
+//!   a stable time step.
+//!
+//! The modules read bottom-up: scalar, geometry, potential, forces (what an
+//! evaluation produces), neighbour structures, model and state, integrator,
+//! stiffness. Errors are per operation: [`ConfigError`], [`CapacityError`],
+//! [`StepError`], and their union [`KernelError`].
 //!
 //! ```
 //! use shearjam_kernel::{
@@ -50,22 +57,28 @@
 extern crate std;
 
 mod error;
+mod forces;
 mod geometry;
 mod init;
+mod integrator;
+mod model;
 mod neighbours;
 mod potential;
 mod scalar;
-mod system;
-mod verlet;
+mod state;
+mod stiffness;
 
-pub use error::KernelError;
+pub use error::{CapacityError, ConfigError, KernelError, StepError};
+pub use forces::{ForceField, Measurement, LANES};
 pub use geometry::{box_for_density, min_side, periodic_difference, wrap_into_box, LeesEdwards};
 pub use init::{bidisperse_disk_area, bidisperse_radii, random_positions, uniform01};
-pub use neighbours::{BruteForce, CellList, ForceField, Neighbours};
+pub use integrator::{Integrator, StepReport, ROS2_GAMMA};
+pub use model::{min_radius, Ensemble, Params};
+pub use neighbours::{BruteForce, CellList, Neighbours, VerletList};
 pub use potential::{pair_terms, PairTerms, Potential, Species};
 pub use scalar::{Fix, Scalar};
-pub use system::{Ensemble, Measurement, Params, StepReport, Stiffness, System, WORK_PER_PARTICLE};
-pub use verlet::{VerletList, LANES};
+pub use state::{System, WORK_PER_PARTICLE};
+pub use stiffness::Stiffness;
 
 /// The README's Rust examples, compiled and run as doc tests.
 #[cfg(doctest)]

@@ -83,20 +83,36 @@ pub struct PairTerms<S> {
 #[inline(always)]
 pub fn pair_terms<S: Scalar>(potential: Potential, eps: S, r: S, inv_d: S) -> PairTerms<S> {
     let delta = S::one() - r * inv_d;
-    let e_over_d = eps * inv_d;
     match potential {
-        Potential::Harmonic => PairTerms {
+        Potential::Harmonic => overlap_terms::<S, false>(eps, delta, inv_d),
+        Potential::Hertzian => overlap_terms::<S, true>(eps, delta, inv_d),
+    }
+}
+
+/// The pair terms for the relative overlap `delta = 1 - r/d >= 0`: the one
+/// definition of the pair formulas, which both the simple loop
+/// ([`pair_terms`]) and the Verlet list's vectorised loop call. `HERTZ`
+/// picks alpha = 5/2 at compile time (alpha = 2 otherwise), so the loops
+/// carry no branch on the potential.
+#[inline(always)]
+pub(crate) fn overlap_terms<S: Scalar, const HERTZ: bool>(
+    eps: S,
+    delta: S,
+    inv_d: S,
+) -> PairTerms<S> {
+    let e_over_d = eps * inv_d;
+    if HERTZ {
+        let root = delta.sqrt();
+        PairTerms {
+            energy: eps * S::from_f64(0.4) * delta * delta * root,
+            force: e_over_d * delta * root,
+            curvature: S::from_f64(1.5) * e_over_d * inv_d * root,
+        }
+    } else {
+        PairTerms {
             energy: eps * S::half() * delta * delta,
             force: e_over_d * delta,
             curvature: e_over_d * inv_d,
-        },
-        Potential::Hertzian => {
-            let root = delta.sqrt();
-            PairTerms {
-                energy: eps * S::from_f64(0.4) * delta * delta * root,
-                force: e_over_d * delta * root,
-                curvature: S::from_f64(1.5) * e_over_d * inv_d * root,
-            }
         }
     }
 }

@@ -18,7 +18,7 @@
 //! one entry per particle, filled by a counting sort, so no cell can
 //! overflow) and the pairs (two `u32` each). Whatever is left after the cell
 //! list is pair capacity; [`VerletList::ints_needed`] sizes it. A host uses
-//! `Vec`s and grows them on [`KernelError::TooManyPairs`]; an embedded target
+//! `Vec`s and grows them on [`CapacityError::TooManyPairs`]; an embedded target
 //! uses arrays.
 //!
 //! ## Order and the force loop
@@ -38,16 +38,12 @@
 //! holds: a run's bits do not depend on when its list was rebuilt (bit-exact
 //! restarts), nor on the vector width (no sum is split into lanes).
 
-use crate::error::KernelError;
+use super::{cell_index, cells_along, Neighbours, Stencil};
+use crate::error::CapacityError;
+use crate::forces::{ForceField, Measurement, LANES};
 use crate::geometry::LeesEdwards;
-use crate::neighbours::{cell_index, cells_along, ForceField, Neighbours, Stencil};
-use crate::potential::Potential;
+use crate::potential::{overlap_terms, Potential};
 use crate::scalar::Scalar;
-use crate::system::Measurement;
-
-/// Partial sums kept by the kernel's vectorised reductions over particles
-/// (`sum |F|^2`, maxima) and of the contact count.
-pub const LANES: usize = 8;
 /// Pairs per block of the force loop (a multiple of [`LANES`]).
 const BLOCK: usize = 128;
 
@@ -70,9 +66,6 @@ pub struct VerletList<S, R, U> {
     cutoff_ref: S,
     skin: S,
     valid: bool,
-    /// The contact distance of every pair is stored (the list was built by
-    /// [`Neighbours::prepare`], which has the radii).
-    has_d: bool,
     builds: u64,
 }
 
@@ -124,7 +117,6 @@ impl<S: Scalar, R: AsRef<[S]> + AsMut<[S]>, U: AsRef<[u32]> + AsMut<[u32]>> Verl
             cutoff_ref: S::zero(),
             skin,
             valid: false,
-            has_d: false,
             builds: 0,
         }
     }
@@ -197,23 +189,11 @@ impl<S: Scalar, R: AsRef<[S]> + AsMut<[S]>, U: AsRef<[u32]> + AsMut<[u32]>> Verl
         core::mem::size_of_val(self.reals.as_ref()) + core::mem::size_of_val(self.ints.as_ref())
     }
 
-    /// True while the list still holds every pair within `cutoff` and,
-    /// if `with_distances`, the pairs' contact distances (one vectorised
-    /// pass over the particles; inlined into the caller's step).
+    /// True while the list still holds every pair that can interact at these
+    /// positions (one vectorised pass over the particles; inlined into the
+    /// caller's step).
     #[inline(always)]
-    pub fn is_current(
-        &self,
-        geom: &LeesEdwards<S>,
-        x: &[S],
-        y: &[S],
-        cutoff: S,
-        with_distances: bool,
-    ) -> bool {
-        (self.has_d || !with_distances) && self.still_valid(geom, x, y, cutoff)
-    }
-
-    #[inline(always)]
-    fn still_valid(&self, geom: &LeesEdwards<S>, x: &[S], y: &[S], cutoff: S) -> bool {
+    pub fn is_current(&self, geom: &LeesEdwards<S>, x: &[S], y: &[S], cutoff: S) -> bool {
         let n = self.n;
         if !self.valid
             || x.len() != n
@@ -250,26 +230,25 @@ impl<S: Scalar, R: AsRef<[S]> + AsMut<[S]>, U: AsRef<[u32]> + AsMut<[u32]>> Verl
         far == 0
     }
 
-    /// Builds the list from scratch for the positions `x`, `y`, with the
-    /// pairs' contact distances if `radius` is given.
+    /// Builds the list from scratch for the positions `x`, `y` and the
+    /// radii `radius`.
     #[inline(never)]
     fn build(
         &mut self,
         geom: &LeesEdwards<S>,
         x: &[S],
         y: &[S],
-        radius: Option<&[S]>,
+        radius: &[S],
         cutoff: S,
-    ) -> Result<(), KernelError> {
+    ) -> Result<(), CapacityError> {
         self.valid = false;
-        self.has_d = false;
         self.npairs = 0;
         let n = x.len().min(y.len());
-        let radius = radius.filter(|r| r.len() >= n);
-        if n > (u32::MAX / 2) as usize || self.reals.as_ref().len() < 2 * n {
-            return Err(KernelError::TooManyParticles {
+        if n > (u32::MAX / 2) as usize || self.reals.as_ref().len() < 2 * n || radius.len() < n {
+            let by_storage = (self.reals.as_ref().len() / 2).min((u32::MAX / 2) as usize);
+            return Err(CapacityError::TooManyParticles {
                 n,
-                capacity: (self.reals.as_ref().len() / 2).min((u32::MAX / 2) as usize),
+                capacity: by_storage.min(radius.len()),
             });
         }
         let reach = cutoff + self.skin;
@@ -280,17 +259,14 @@ impl<S: Scalar, R: AsRef<[S]> + AsMut<[S]>, U: AsRef<[u32]> + AsMut<[u32]>> Verl
         let len = self.ints.as_ref().len();
         let room_for_cells = len.saturating_sub(n + 1);
         if ncells > room_for_cells {
-            return Err(KernelError::TooManyCells {
+            return Err(CapacityError::TooManyCells {
                 needed: ncells,
                 capacity: room_for_cells,
             });
         }
         let off_items = ncells + 1;
         let off_pi = off_items + n;
-        let mut cap = (len - off_pi) / 2;
-        if radius.is_some() {
-            cap = cap.min(self.reals.as_ref().len() - 2 * n);
-        }
+        let cap = ((len - off_pi) / 2).min(self.reals.as_ref().len() - 2 * n);
         let off_pj = off_pi + cap;
         self.ncx = ncx;
         self.ncy = ncy;
@@ -336,7 +312,6 @@ impl<S: Scalar, R: AsRef<[S]> + AsMut<[S]>, U: AsRef<[u32]> + AsMut<[u32]>> Verl
 
         // Pairs, particle by particle in index order, so they come out sorted
         // by i; each particle's few partners are then sorted by j.
-        let reach2 = reach * reach;
         let skin = self.skin;
         let gamma = geom.gamma();
         let st = Stencil::new(lx, ncx, ncy, rc, gamma.to_f64());
@@ -353,54 +328,40 @@ impl<S: Scalar, R: AsRef<[S]> + AsMut<[S]>, U: AsRef<[u32]> + AsMut<[u32]>> Verl
                     let j = j as usize;
                     let (rx, ry) = geom.separation_at(gamma, xi, yi, x[j], y[j]);
                     let r2 = rx * rx + ry * ry;
-                    // With the radii, each pair's own reach: its contact
-                    // distance plus the skin (a pair of small disks needs
-                    // 1.3, not the largest 1.7: a fifth fewer pairs).
-                    let (keep, d) = match radius {
-                        Some(r) => {
-                            let d = r[i] + r[j];
-                            let own = d + skin;
-                            (r2 < own * own, d)
-                        }
-                        None => (r2 < reach2, S::zero()),
-                    };
-                    if keep {
+                    // Each pair's own reach: its contact distance plus the
+                    // skin (a pair of small disks needs 1.3, not the
+                    // largest 1.7: a fifth fewer pairs).
+                    let d = radius[i] + radius[j];
+                    let own = d + skin;
+                    if r2 < own * own {
                         if np == cap {
-                            return Err(KernelError::TooManyPairs { capacity: cap });
+                            return Err(CapacityError::TooManyPairs { capacity: cap });
                         }
                         pi[np] = i as u32;
                         pj[np] = j as u32;
-                        if radius.is_some() {
-                            dist[np] = d;
-                        }
+                        dist[np] = d;
                         np += 1;
                     }
                 }
             }
             // Insertion sort of this particle's partners (a handful), their
             // contact distances alongside.
-            let with_d = radius.is_some();
             for a in (first + 1)..np {
-                let (v, dv) = (pj[a], if with_d { dist[a] } else { S::zero() });
+                let (v, dv) = (pj[a], dist[a]);
                 let mut b = a;
                 while b > first && pj[b - 1] > v {
                     pj[b] = pj[b - 1];
-                    if with_d {
-                        dist[b] = dist[b - 1];
-                    }
+                    dist[b] = dist[b - 1];
                     b -= 1;
                 }
                 pj[b] = v;
-                if with_d {
-                    dist[b] = dv;
-                }
+                dist[b] = dv;
             }
         }
         self.npairs = np;
         let (x_ref, y_ref) = refs.split_at_mut(n);
         x_ref.copy_from_slice(&x[..n]);
         y_ref.copy_from_slice(&y[..n]);
-        self.has_d = radius.is_some();
         self.n = n;
         self.gamma_ref = geom.gamma();
         self.box_ref = (geom.lx(), geom.ly());
@@ -425,6 +386,8 @@ struct Block<S> {
 /// The branch-free pass over one block of pairs: forces into `b.fx`, `b.fy`,
 /// `dU/dgamma` terms into `b.du` and, if `FULL`, the other pair sums'
 /// terms. `HERTZ` selects the potential.
+///
+/// `x` and `y` have one entry per particle of the build (at least one).
 #[inline(always)]
 #[allow(clippy::too_many_arguments)]
 fn pair_block<S: Scalar, const FULL: bool, const HERTZ: bool>(
@@ -442,10 +405,12 @@ fn pair_block<S: Scalar, const FULL: bool, const HERTZ: bool>(
     let (ilx, ily) = (S::one() / lx, S::one() / ly);
     let len = pi.len().min(pj.len()).min(dist.len()).min(BLOCK);
     let (zero, one) = (S::zero(), S::one());
+    let last = last_index(x.len().min(y.len()));
+    let (x, y) = (&x[..=last as usize], &y[..=last as usize]);
     for k in 0..len {
-        let (i, j) = (pi[k] as usize, pj[k] as usize);
-        let (xi, yi) = (load(x, i), load(y, i));
-        let (xj, yj) = (load(x, j), load(y, j));
+        let (i, j) = (clamp(pi[k], last), clamp(pj[k], last));
+        let (xi, yi) = (x[i], y[i]);
+        let (xj, yj) = (x[j], y[j]);
         let dy = (yi - yj).periodic_rint(ly, ily);
         let dx = (xi - xj + gamma * dy).periodic_rint(lx, ilx);
         let r2 = dx * dx + dy * dy;
@@ -461,22 +426,8 @@ fn pair_block<S: Scalar, const FULL: bool, const HERTZ: bool>(
         let inv_r = d * q;
         let delta = one - r * inv_d;
         let delta = if touching { delta } else { zero };
-        let e_over_d = eps * inv_d;
-        let (energy, force, curvature) = if HERTZ {
-            let root = delta.sqrt();
-            (
-                eps * S::from_f64(0.4) * delta * delta * root,
-                e_over_d * delta * root,
-                S::from_f64(1.5) * e_over_d * inv_d * root,
-            )
-        } else {
-            (
-                eps * S::half() * delta * delta,
-                e_over_d * delta,
-                e_over_d * inv_d,
-            )
-        };
-        let fr = if has_dir { force * inv_r } else { zero };
+        let t = overlap_terms::<S, HERTZ>(eps, delta, inv_d);
+        let fr = if has_dir { t.force * inv_r } else { zero };
         let (fxk, fyk) = (fr * dx, fr * dy);
         b.fx[k] = fxk;
         b.fy[k] = fyk;
@@ -485,9 +436,13 @@ fn pair_block<S: Scalar, const FULL: bool, const HERTZ: bool>(
         if FULL {
             let (ux, uy) = (dx * inv_r, dy * inv_r);
             let (uxy_r, uy2) = (ux * dy, uy * uy);
-            let curvature = if touching && has_dir { curvature } else { zero };
-            let force_dir = if has_dir { force } else { zero };
-            b.energy[k] = energy;
+            let curvature = if touching && has_dir {
+                t.curvature
+            } else {
+                zero
+            };
+            let force_dir = if has_dir { t.force } else { zero };
+            b.energy[k] = t.energy;
             b.virial[k] = force_dir * r;
             b.d2u[k] = curvature * uxy_r * uxy_r - force_dir * uy2 * uy2 * r;
             b.contact[k] = u32::from(touching);
@@ -495,29 +450,20 @@ fn pair_block<S: Scalar, const FULL: bool, const HERTZ: bool>(
     }
 }
 
-/// `&mut v[i]` for an index the list guarantees to be in range (see
-/// [`load`]).
+/// The largest particle index for `n >= 1` particles, as a `u32` (the list
+/// indexes at most `u32::MAX / 2` particles).
 #[inline(always)]
-#[allow(unsafe_code)]
-fn at<S>(v: &mut [S], i: usize) -> &mut S {
-    debug_assert!(i < v.len());
-    // SAFETY: as for `load`: `accumulate_forces` checked `fx.len() >= n`
-    // and `fy.len() >= n`, and every stored index is below `n`.
-    unsafe { v.get_unchecked_mut(i) }
+fn last_index(n: usize) -> u32 {
+    (n.max(1) - 1).min((u32::MAX / 2) as usize) as u32
 }
 
-/// `v[i]` for an index the list guarantees to be in range.
+/// A stored pair index, clamped to `last`: the identity for every index the
+/// list stores (all are below its particle count), and the reason the loops
+/// need no bounds checks (the compiler sees `i <= last < len`) and no
+/// `unsafe`, whatever the caller's storage returns.
 #[inline(always)]
-#[allow(unsafe_code)]
-fn load<S: Copy>(v: &[S], i: usize) -> S {
-    debug_assert!(i < v.len());
-    // SAFETY: every index stored in the pair arrays is below the particle
-    // count `n` of the build, and `accumulate_forces` returns before the loop
-    // unless every slice it indexes (x, y, radius, fx, fy) has at least `n`
-    // entries.
-    // An unchecked load is what lets the compiler turn the loop into vector
-    // gathers.
-    unsafe { *v.get_unchecked(i) }
+fn clamp(i: u32, last: u32) -> usize {
+    i.min(last) as usize
 }
 
 impl<S: Scalar, R: AsRef<[S]> + AsMut<[S]>, U: AsRef<[u32]> + AsMut<[u32]>> VerletList<S, R, U> {
@@ -535,6 +481,10 @@ impl<S: Scalar, R: AsRef<[S]> + AsMut<[S]>, U: AsRef<[u32]> + AsMut<[u32]>> Verl
     ) -> Measurement<S> {
         let (pi, pj) = self.pair_indices();
         let dist = &self.reals.as_ref()[2 * self.n..2 * self.n + self.npairs];
+        let n = self.n;
+        let (x, y) = (&x[..n], &y[..n]);
+        let (fx, fy) = (&mut fx[..n], &mut fy[..n]);
+        let last = last_index(n);
         let z = S::zero();
         let mut b = Block {
             fx: [z; BLOCK],
@@ -560,12 +510,12 @@ impl<S: Scalar, R: AsRef<[S]> + AsMut<[S]>, U: AsRef<[u32]> + AsMut<[u32]>> Verl
             pair_block::<S, FULL, HERTZ>(geom, gamma, eps, bi, bj, bd, x, y, &mut b);
             let len = end - start;
             for k in 0..len {
-                let (i, j) = (bi[k] as usize, bj[k] as usize);
+                let (i, j) = (clamp(bi[k], last), clamp(bj[k], last));
                 let (a, c) = (b.fx[k], b.fy[k]);
-                *at(fx, i) += a;
-                *at(fy, i) += c;
-                *at(fx, j) -= a;
-                *at(fy, j) -= c;
+                fx[i] += a;
+                fy[i] += c;
+                fx[j] -= a;
+                fy[j] -= c;
                 du += b.du[k];
                 if FULL {
                     energy += b.energy[k];
@@ -605,32 +555,19 @@ impl<S: Scalar, R: AsRef<[S]> + AsMut<[S]>, U: AsRef<[u32]> + AsMut<[u32]>> Verl
 impl<S: Scalar, R: AsRef<[S]> + AsMut<[S]>, U: AsRef<[u32]> + AsMut<[u32]>> Neighbours<S>
     for VerletList<S, R, U>
 {
-    fn rebuild(
-        &mut self,
-        geom: &LeesEdwards<S>,
-        x: &[S],
-        y: &[S],
-        cutoff: S,
-    ) -> Result<(), KernelError> {
-        if self.still_valid(geom, x, y, cutoff) {
-            return Ok(());
-        }
-        self.build(geom, x, y, None, cutoff)
-    }
-
     #[inline(always)]
-    fn prepare(
+    fn rebuild(
         &mut self,
         geom: &LeesEdwards<S>,
         x: &[S],
         y: &[S],
         radius: &[S],
         cutoff: S,
-    ) -> Result<(), KernelError> {
-        if self.is_current(geom, x, y, cutoff, true) {
+    ) -> Result<(), CapacityError> {
+        if self.is_current(geom, x, y, cutoff) {
             return Ok(());
         }
-        self.build(geom, x, y, Some(radius), cutoff)
+        self.build(geom, x, y, radius, cutoff)
     }
 
     fn for_each_pair<F: FnMut(usize, usize, S, S, S)>(
@@ -671,10 +608,8 @@ impl<S: Scalar, R: AsRef<[S]> + AsMut<[S]>, U: AsRef<[u32]> + AsMut<[u32]>> Neig
         fy: &mut [S],
     ) -> Option<Measurement<S>> {
         let n = self.n;
-        // Without the contact distances (a list built by `rebuild`, which
-        // has no radii) the caller's simple loop does the work.
         if !self.valid
-            || !self.has_d
+            || n == 0
             || !rint_is_exact(geom, gamma)
             || x.len() < n
             || y.len() < n

@@ -1,4 +1,5 @@
-//! Finding the interacting pairs: a cell list for sheared boxes, and brute force.
+//! A cell list for sheared boxes with fixed, inline storage, and the cell
+//! helpers the Verlet list's build shares.
 //!
 //! Cells live in reduced coordinates, which are periodic in x and y
 //! independently whatever the strain, so the grid never has to be rebuilt for
@@ -11,145 +12,10 @@
 //! heapless vectors inside the struct, so the caller decides where it lives (a
 //! `static`, the stack, or a `Box` on a host). Overflow is an error value.
 
-use crate::error::KernelError;
+use super::Neighbours;
+use crate::error::CapacityError;
 use crate::geometry::LeesEdwards;
-use crate::potential::Potential;
 use crate::scalar::Scalar;
-use crate::system::Measurement;
-
-/// What a force evaluation computes, for [`Neighbours::accumulate_forces`].
-#[derive(Clone, Copy, Debug, PartialEq)]
-pub struct ForceField<S> {
-    /// The pair potential.
-    pub potential: Potential,
-    /// Its energy scale.
-    pub eps: S,
-    /// Whether the pair sums beyond `dU/dgamma` (energy, virial,
-    /// `d2U/dgamma2`, contacts) are wanted; the forces and `dU/dgamma` always
-    /// are.
-    pub observables: bool,
-}
-
-/// A source of interacting pairs for a configuration.
-pub trait Neighbours<S: Scalar> {
-    /// Prepares for the positions `x`, `y` (reduced, any real values; they are
-    /// wrapped into the box for binning) and the cut-off `cutoff`.
-    ///
-    /// # Errors
-    /// A capacity error if the structure cannot hold the configuration.
-    fn rebuild(
-        &mut self,
-        geom: &LeesEdwards<S>,
-        x: &[S],
-        y: &[S],
-        cutoff: S,
-    ) -> Result<(), KernelError>;
-
-    /// Calls `f(i, j, rx, ry, r2)` exactly once for every unordered pair
-    /// `i < j` whose minimum-image separation at strain `gamma`, `(rx, ry) =
-    /// r_i - r_j`, is shorter than `cutoff` (`r2 = rx^2 + ry^2 < cutoff^2`).
-    ///
-    /// `x`, `y` must be the positions of the last [`Self::rebuild`], or moved
-    /// from them by much less than the cell size (the stiffness estimate
-    /// perturbs them by about 1e-7).
-    fn for_each_pair<F: FnMut(usize, usize, S, S, S)>(
-        &self,
-        geom: &LeesEdwards<S>,
-        gamma: S,
-        x: &[S],
-        y: &[S],
-        cutoff: S,
-        f: F,
-    );
-
-    /// [`Self::rebuild`] for a system with these radii: what
-    /// [`crate::System`] calls. A structure that keeps per-pair data (the
-    /// contact distances of [`crate::VerletList`]) overrides it; the default
-    /// ignores the radii.
-    ///
-    /// After `prepare`, [`Self::for_each_pair`] offers at least every pair
-    /// closer than its contact distance `radius[i] + radius[j]` (the pairs
-    /// that interact), not necessarily every pair within `cutoff`: a
-    /// Verlet list keeps each pair within its own distance plus the skin.
-    ///
-    /// # Errors
-    /// As [`Self::rebuild`].
-    fn prepare(
-        &mut self,
-        geom: &LeesEdwards<S>,
-        x: &[S],
-        y: &[S],
-        _radius: &[S],
-        cutoff: S,
-    ) -> Result<(), KernelError> {
-        self.rebuild(geom, x, y, cutoff)
-    }
-
-    /// A fast path for a whole force evaluation, if the structure has one:
-    /// adds every pair's force to `fx`, `fy` (lab frame, zeroed by the
-    /// caller) and returns the pair sums of [`Measurement`] (all but `sum_f2`
-    /// and `max_f2`; only `du_dgamma` unless `field.observables`). The pairs
-    /// are those [`Self::for_each_pair`] offers, with the contact distance
-    /// `radius[i] + radius[j]`.
-    ///
-    /// The default returns `None`, and the caller then loops over
-    /// [`Self::for_each_pair`]. [`crate::VerletList`] has a vectorised
-    /// loop whose results agree with that path to rounding.
-    #[allow(clippy::too_many_arguments)]
-    #[inline(always)]
-    fn accumulate_forces(
-        &self,
-        _geom: &LeesEdwards<S>,
-        _gamma: S,
-        _field: &ForceField<S>,
-        _x: &[S],
-        _y: &[S],
-        _radius: &[S],
-        _fx: &mut [S],
-        _fy: &mut [S],
-    ) -> Option<Measurement<S>> {
-        None
-    }
-}
-
-/// All pairs, `O(N^2)`: the reference the cell list is tested against, and
-/// the right choice for a handful of particles.
-#[derive(Clone, Copy, Debug, Default)]
-pub struct BruteForce;
-
-impl<S: Scalar> Neighbours<S> for BruteForce {
-    fn rebuild(
-        &mut self,
-        _geom: &LeesEdwards<S>,
-        _x: &[S],
-        _y: &[S],
-        _cutoff: S,
-    ) -> Result<(), KernelError> {
-        Ok(())
-    }
-
-    fn for_each_pair<F: FnMut(usize, usize, S, S, S)>(
-        &self,
-        geom: &LeesEdwards<S>,
-        gamma: S,
-        x: &[S],
-        y: &[S],
-        cutoff: S,
-        mut f: F,
-    ) {
-        let rc2 = cutoff * cutoff;
-        let n = x.len().min(y.len());
-        for i in 0..n {
-            for j in (i + 1)..n {
-                let (rx, ry) = geom.separation_at(gamma, x[i], y[i], x[j], y[j]);
-                let r2 = rx * rx + ry * ry;
-                if r2 < rc2 {
-                    f(i, j, rx, ry, r2);
-                }
-            }
-        }
-    }
-}
 
 /// A cell list with `MAX_CELLS` cells of at most `CELL_CAP` particles.
 ///
@@ -290,11 +156,14 @@ impl<S: Scalar, const MAX_CELLS: usize, const CELL_CAP: usize> Neighbours<S>
         geom: &LeesEdwards<S>,
         x: &[S],
         y: &[S],
+        _radius: &[S],
         cutoff: S,
-    ) -> Result<(), KernelError> {
+    ) -> Result<(), CapacityError> {
         let n = x.len().min(y.len());
         if n > u32::MAX as usize {
-            return Err(KernelError::TooManyParticles {
+            self.ncx = 0;
+            self.ncy = 0;
+            return Err(CapacityError::TooManyParticles {
                 n,
                 capacity: u32::MAX as usize,
             });
@@ -304,7 +173,9 @@ impl<S: Scalar, const MAX_CELLS: usize, const CELL_CAP: usize> Neighbours<S>
         let ncy = cells_along(ly, rc);
         let needed = ncx.saturating_mul(ncy);
         if needed > MAX_CELLS {
-            return Err(KernelError::TooManyCells {
+            self.ncx = 0;
+            self.ncy = 0;
+            return Err(CapacityError::TooManyCells {
                 needed,
                 capacity: MAX_CELLS,
             });
@@ -325,7 +196,9 @@ impl<S: Scalar, const MAX_CELLS: usize, const CELL_CAP: usize> Neighbours<S>
             let cy = cell_index(geom.wrap_y(y[i]).to_f64(), inv_hy, ncy);
             let cell = cy * ncx + cx;
             if self.cells[cell].push(i as u32).is_err() {
-                return Err(KernelError::CellFull {
+                self.ncx = 0;
+                self.ncy = 0;
+                return Err(CapacityError::CellFull {
                     cell,
                     capacity: CELL_CAP,
                 });

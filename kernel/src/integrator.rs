@@ -1,0 +1,287 @@
+//! The time step: Heun's method on the whole state, and a Rosenbrock
+//! W-method (ROS2) that treats the strain mode linearly implicitly, so that
+//! its stiffness, which grows with N, does not bound the step.
+//!
+//! Both are two-stage, second-order methods with two force evaluations per
+//! step, the second at the predicted state (the strain included). For the
+//! state `y = (x_i, y_i, gamma)` with `y' = f(y)`:
+//!
+//! - **Heun** (explicit trapezoidal): `k1 = f(y)`, `k2 = f(y + dt k1)`,
+//!   `y' = y + dt (k1 + k2)/2`. Stable for `dt < 2/lambda_max`, and under
+//!   stress control `lambda_max >= D_gamma d2U/dgamma2 ~ N/4` near jamming.
+//! - **ROS2** (Verwer, Spee, Blom and Hundsdorfer, SIAM J. Sci. Comput. 20,
+//!   1456 (1999); second order for any approximation `J` of the Jacobian):
+//!   `W = I - g dt J`, `W k1 = f(y)`, `W k2 = f(y + dt k1) - 2 k1`,
+//!   `y' = y + dt (3/2 k1 + 1/2 k2)`, `g = 1 + 1/sqrt(2)`. Here `J` is the
+//!   strain's own stiffness alone, `J = diag(0, ..., 0, -c)` with
+//!   `c = D_gamma d2U/dgamma2 >= 0` at the start of the step (clamped at 0),
+//!   so `W` is diagonal: on the particles `W = 1` and the method *is* Heun's
+//!   (the same formulas are used, so the same bits), and on the strain
+//!   inverting `W` is one division by `w = 1 + g dt c`. With no contacts
+//!   (`c = 0`) or under rate control (no strain mode) it is exactly Heun,
+//!   bit for bit. With `dt c >> 1` the strain relaxes to its quasi-static
+//!   value (the method is L-stable for the strain mode: the stability
+//!   function vanishes at infinity), and the step is limited by the
+//!   particle modes alone ([`crate::System::stiffness_for`]).
+
+use crate::error::StepError;
+use crate::forces::{max_abs, Measurement};
+use crate::model::{strain_rate, Ensemble};
+use crate::neighbours::Neighbours;
+use crate::scalar::Scalar;
+use crate::state::{evaluate, reduced_velocities, stages, System};
+
+/// The time integrator of a step.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Default)]
+pub enum Integrator {
+    /// Heun's explicit trapezoidal method on the whole state: the
+    /// reference. Its stable step shrinks as `1/N` under stress control.
+    #[default]
+    Heun,
+    /// The ROS2 W-method, linearly implicit in the strain alone: a stable
+    /// step set by the particle modes, independent of N. Identical to
+    /// [`Integrator::Heun`] under rate control and without contacts.
+    Ros2,
+}
+
+impl Integrator {
+    /// Its name, as a configuration spells it (`"heun"`, `"ros2"`).
+    pub fn name(self) -> &'static str {
+        match self {
+            Integrator::Heun => "heun",
+            Integrator::Ros2 => "ros2",
+        }
+    }
+}
+
+/// `g = 1 + 1/sqrt(2)`, the ROS2 parameter that makes the method L-stable.
+pub const ROS2_GAMMA: f64 = 1.0 + core::f64::consts::FRAC_1_SQRT_2;
+
+/// What one step measured. All observables are those of the state at the
+/// start of the step (its first force evaluation); `gamma_dot` is the strain
+/// rate the step actually applied.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct StepReport<S> {
+    /// Strain advanced by the step, over `dt` (Heun: the mean of
+    /// `dgamma/dt` at the two stages).
+    pub gamma_dot: S,
+    /// `dgamma/dt` at the start of the step.
+    pub gamma_dot_start: S,
+    /// Energy `U` at the start of the step.
+    pub energy: S,
+    /// Virial pressure at the start of the step.
+    pub pressure: S,
+    /// Interaction shear stress `p_xy = (1/A) dU/dgamma` at the start.
+    pub p_xy: S,
+    /// `d2U/dgamma2` at the start (the strain mode's stiffness).
+    pub d2u_dgamma2: S,
+    /// Overlapping pairs at the start.
+    pub contacts: u32,
+    /// `sum_i |F_i|^2` at the start.
+    pub sum_f2: S,
+    /// Largest non-affine particle speed `D |F_i|` at the start.
+    pub max_speed: S,
+    /// The predictor-corrector difference: the largest change any coordinate
+    /// (or the strain) gets from the second stage, `dt/2 |f(pred) -
+    /// f(start)|` for Heun. It scales as `dt^2` and estimates the local
+    /// error.
+    pub heun_error: S,
+    /// Remaps applied at the end of the step (0 almost always).
+    pub remaps: i32,
+}
+
+impl<S: Scalar, B: AsRef<[S]> + AsMut<[S]>> System<S, B> {
+    /// One Heun step of length `dt`: [`Self::step_with`] with
+    /// [`Integrator::Heun`].
+    ///
+    /// # Errors
+    /// As [`Self::step_with`].
+    #[inline(always)]
+    pub fn step<N: Neighbours<S>>(
+        &mut self,
+        nb: &mut N,
+        dt: S,
+    ) -> Result<StepReport<S>, StepError> {
+        self.step_with(nb, dt, Integrator::Heun)
+    }
+
+    /// One step of length `dt` for the whole state `(x_i, y_i, gamma)` with
+    /// `method`, forces re-evaluated at the predicted state, the strain
+    /// included. Coordinates are wrapped and the strain remapped at the end.
+    ///
+    /// # Errors
+    /// [`StepError::BadTimeStep`] for a `dt` that is not positive and
+    /// finite; [`StepError::TooLarge`] (state unchanged) if a stage would
+    /// move anything by more than a quarter of the box; a capacity error
+    /// from the neighbour structure (state unchanged).
+    #[inline(always)]
+    pub fn step_with<N: Neighbours<S>>(
+        &mut self,
+        nb: &mut N,
+        dt: S,
+        method: Integrator,
+    ) -> Result<StepReport<S>, StepError> {
+        let dtf = dt.to_f64();
+        if !dt.is_finite() || !(dtf > 0.0) {
+            return Err(StepError::BadTimeStep { dt: dtf });
+        }
+        let n = self.n;
+        let mobility = self.params.mobility;
+        let limit = self.geom.lx().min(self.geom.ly()) * S::from_f64(0.25);
+        let gamma0 = self.geom.gamma();
+
+        // Stage 1: forces at the start.
+        let m0 = self.measure(nb)?;
+        let gd0 = m0.gamma_dot;
+        // The strain's entry of W (1 for Heun, without a strain mode or
+        // without contacts).
+        let w = strain_w(
+            method,
+            &self.params.ensemble,
+            self.params.strain_mobility,
+            &m0,
+            dt,
+        );
+        let (x, y) = (self.x.as_ref(), self.y.as_ref());
+        let st = stages(self.work.as_mut(), n);
+        let (k1x, k1y, xp, yp, fxp, fyp) = (st.k1x, st.k1y, st.xp, st.yp, st.fxp, st.fyp);
+        reduced_velocities(mobility, gamma0, k1x, k1y);
+        let fastest = max_abs(k1x, k1y);
+        // Checked in f64 before any product with dt, which could overflow a
+        // fixed-point type.
+        let (limit_f, cutoff_f) = (limit.to_f64(), self.cutoff.to_f64());
+        let too_large = |speed: S, strain_rate: S| {
+            let moved = dtf * speed.to_f64();
+            let affine = dtf * strain_rate.to_f64().abs() * cutoff_f;
+            let worst = moved.max(affine);
+            if worst < limit_f {
+                Ok(())
+            } else {
+                Err(StepError::TooLarge {
+                    dt: dtf,
+                    displacement: worst,
+                })
+            }
+        };
+        too_large(fastest, gd0)?;
+        for i in 0..n {
+            xp[i] = x[i] + dt * k1x[i];
+            yp[i] = y[i] + dt * k1y[i];
+        }
+        // The strain's first stage, W k1 = f: k1 = f / w (= f exactly for
+        // w = 1).
+        let k1g = if w == S::one() { gd0 } else { gd0 / w };
+        let dgamma_pred = dt * k1g;
+        let gamma_p = gamma0 + dgamma_pred;
+
+        // Stage 2: forces at the predicted state (the strain included).
+        let mut geom_p = self.geom;
+        geom_p.advance(dgamma_pred);
+        nb.rebuild(&geom_p, xp, yp, self.radius.as_ref(), self.cutoff)?;
+        let mp = evaluate(
+            &geom_p,
+            gamma_p,
+            &self.params,
+            self.cutoff,
+            nb,
+            xp,
+            yp,
+            self.radius.as_ref(),
+            fxp,
+            fyp,
+            false,
+        );
+        let gdp = strain_rate(&self.params, self.geom.area(), mp.du_dgamma);
+        let half_dt = dt * S::half();
+        for i in 0..n {
+            let k2x = mobility * (fxp[i] - gamma_p * fyp[i]);
+            let k2y = mobility * fyp[i];
+            // The corrector's change, then the step's mean velocity, which
+            // replaces the first stage's slope.
+            fxp[i] = half_dt * (k2x - k1x[i]);
+            fyp[i] = half_dt * (k2y - k1y[i]);
+            k1x[i] = (k1x[i] + k2x) * S::half();
+            k1y[i] = (k1y[i] + k2y) * S::half();
+        }
+        let fastest = max_abs(k1x, k1y);
+        let (gamma_dot, strain_change) = if w == S::one() {
+            // Heun, and ROS2 with W = I.
+            ((gd0 + gdp) * S::half(), half_dt * (gdp - gd0))
+        } else {
+            // W k2 = f(pred) - 2 k1; the step applies 3/2 k1 + 1/2 k2, and
+            // the second stage changes the predictor's strain by
+            // dt (1/2 k1 + 1/2 k2).
+            let k2g = (gdp - (k1g + k1g)) / w;
+            let applied = S::from_f64(1.5) * k1g + S::half() * k2g;
+            (applied, half_dt * (k1g + k2g))
+        };
+        let err = max_abs(fxp, fyp).max(strain_change.abs());
+        too_large(fastest, gamma_dot)?;
+
+        // Commit.
+        let (xs, ys) = (self.x.as_mut(), self.y.as_mut());
+        let (lx, ly) = (self.geom.lx(), self.geom.ly());
+        for i in 0..n {
+            xs[i] += dt * k1x[i];
+            ys[i] += dt * k1y[i];
+        }
+        // Wrapping: almost every particle is still inside, and checking that
+        // first vectorises; only the few outside pay for the wrap.
+        let inside = |c: S, l: S| c >= S::zero() && c < l;
+        let outside = |v: &[S], l: S| v.iter().fold(false, |o, &c| o | !inside(c, l));
+        if outside(xs, lx) {
+            for v in xs.iter_mut().filter(|c| !inside(**c, lx)) {
+                *v = self.geom.wrap_x(*v);
+            }
+        }
+        if outside(ys, ly) {
+            for v in ys.iter_mut().filter(|c| !inside(**c, ly)) {
+                *v = self.geom.wrap_y(*v);
+            }
+        }
+        self.geom.advance(dt * gamma_dot);
+        let remaps = self.geom.remap(self.x.as_mut(), self.y.as_ref());
+
+        let area = self.geom.area();
+        Ok(StepReport {
+            gamma_dot,
+            gamma_dot_start: gd0,
+            energy: m0.energy,
+            pressure: m0.virial / (area + area),
+            p_xy: m0.du_dgamma / area,
+            d2u_dgamma2: m0.d2u_dgamma2,
+            contacts: m0.contacts,
+            sum_f2: m0.sum_f2,
+            max_speed: m0.max_speed,
+            heun_error: err,
+            remaps,
+        })
+    }
+}
+
+/// The strain's entry `w = 1 + g dt c` of ROS2's `W`, with `c = D_gamma
+/// d2U/dgamma2` clamped at 0 (a negative or non-finite curvature makes it
+/// 1, as for Heun); exactly 1 for Heun and under rate control.
+#[inline(always)]
+pub(crate) fn strain_w<S: Scalar>(
+    method: Integrator,
+    ensemble: &Ensemble<S>,
+    strain_mobility: S,
+    m0: &Measurement<S>,
+    dt: S,
+) -> S {
+    let stress = matches!(ensemble, Ensemble::Stress { .. });
+    if method != Integrator::Ros2 || !stress {
+        return S::one();
+    }
+    // In f64 first: dt c may exceed a fixed-point type's range.
+    let c = (strain_mobility.to_f64() * m0.d2u_dgamma2.to_f64()).max(0.0);
+    let gdc = ROS2_GAMMA * dt.to_f64() * c;
+    if !(gdc > 0.0) || !gdc.is_finite() {
+        return S::one();
+    }
+    if S::from_f64(gdc) == S::zero() {
+        return S::one();
+    }
+    S::from_f64(1.0 + gdc.min(S::MAX_MAGNITUDE * 0.25))
+}

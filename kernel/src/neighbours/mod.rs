@@ -1,0 +1,132 @@
+//! Finding the interacting pairs: the [`Neighbours`] trait that the state
+//! and the integrators are generic over, and its three structures: brute
+//! force (the reference), a fixed-capacity cell list for sheared boxes
+//! ([`CellList`]) and a skin list over caller-owned storage with a
+//! vectorised force loop ([`VerletList`]).
+//!
+//! A structure is asked for one thing, [`Neighbours::rebuild`], before each
+//! force evaluation: it sees the positions, the radii and the cut-off, and
+//! decides itself whether it has to do any work (a Verlet list rebuilds only
+//! when a pair outside it could have come into range).
+
+mod cells;
+mod verlet;
+
+pub use cells::CellList;
+pub(crate) use cells::{cell_index, cells_along, Stencil};
+pub use verlet::VerletList;
+
+use crate::error::CapacityError;
+use crate::forces::{ForceField, Measurement};
+use crate::geometry::LeesEdwards;
+use crate::scalar::Scalar;
+
+/// A source of interacting pairs for a configuration.
+pub trait Neighbours<S: Scalar> {
+    /// Prepares for the positions `x`, `y` (reduced, any real values; they are
+    /// wrapped into the box for binning), the radii `radius` and the cut-off
+    /// `cutoff` (at least the largest contact distance). A structure that is
+    /// still good for these positions may do nothing.
+    ///
+    /// Afterwards [`Self::for_each_pair`] offers at least every pair closer
+    /// than its contact distance `radius[i] + radius[j]` (the pairs that
+    /// interact), not necessarily every pair within `cutoff`: a
+    /// [`VerletList`] keeps each pair within its own contact distance plus
+    /// the skin.
+    ///
+    /// # Errors
+    /// A capacity error if the structure cannot hold the configuration; it
+    /// then offers no pairs until a rebuild succeeds.
+    fn rebuild(
+        &mut self,
+        geom: &LeesEdwards<S>,
+        x: &[S],
+        y: &[S],
+        radius: &[S],
+        cutoff: S,
+    ) -> Result<(), CapacityError>;
+
+    /// Calls `f(i, j, rx, ry, r2)` exactly once for every unordered pair
+    /// `i < j` the structure holds whose minimum-image separation at strain
+    /// `gamma`, `(rx, ry) = r_i - r_j`, is shorter than `cutoff` (`r2 = rx^2 +
+    /// ry^2 < cutoff^2`); see [`Self::rebuild`] for which pairs it holds.
+    ///
+    /// `x`, `y` must be the positions of the last [`Self::rebuild`], or moved
+    /// from them by much less than the cell size (the stiffness estimate
+    /// perturbs them by about 1e-7).
+    fn for_each_pair<F: FnMut(usize, usize, S, S, S)>(
+        &self,
+        geom: &LeesEdwards<S>,
+        gamma: S,
+        x: &[S],
+        y: &[S],
+        cutoff: S,
+        f: F,
+    );
+
+    /// A fast path for a whole force evaluation, if the structure has one:
+    /// adds every pair's force to `fx`, `fy` (lab frame, zeroed by the
+    /// caller) and returns the pair sums of [`Measurement`] (all but the
+    /// particle norms and the strain rate; only `du_dgamma` unless
+    /// `field.observables`). The pairs are those [`Self::for_each_pair`]
+    /// offers, with the contact distance `radius[i] + radius[j]`.
+    ///
+    /// The default returns `None`, and the caller then loops over
+    /// [`Self::for_each_pair`]. [`VerletList`] has a vectorised loop whose
+    /// results agree with that path to rounding.
+    #[allow(clippy::too_many_arguments)]
+    #[inline(always)]
+    fn accumulate_forces(
+        &self,
+        _geom: &LeesEdwards<S>,
+        _gamma: S,
+        _field: &ForceField<S>,
+        _x: &[S],
+        _y: &[S],
+        _radius: &[S],
+        _fx: &mut [S],
+        _fy: &mut [S],
+    ) -> Option<Measurement<S>> {
+        None
+    }
+}
+
+/// All pairs, `O(N^2)`: the reference the cell list is tested against, and
+/// the right choice for a handful of particles.
+#[derive(Clone, Copy, Debug, Default)]
+pub struct BruteForce;
+
+impl<S: Scalar> Neighbours<S> for BruteForce {
+    fn rebuild(
+        &mut self,
+        _geom: &LeesEdwards<S>,
+        _x: &[S],
+        _y: &[S],
+        _radius: &[S],
+        _cutoff: S,
+    ) -> Result<(), CapacityError> {
+        Ok(())
+    }
+
+    fn for_each_pair<F: FnMut(usize, usize, S, S, S)>(
+        &self,
+        geom: &LeesEdwards<S>,
+        gamma: S,
+        x: &[S],
+        y: &[S],
+        cutoff: S,
+        mut f: F,
+    ) {
+        let rc2 = cutoff * cutoff;
+        let n = x.len().min(y.len());
+        for i in 0..n {
+            for j in (i + 1)..n {
+                let (rx, ry) = geom.separation_at(gamma, x[i], y[i], x[j], y[j]);
+                let r2 = rx * rx + ry * ry;
+                if r2 < rc2 {
+                    f(i, j, rx, ry, r2);
+                }
+            }
+        }
+    }
+}

@@ -1,0 +1,370 @@
+//! The state of a sheared packing: the box and strain, the coordinates and
+//! radii over caller-owned storage, validated once, and one force
+//! evaluation of it ([`System::measure`]).
+//!
+//! The state is `(x_i, y_i, gamma)`, reduced coordinates in the box and the
+//! working strain. The caller owns all storage: the coordinate and radius
+//! arrays and a work array of [`WORK_PER_PARTICLE`] scalars per particle,
+//! each any `B` that derefs to a slice (a `Vec`, an array, a `&mut [S]`).
+//! Construction validates everything once; after that the methods do not
+//! panic. The steps ([`System::step`]) and the stiffness estimate
+//! ([`System::stiffness`]) are in modules of their own.
+
+use crate::error::{CapacityError, ConfigError};
+use crate::forces::{force_norms, ForceField, Measurement};
+use crate::geometry::LeesEdwards;
+use crate::model::{check_scales, min_radius, strain_rate, Params};
+use crate::neighbours::Neighbours;
+use crate::potential::pair_terms;
+use crate::scalar::Scalar;
+
+/// Scalars of work storage the system needs per particle.
+pub const WORK_PER_PARTICLE: usize = 8;
+
+/// A sheared packing of soft disks with caller-owned storage `B`.
+#[derive(Clone, Debug)]
+pub struct System<S: Scalar, B> {
+    pub(crate) geom: LeesEdwards<S>,
+    pub(crate) params: Params<S>,
+    pub(crate) x: B,
+    pub(crate) y: B,
+    pub(crate) radius: B,
+    pub(crate) work: B,
+    pub(crate) n: usize,
+    pub(crate) cutoff: S,
+}
+
+/// Evaluates forces (into `fx`, `fy`) and pair sums at strain `gamma`:
+/// all of them if `observables`, else at least the forces and `dU/dgamma`
+/// (what a stage of the step needs).
+#[allow(clippy::too_many_arguments)]
+#[inline(always)]
+pub(crate) fn evaluate<S: Scalar, N: Neighbours<S>>(
+    geom: &LeesEdwards<S>,
+    gamma: S,
+    params: &Params<S>,
+    cutoff: S,
+    nb: &N,
+    x: &[S],
+    y: &[S],
+    radius: &[S],
+    fx: &mut [S],
+    fy: &mut [S],
+    observables: bool,
+) -> Measurement<S> {
+    for v in fx.iter_mut() {
+        *v = S::zero();
+    }
+    for v in fy.iter_mut() {
+        *v = S::zero();
+    }
+    let (potential, eps) = (params.potential, params.eps);
+    let field = ForceField {
+        potential,
+        eps,
+        observables,
+    };
+    if let Some(mut m) = nb.accumulate_forces(geom, gamma, &field, x, y, radius, fx, fy) {
+        if observables {
+            let (sum, max) = force_norms(fx, fy);
+            m.sum_f2 = sum;
+            m.max_f2 = max;
+        }
+        return m;
+    }
+    let mut m = Measurement::default();
+    nb.for_each_pair(geom, gamma, x, y, cutoff, |i, j, rx, ry, r2| {
+        let d = radius[i] + radius[j];
+        if r2 >= d * d {
+            return;
+        }
+        m.contacts += 1;
+        let r = r2.sqrt();
+        let inv_d = S::one() / d;
+        let t = pair_terms(potential, eps, r, inv_d);
+        m.energy += t.energy;
+        if r <= S::zero() {
+            // Coincident centres: no direction, so no force or stress.
+            return;
+        }
+        // Unit vector first: every product below stays bounded by the force,
+        // the curvature and r, however close the pair is.
+        let inv_r = S::one() / r;
+        let (ux, uy) = (rx * inv_r, ry * inv_r);
+        let (fxij, fyij) = (t.force * ux, t.force * uy);
+        fx[i] += fxij;
+        fy[i] += fyij;
+        fx[j] -= fxij;
+        fy[j] -= fyij;
+        // V'(r) rx ry / r with V' = -force.
+        m.du_dgamma -= fxij * ry;
+        m.virial += t.force * r;
+        // d2/dgamma2 of V(r(gamma)) with dr_x/dgamma = r_y:
+        // V'' (rx ry / r)^2 + V' ry^4 / r^3.
+        let (uxy_r, uy2) = (ux * ry, uy * uy);
+        m.d2u_dgamma2 += t.curvature * uxy_r * uxy_r - t.force * uy2 * uy2 * r;
+    });
+    let mut sum = S::zero();
+    let mut max = S::zero();
+    for (&a, &b) in fx.iter().zip(fy.iter()) {
+        let f2 = a * a + b * b;
+        sum += f2;
+        max = max.max(f2);
+    }
+    m.sum_f2 = sum;
+    m.max_f2 = max;
+    m
+}
+
+impl<S: Scalar, B: AsRef<[S]> + AsMut<[S]>> System<S, B> {
+    /// A validated system.
+    ///
+    /// `x`, `y`: reduced coordinates in `[0, Lx)` and `[0, Ly)`; `radius`:
+    /// positive radii; `work`: at least `WORK_PER_PARTICLE * n` scalars.
+    ///
+    /// # Errors
+    /// A [`ConfigError`] naming the first problem: mismatched lengths, a
+    /// coordinate outside the box or not finite, a non-positive radius, bad
+    /// parameters, or a box too small for the largest contact distance.
+    pub fn new(
+        geom: LeesEdwards<S>,
+        params: Params<S>,
+        x: B,
+        y: B,
+        radius: B,
+        work: B,
+    ) -> Result<Self, ConfigError> {
+        params.validate()?;
+        let n = x.as_ref().len();
+        if n == 0 {
+            return Err(ConfigError::NoParticles);
+        }
+        for (what, len) in [("y", y.as_ref().len()), ("radius", radius.as_ref().len())] {
+            if len != n {
+                return Err(ConfigError::LengthMismatch {
+                    what,
+                    expected: n,
+                    got: len,
+                });
+            }
+        }
+        let need = n.saturating_mul(WORK_PER_PARTICLE);
+        if work.as_ref().len() < need {
+            return Err(ConfigError::LengthMismatch {
+                what: "work",
+                expected: need,
+                got: work.as_ref().len(),
+            });
+        }
+        if n > u32::MAX as usize {
+            return Err(ConfigError::TooManyParticles {
+                n,
+                capacity: u32::MAX as usize,
+            });
+        }
+        let (lx, ly) = (geom.lx(), geom.ly());
+        for (what, vals, l) in [("x", x.as_ref(), lx), ("y", y.as_ref(), ly)] {
+            for (index, &v) in vals.iter().enumerate() {
+                if !v.is_finite() || v < S::zero() || v >= l {
+                    return Err(ConfigError::BadParticle {
+                        what,
+                        index,
+                        value: v.to_f64(),
+                    });
+                }
+            }
+        }
+        let side = lx.min(ly);
+        let rmin = S::from_f64(min_radius::<S>());
+        let mut rmax = S::zero();
+        for (index, &r) in radius.as_ref().iter().enumerate() {
+            if !r.is_finite() || r < rmin || r >= side {
+                return Err(ConfigError::BadParticle {
+                    what: "radius",
+                    index,
+                    value: r.to_f64(),
+                });
+            }
+            rmax = rmax.max(r);
+        }
+        let cutoff = rmax + rmax;
+        if !(side > cutoff + cutoff) {
+            return Err(ConfigError::BoxTooSmall {
+                side: side.to_f64(),
+                required: (cutoff + cutoff).to_f64(),
+            });
+        }
+        check_scales(&geom, &params, n)?;
+        Ok(Self {
+            geom,
+            params,
+            x,
+            y,
+            radius,
+            work,
+            n,
+            cutoff,
+        })
+    }
+
+    /// Number of particles.
+    pub fn len(&self) -> usize {
+        self.n
+    }
+    /// Always false: a system has at least one particle.
+    pub fn is_empty(&self) -> bool {
+        false
+    }
+    /// The box and strain.
+    pub fn geometry(&self) -> &LeesEdwards<S> {
+        &self.geom
+    }
+    /// The parameters.
+    pub fn params(&self) -> &Params<S> {
+        &self.params
+    }
+    /// Replaces the parameters (for example a new sigma).
+    ///
+    /// # Errors
+    /// As [`Params::validate`]; the old parameters stay on error.
+    pub fn set_params(&mut self, params: Params<S>) -> Result<(), ConfigError> {
+        params.validate()?;
+        check_scales(&self.geom, &params, self.n)?;
+        self.params = params;
+        Ok(())
+    }
+    /// Restores the working strain and remap count (for example from a
+    /// checkpoint). Coordinates are not touched.
+    ///
+    /// # Errors
+    /// As [`LeesEdwards::new`] for a strain that is not finite or too large
+    /// for the scalar type; the old strain stays on error.
+    pub fn set_strain(&mut self, gamma: S, remaps: i64) -> Result<(), ConfigError> {
+        let g = LeesEdwards::new(self.geom.lx(), self.geom.ly(), gamma)?;
+        self.geom = g;
+        self.geom.set_strain(gamma, remaps);
+        Ok(())
+    }
+    /// Reduced x coordinates, in `[0, Lx)`.
+    pub fn x(&self) -> &[S] {
+        self.x.as_ref()
+    }
+    /// Reduced y coordinates, in `[0, Ly)`.
+    pub fn y(&self) -> &[S] {
+        self.y.as_ref()
+    }
+    /// Radii.
+    pub fn radius(&self) -> &[S] {
+        self.radius.as_ref()
+    }
+    /// The interaction range used for neighbour searches: twice the largest
+    /// radius.
+    pub fn cutoff(&self) -> S {
+        self.cutoff
+    }
+    /// The storage, handed back.
+    pub fn into_parts(self) -> (LeesEdwards<S>, Params<S>, B, B, B, B) {
+        (
+            self.geom,
+            self.params,
+            self.x,
+            self.y,
+            self.radius,
+            self.work,
+        )
+    }
+
+    /// After [`Self::measure`]: the forces `(F_x, F_y)` (lab frame).
+    /// After [`Self::step`]: the velocities the step applied, `(dx/dt, dy/dt)`
+    /// in reduced coordinates (the Heun mean of the two stages; `dy/dt` is the
+    /// lab transverse velocity, and the lab non-affine `v_x` is
+    /// `dx/dt + gamma dy/dt` with the strain at the step's start).
+    pub fn buffers(&self) -> (&[S], &[S]) {
+        let w = self.work.as_ref();
+        let n = self.n;
+        (&w[..n], &w[n..2 * n])
+    }
+
+    /// Evaluates forces and pair sums at the current state, with the strain
+    /// rate and the largest particle speed. The forces are then in
+    /// [`Self::buffers`].
+    ///
+    /// # Errors
+    /// A capacity error from the neighbour structure.
+    #[inline(always)]
+    pub fn measure<N: Neighbours<S>>(
+        &mut self,
+        nb: &mut N,
+    ) -> Result<Measurement<S>, CapacityError> {
+        let n = self.n;
+        nb.rebuild(
+            &self.geom,
+            self.x.as_ref(),
+            self.y.as_ref(),
+            self.radius.as_ref(),
+            self.cutoff,
+        )?;
+        let (fx, rest) = self.work.as_mut().split_at_mut(n);
+        let mut m = evaluate(
+            &self.geom,
+            self.geom.gamma(),
+            &self.params,
+            self.cutoff,
+            nb,
+            self.x.as_ref(),
+            self.y.as_ref(),
+            self.radius.as_ref(),
+            fx,
+            &mut rest[..n],
+            true,
+        );
+        m.gamma_dot = strain_rate(&self.params, self.geom.area(), m.du_dgamma);
+        m.max_speed = self.params.mobility * m.max_f2.sqrt();
+        Ok(m)
+    }
+}
+
+/// The work buffers of one step, each `n` long: the first stage's slopes
+/// (forces on entry), the predicted coordinates, and the forces at the
+/// predicted state; `rest` is what is left of the work array.
+pub(crate) struct Stages<'a, S> {
+    pub k1x: &'a mut [S],
+    pub k1y: &'a mut [S],
+    pub xp: &'a mut [S],
+    pub yp: &'a mut [S],
+    pub fxp: &'a mut [S],
+    pub fyp: &'a mut [S],
+    pub rest: &'a mut [S],
+}
+
+/// Splits the work array (at least [`WORK_PER_PARTICLE`] `n` scalars, as
+/// [`System::new`] checked) into the buffers of a step.
+#[inline(always)]
+pub(crate) fn stages<S>(w: &mut [S], n: usize) -> Stages<'_, S> {
+    let (k1x, w) = w.split_at_mut(n);
+    let (k1y, w) = w.split_at_mut(n);
+    let (xp, w) = w.split_at_mut(n);
+    let (yp, w) = w.split_at_mut(n);
+    let (fxp, w) = w.split_at_mut(n);
+    let (fyp, rest) = w.split_at_mut(n);
+    Stages {
+        k1x,
+        k1y,
+        xp,
+        yp,
+        fxp,
+        fyp,
+        rest,
+    }
+}
+
+/// Turns lab forces `(F_x, F_y)` in place into reduced velocities
+/// `(D (F_x - gamma F_y), D F_y)`: the particles' equations of motion.
+#[inline(always)]
+pub(crate) fn reduced_velocities<S: Scalar>(mobility: S, gamma: S, fx: &mut [S], fy: &mut [S]) {
+    for (a, b) in fx.iter_mut().zip(fy.iter_mut()) {
+        let (f1, f2) = (*a, *b);
+        *a = mobility * (f1 - gamma * f2);
+        *b = mobility * f2;
+    }
+}
