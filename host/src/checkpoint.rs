@@ -84,6 +84,8 @@ pub struct Loaded<T> {
     pub warning: Option<String>,
     /// The program version recorded in the file that was used.
     pub program_version: String,
+    /// The kind recorded in its header (one of those asked for).
+    pub kind: String,
 }
 
 /// Why a checkpoint could not be written or read. Every `Display` is one line
@@ -301,6 +303,16 @@ pub fn decode<T: DeserializeOwned>(
     kind: &str,
     bytes: &[u8],
 ) -> Result<(T, String), CheckpointError> {
+    decode_any(path, &[kind], bytes).map(|(t, program, _)| (t, program))
+}
+
+/// As [`decode`], for a file of any of the `kinds`; also returns the kind
+/// found in the header.
+pub fn decode_any<T: DeserializeOwned>(
+    path: &Path,
+    kinds: &[&str],
+    bytes: &[u8],
+) -> Result<(T, String, String), CheckpointError> {
     let p = || path.to_path_buf();
     if bytes.len() < MAGIC.len() {
         return Err(if MAGIC.starts_with(bytes) {
@@ -381,11 +393,11 @@ pub fn decode<T: DeserializeOwned>(
     };
     let program = utf8("program version", program)?;
     let found_kind = utf8("kind", found_kind)?;
-    if found_kind != kind {
+    if !kinds.contains(&found_kind.as_str()) {
         return Err(CheckpointError::Foreign {
             path: p(),
             found_kind,
-            expected_kind: kind.to_owned(),
+            expected_kind: kinds.join(" or "),
         });
     }
     let body = &bytes[r.pos..crc_at];
@@ -404,7 +416,7 @@ pub fn decode<T: DeserializeOwned>(
             ),
         });
     }
-    Ok((payload, program))
+    Ok((payload, program, found_kind))
 }
 
 /// Write `bytes` to `path` so that `path` holds either its old contents or
@@ -514,14 +526,14 @@ pub fn save<T: Serialize>(dir: &Path, kind: &str, payload: &T) -> Result<(), Che
 /// Read and verify one file; `Ok(None)` if it does not exist.
 fn load_file<T: DeserializeOwned>(
     path: &Path,
-    kind: &str,
-) -> Result<Option<(T, String)>, CheckpointError> {
+    kinds: &[&str],
+) -> Result<Option<(T, String, String)>, CheckpointError> {
     let bytes = match fs::read(path) {
         Ok(b) => b,
         Err(e) if e.kind() == io::ErrorKind::NotFound => return Ok(None),
         Err(e) => return Err(io_err("read", path)(e)),
     };
-    decode(path, kind, &bytes).map(Some)
+    decode_any(path, kinds, &bytes).map(Some)
 }
 
 /// Load the newest good checkpoint of `kind` from `dir`.
@@ -534,22 +546,33 @@ fn load_file<T: DeserializeOwned>(
 /// ([`CheckpointError::Unusable`]), or is [`CheckpointError::Missing`] when
 /// neither exists. `checkpoint.tmp` is never read.
 pub fn load<T: DeserializeOwned>(dir: &Path, kind: &str) -> Result<Loaded<T>, CheckpointError> {
+    load_any(dir, &[kind])
+}
+
+/// As [`load`], for a checkpoint of any of the `kinds` (a run's kind names
+/// its scalar type, so a resume learns it from the header);
+/// [`Loaded::kind`] says which.
+pub fn load_any<T: DeserializeOwned>(
+    dir: &Path,
+    kinds: &[&str],
+) -> Result<Loaded<T>, CheckpointError> {
     let path = dir.join(FILE_NAME);
     let prev = dir.join(PREV_FILE_NAME);
-    let newest_err = match load_file::<T>(&path, kind) {
-        Ok(Some((payload, program_version))) => {
+    let newest_err = match load_file::<T>(&path, kinds) {
+        Ok(Some((payload, program_version, kind))) => {
             return Ok(Loaded {
                 payload,
                 from_previous: false,
                 warning: None,
                 program_version,
+                kind,
             })
         }
         Ok(None) => None,
         Err(e) => Some(e),
     };
-    match load_file::<T>(&prev, kind) {
-        Ok(Some((payload, program_version))) => {
+    match load_file::<T>(&prev, kinds) {
+        Ok(Some((payload, program_version, kind))) => {
             let why = match &newest_err {
                 Some(e) => e.to_string(),
                 None => format!("{} is missing (a save was interrupted?)", path.display()),
@@ -562,6 +585,7 @@ pub fn load<T: DeserializeOwned>(dir: &Path, kind: &str) -> Result<Loaded<T>, Ch
                     prev.display()
                 )),
                 program_version,
+                kind,
             })
         }
         Ok(None) => Err(match newest_err {

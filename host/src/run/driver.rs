@@ -1,0 +1,308 @@
+//! The run loop: step, record, write, checkpoint, until the target strain
+//! or time, a jammed state or a stop request.
+//!
+//! Everything that decides the future of a run lives in [`RunState`], which
+//! is what a checkpoint stores; wall-clock time only decides *when*
+//! checkpoints are written, never what is computed.
+
+use super::outputs::{log_session, Outputs};
+use super::state::{RunState, Window};
+use super::summary::summarize;
+use super::timestep::{self, RECHECK_STEPS};
+use super::{kernel_input, kind, params, RunOptions, Status};
+use crate::checkpoint;
+use crate::config::EnsembleKind;
+use crate::progress::Progress;
+use crate::signals::StopFlag;
+use anyhow::{Context, Result};
+use shearjam_kernel::{LeesEdwards, Neighbours, Scalar, StepReport, System, WORK_PER_PARTICLE};
+use std::path::Path;
+use std::time::Instant;
+
+/// Consecutive steps below the jamming tolerance that make a run jammed.
+const JAM_STEPS: u64 = 20;
+
+/// Runs `st` in `out` with the neighbour structure `cells` until it ends.
+pub(super) fn run_loop<S: Scalar, N: Neighbours<S>>(
+    mut st: RunState,
+    out: &Path,
+    opts: &RunOptions,
+    stop: &StopFlag,
+    resumed: bool,
+    cells: &mut N,
+) -> Result<Status> {
+    let mut sys = build_system::<S>(&st)?;
+    let mut outputs = Outputs::open(out, &st, resumed)?;
+    if !resumed {
+        let m = timestep::choose(&mut st, &mut sys, cells, opts)?;
+        st.kin.strain_start = sys.geometry().total_strain();
+        st.kin.time_start = st.kin.time;
+        st.avg.last_energy = m.energy.to_f64();
+        // The first frame is the starting configuration.
+        outputs.frame(&mut st)?;
+        st.cursor.next_frame_strain = st.kin.strain_start + st.config.frame_every;
+    }
+    let mut progress = (!opts.quiet).then(|| progress_bar(&st));
+    let (mut last_checkpoint, started) = (Instant::now(), Instant::now());
+    let mut dt = S::from_f64(st.kin.dt);
+
+    let status = loop {
+        if let Some(end) = ended(&st, &sys, stop) {
+            break end;
+        }
+        if st.kin.step > 0 && st.kin.step % RECHECK_STEPS == 0 {
+            dt = timestep::recheck(&mut st, &mut sys, cells, opts, out)?;
+        }
+        // The step's start: absolute time, strain of this run.
+        let (time0, strain0) = (st.kin.time, strain_of_run(&st, &sys));
+        let rep = crate::dispatch::step(&mut sys, cells, dt, st.config.integrator)
+            .with_context(|| format!("{} step", st.config.integrator.name()))?;
+        st.kin.step += 1;
+        st.kin.time += st.kin.dt;
+        st.avg.last_energy = rep.energy.to_f64();
+        if jammed(&mut st, &sys, &rep) {
+            break Status::Jammed;
+        }
+        record(&mut st, &sys, &rep, time0, strain0);
+        write(&mut st, &sys, &mut outputs, &rep, time0, strain0)?;
+        if let Some(p) = progress.as_mut() {
+            show(p, &st, &sys, &rep);
+        }
+        if last_checkpoint.elapsed().as_secs_f64() >= st.config.checkpoint_every {
+            outputs.flush()?;
+            st.sync_from(&sys);
+            checkpoint::save(out, &kind(st.scalar_name()), &st)?;
+            last_checkpoint = Instant::now();
+        }
+    };
+    st.sync_from(&sys);
+    outputs.close()?;
+    if status == Status::Interrupted {
+        checkpoint::save(out, &kind(st.scalar_name()), &st)?;
+        if let Some(p) = progress.as_mut() {
+            p.finish(&format!(
+                "interrupted by {}: checkpoint written; continue with `shearjam run --resume {}`",
+                stop.signal_name().unwrap_or("a stop request"),
+                out.display()
+            ));
+        }
+        return Ok(status);
+    }
+    finish(
+        st,
+        &mut sys,
+        cells,
+        &mut outputs,
+        out,
+        status,
+        started,
+        progress,
+    )
+}
+
+/// The kernel system of a run state.
+fn build_system<S: Scalar>(st: &RunState) -> Result<System<S, Vec<S>>> {
+    let k = &st.kin;
+    let conv = |v: &[f64]| v.iter().map(|&a| S::from_f64(a)).collect::<Vec<S>>();
+    let geom = LeesEdwards::new(S::from_f64(k.lx), S::from_f64(k.ly), S::from_f64(k.gamma))
+        .map_err(kernel_input)?;
+    let mut sys = System::new(
+        geom,
+        params::<S>(&st.config),
+        conv(&k.x),
+        conv(&k.y),
+        conv(&k.radius),
+        vec![S::zero(); WORK_PER_PARTICLE * k.x.len()],
+    )
+    .map_err(kernel_input)?;
+    sys.set_strain(S::from_f64(k.gamma), k.remaps)
+        .map_err(kernel_input)?;
+    Ok(sys)
+}
+
+/// Strain accumulated in this run so far.
+fn strain_of_run<S: Scalar>(st: &RunState, sys: &System<S, Vec<S>>) -> f64 {
+    sys.geometry().total_strain() - st.kin.strain_start
+}
+
+/// Whether the run has reached its target strain or time, or was asked to
+/// stop.
+fn ended<S: Scalar>(st: &RunState, sys: &System<S, Vec<S>>, stop: &StopFlag) -> Option<Status> {
+    let strain = strain_of_run(st, sys);
+    let time = st.kin.time - st.kin.time_start;
+    let cfg = &st.config;
+    let finished = cfg.total_strain_target().is_some_and(|t| strain >= t)
+        || cfg.time.is_some_and(|t| time >= t);
+    if finished {
+        Some(Status::Done)
+    } else if stop.requested() {
+        Some(Status::Interrupted)
+    } else {
+        None
+    }
+}
+
+/// The jamming test (stress control): forces and the strain "force" vanish
+/// for [`JAM_STEPS`] steps in a row.
+fn jammed<S: Scalar>(st: &mut RunState, sys: &System<S, Vec<S>>, rep: &StepReport<S>) -> bool {
+    let cfg = &st.config;
+    if cfg.ensemble != EnsembleKind::Stress {
+        return false;
+    }
+    let jam_speed = cfg.jam_tol * cfg.sigma;
+    let still = rep.max_speed.to_f64() < jam_speed
+        && rep.gamma_dot.to_f64().abs() < jam_speed * cfg.d_gamma;
+    st.avg.jam_count = if still { st.avg.jam_count + 1 } else { 0 };
+    if st.avg.jam_count >= JAM_STEPS {
+        st.avg.jammed_at_strain = Some(strain_of_run(st, sys));
+        return true;
+    }
+    false
+}
+
+/// Adds a step that started at time `time0` (absolute) and strain
+/// `strain0` (of this run) to the averages (the window opens once the
+/// transient is over) and samples g(x).
+fn record<S: Scalar>(
+    st: &mut RunState,
+    sys: &System<S, Vec<S>>,
+    rep: &StepReport<S>,
+    time0: f64,
+    strain0: f64,
+) {
+    let cfg = &st.config;
+    let (gd, gd0, energy) = (
+        rep.gamma_dot.to_f64(),
+        rep.gamma_dot_start.to_f64(),
+        rep.energy.to_f64(),
+    );
+    let avg = &mut st.avg;
+    if !avg.averaging && strain0 >= cfg.transient {
+        avg.averaging = true;
+        avg.window = Window {
+            t0: time0,
+            strain0,
+            energy0: energy,
+            ..Window::default()
+        };
+    }
+    if !avg.averaging {
+        return;
+    }
+    let area = st.kin.lx * st.kin.ly;
+    let w = &mut avg.window;
+    w.steps += 1;
+    w.energy += energy;
+    w.pressure += rep.pressure.to_f64();
+    w.contacts += rep.contacts as f64;
+    w.power_in += area * cfg.sigma * gd0;
+    w.diss_particles += cfg.d * rep.sum_f2.to_f64();
+    w.diss_strain += gd0 * gd0 / cfg.d_gamma;
+    avg.gamma_dot.push(gd);
+    avg.p_xy.push(rep.p_xy.to_f64());
+    avg.coarse.push(gd);
+    if st.kin.step % cfg.gx_every == 0 {
+        st.sync_from(sys);
+        let (_, vy) = sys.buffers();
+        let vy: Vec<f64> = vy.iter().map(|v| v.to_f64()).collect();
+        let k = &st.kin;
+        st.avg.gx.add_sample(k.lx, k.ly, k.gamma, &k.x, &k.y, &vy);
+    }
+}
+
+/// The time-series row and the trajectory frame, when they are due.
+fn write<S: Scalar>(
+    st: &mut RunState,
+    sys: &System<S, Vec<S>>,
+    outputs: &mut Outputs,
+    rep: &StepReport<S>,
+    time0: f64,
+    strain0: f64,
+) -> Result<()> {
+    if st.kin.step % st.config.sample_every == 0 {
+        let time = time0 - st.kin.time_start;
+        outputs.row(st, time, strain0, rep)?;
+    }
+    let strain = sys.geometry().total_strain();
+    if st.config.frame_every > 0.0 && strain >= st.cursor.next_frame_strain {
+        st.sync_from(sys);
+        outputs.frame(st)?;
+        st.cursor.next_frame_strain = strain + st.config.frame_every;
+    }
+    Ok(())
+}
+
+/// The progress display of a run.
+fn progress_bar(st: &RunState) -> Progress {
+    let cfg = &st.config;
+    let stress = cfg.ensemble == EnsembleKind::Stress;
+    let label = format!(
+        "n={} rho={:.4} {}={:e}",
+        st.kin.x.len(),
+        st.rho(),
+        if stress { "sigma" } else { "rate" },
+        if stress { cfg.sigma } else { cfg.rate }
+    );
+    Progress::new(&label, cfg.total_strain_target(), cfg.time)
+}
+
+/// Updates the progress display with the running inverse viscosity.
+fn show<S: Scalar>(p: &mut Progress, st: &RunState, sys: &System<S, Vec<S>>, rep: &StepReport<S>) {
+    let strain = strain_of_run(st, sys);
+    let time = st.kin.time - st.kin.time_start;
+    let w = &st.avg.window;
+    let averaging = st.avg.averaging && st.config.ensemble == EnsembleKind::Stress;
+    let z = 2.0 * rep.contacts as f64 / st.kin.x.len() as f64;
+    let sigma = st.config.sigma;
+    let t0 = w.t0 - st.kin.time_start;
+    p.update(strain, time, &|| {
+        let inv = if averaging {
+            (strain - w.strain0) / (time - t0) / sigma
+        } else {
+            f64::NAN
+        };
+        format!("inv_eta≈{inv:.3e} z={z:.2}")
+    });
+}
+
+/// The final products, the last checkpoint (marked done) and the closing
+/// line.
+#[allow(clippy::too_many_arguments)]
+fn finish<S: Scalar, N: Neighbours<S>>(
+    mut st: RunState,
+    sys: &mut System<S, Vec<S>>,
+    cells: &mut N,
+    outputs: &mut Outputs,
+    out: &Path,
+    status: Status,
+    started: Instant,
+    mut progress: Option<Progress>,
+) -> Result<Status> {
+    let final_energy = crate::dispatch::measure(sys, cells)?.energy.to_f64();
+    let summary = summarize(&st, status, final_energy);
+    outputs.finish(out, &mut st, &summary)?;
+    st.cursor.done = true;
+    checkpoint::save(out, &kind(st.scalar_name()), &st)?;
+    log_session(out, started.elapsed().as_secs_f64(), &st, status);
+    if let Some(p) = progress.as_mut() {
+        p.finish(&match status {
+            Status::Jammed => format!(
+                "jammed at strain {:.6}: a mechanically balanced state (summary in {})",
+                summary.jammed_at_strain.unwrap_or(f64::NAN),
+                out.display()
+            ),
+            _ => format!(
+                "done: inv_eta = {} ± {} (summary in {})",
+                fmt_opt(summary.inv_eta),
+                fmt_opt(summary.inv_eta_err),
+                out.display()
+            ),
+        });
+    }
+    Ok(status)
+}
+
+fn fmt_opt(v: Option<f64>) -> String {
+    v.map(|x| format!("{x:.4e}"))
+        .unwrap_or_else(|| "n/a".into())
+}

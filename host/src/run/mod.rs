@@ -1,0 +1,191 @@
+//! One state point, end to end: `shearjam run`.
+//!
+//! This module owns a run from its configuration to its folder: the start
+//! (random or from a file) and the resume from a checkpoint (here), what a
+//! checkpoint holds ([`state`]), the time step ([`timestep`]), the loop
+//! ([`driver`]), the files it writes ([`outputs`]) and the results
+//! ([`summary`]). A killed run resumes bit for bit: everything that decides
+//! its future is in the checkpointed [`RunState`].
+
+mod driver;
+mod outputs;
+mod state;
+mod summary;
+mod timestep;
+
+pub use state::RunState;
+pub use summary::Summary;
+pub use timestep::RECHECK_STEPS;
+
+use crate::checkpoint;
+use crate::config::{EnsembleKind, RunConfig, ScalarKind};
+use crate::neighbours::HostList;
+use crate::signals::StopFlag;
+use anyhow::{Context, Result};
+use serde::{Deserialize, Serialize};
+use shearjam_kernel::{Ensemble, KernelError, Params, Potential, Scalar};
+use std::path::Path;
+
+/// The most particles a run accepts.
+const MAX_PARTICLES: usize = 1 << 24;
+
+/// How a run ended.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum Status {
+    /// Reached its strain or time target.
+    Done,
+    /// Found a mechanically balanced state and stopped.
+    Jammed,
+    /// Stopped by a signal after writing a checkpoint; resume it.
+    Interrupted,
+}
+
+/// Options of a run that are not physics (not in the config).
+#[derive(Clone, Debug, Default)]
+pub struct RunOptions {
+    /// Run a user `dt` above the stability limit (and flag it).
+    pub allow_unstable: bool,
+    /// No progress output.
+    pub quiet: bool,
+}
+
+/// Error kinds the binary maps to exit codes.
+#[derive(Debug, thiserror::Error)]
+pub enum RunError {
+    /// Bad input: exit code 2.
+    #[error("{0}")]
+    Input(String),
+}
+
+/// Names of the files of a run directory.
+pub mod files {
+    /// Results.
+    pub const SUMMARY: &str = "summary.json";
+    /// Time series.
+    pub const TIMESERIES: &str = "timeseries.csv";
+    /// Velocity correlation.
+    pub const GX: &str = "gx.csv";
+    /// Final configuration.
+    pub const FINAL: &str = "final.xyz";
+    /// Trajectory.
+    pub const TRAJECTORY: &str = "trajectory.gsd";
+    /// The resolved configuration.
+    pub const CONFIG: &str = "config.toml";
+    /// Wall-clock and machine facts (not deterministic, so not in the summary).
+    pub const LOG: &str = "run.log";
+}
+
+/// The checkpoint kind of a run of scalar type `name`: the scalar type is in
+/// the checkpoint's header.
+fn kind(name: &str) -> String {
+    format!("run/{name}")
+}
+
+/// Starts a new run of `cfg` in `out` (which must not hold a run already).
+pub fn start(cfg: &RunConfig, out: &Path, opts: &RunOptions, stop: &StopFlag) -> Result<Status> {
+    if out.join(files::SUMMARY).exists() || checkpoint::exists(out) {
+        return Err(RunError::Input(format!(
+            "--out {}: the directory already holds a run (use `shearjam run --resume {}` to continue it, or another --out)",
+            out.display(),
+            out.display()
+        ))
+        .into());
+    }
+    std::fs::create_dir_all(out)
+        .with_context(|| format!("cannot create the output directory {}", out.display()))?;
+    let state = state::initial_state(cfg)?;
+    checkpoint::write_atomic(&out.join(files::CONFIG), cfg.to_toml().as_bytes())?;
+    dispatch(state, out, opts, stop, false)
+}
+
+/// Continues the run in `dir` from its checkpoint.
+pub fn resume(dir: &Path, opts: &RunOptions, stop: &StopFlag) -> Result<Status> {
+    if !checkpoint::exists(dir) {
+        if dir.join(files::SUMMARY).exists() {
+            return Ok(Status::Done);
+        }
+        return Err(RunError::Input(format!(
+            "--resume {}: no checkpoint there (a run writes one after its first checkpoint interval)",
+            dir.display()
+        ))
+        .into());
+    }
+    // The scalar type is in the checkpoint's header ("run/f64", "run/f32"),
+    // and must agree with the configuration inside it.
+    let loaded = checkpoint::load_any::<RunState>(dir, &["run/f64", "run/f32"])
+        .map_err(|e| RunError::Input(format!("--resume {}: {e}", dir.display())))?;
+    if loaded.kind != kind(loaded.payload.scalar_name()) {
+        return Err(RunError::Input(format!(
+            "--resume {}: the checkpoint's header says {} but its configuration says scalar = \"{}\"",
+            dir.display(),
+            loaded.kind,
+            loaded.payload.scalar_name()
+        ))
+        .into());
+    }
+    if let Some(w) = &loaded.warning {
+        eprintln!("warning: {w}");
+    }
+    let state = loaded.payload;
+    if state.cursor.done {
+        return Ok(if state.avg.jammed_at_strain.is_some() {
+            Status::Jammed
+        } else {
+            Status::Done
+        });
+    }
+    dispatch(state, dir, opts, stop, true)
+}
+
+/// Picks the scalar type and the cell-list capacity and runs.
+fn dispatch(
+    state: RunState,
+    out: &Path,
+    opts: &RunOptions,
+    stop: &StopFlag,
+    resumed: bool,
+) -> Result<Status> {
+    let n = state.kin.x.len();
+    if n > MAX_PARTICLES {
+        return Err(RunError::Input(format!(
+            "n = {n} is out of range for a run: accepted up to {MAX_PARTICLES} particles"
+        ))
+        .into());
+    }
+    let cutoff = 2.0 * state.kin.radius.iter().fold(0.0f64, |m, &r| m.max(r));
+    let (lx, ly) = (state.kin.lx, state.kin.ly);
+    macro_rules! go {
+        ($s:ty) => {{
+            let mut l = HostList::<$s>::new(n, lx, ly, cutoff);
+            driver::run_loop::<$s, _>(state, out, opts, stop, resumed, &mut l)
+        }};
+    }
+    match state.config.scalar {
+        ScalarKind::F64 => go!(f64),
+        ScalarKind::F32 => go!(f32),
+    }
+}
+
+/// Model parameters of a config.
+fn params<S: Scalar>(cfg: &RunConfig) -> Params<S> {
+    Params {
+        mobility: S::from_f64(cfg.d),
+        strain_mobility: S::from_f64(cfg.d_gamma),
+        eps: S::one(),
+        potential: Potential::from_alpha(cfg.alpha).unwrap_or(Potential::Harmonic),
+        ensemble: match cfg.ensemble {
+            EnsembleKind::Stress => Ensemble::Stress {
+                sigma: S::from_f64(cfg.sigma),
+            },
+            EnsembleKind::Rate => Ensemble::Rate {
+                rate: S::from_f64(cfg.rate),
+            },
+        },
+    }
+}
+
+/// A kernel error during setup is the user's input; during the run, a failure.
+fn kernel_input(e: impl Into<KernelError>) -> anyhow::Error {
+    RunError::Input(e.into().to_string()).into()
+}

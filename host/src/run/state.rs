@@ -1,0 +1,309 @@
+//! What a checkpoint holds: everything that decides the rest of a run,
+//! grouped as the packing and its clock ([`Kinematics`]), the running
+//! averages ([`Averages`]) and how far the outputs have got ([`Cursor`]),
+//! and how a run's first state is made (a random start or a file).
+
+use super::RunError;
+use crate::config::{RunConfig, ScalarKind};
+use crate::io::gsd::{GsdReader, Snapshot};
+use crate::io::xyz;
+use crate::stats::{Blocking, Gx};
+use anyhow::Result;
+use rand_core::SeedableRng;
+use rand_pcg::Pcg64;
+use serde::{Deserialize, Serialize};
+use shearjam_kernel::{
+    bidisperse_radii, box_for_density, random_positions, LeesEdwards, Scalar, System,
+};
+use std::path::Path;
+
+/// Largest number of coarse gamma-dot blocks kept for the stationarity test.
+const MAX_COARSE_BLOCKS: usize = 4096;
+
+/// Everything that determines the rest of a run: what a checkpoint holds.
+#[derive(Clone, Debug, Serialize, Deserialize, PartialEq)]
+pub struct RunState {
+    /// The resolved configuration.
+    pub(super) config: RunConfig,
+    /// The packing, the strain and the clock.
+    pub(super) kin: Kinematics,
+    /// The averages and the jamming test.
+    pub(super) avg: Averages,
+    /// How far each output has been written.
+    pub(super) cursor: Cursor,
+}
+
+/// The packing, the strain and the clock, with the time step.
+#[derive(Clone, Debug, Serialize, Deserialize, PartialEq)]
+pub(super) struct Kinematics {
+    pub lx: f64,
+    pub ly: f64,
+    pub gamma: f64,
+    pub remaps: i64,
+    /// Coordinates and radii as `f64` (exact for both float types).
+    pub x: Vec<f64>,
+    pub y: Vec<f64>,
+    pub radius: Vec<f64>,
+    pub step: u64,
+    pub time: f64,
+    pub dt: f64,
+    pub dt_auto: bool,
+    /// A user dt above the stability limit was run (--allow-unstable).
+    pub unstable: bool,
+    /// The last stability estimate.
+    pub lambda_max: f64,
+    /// Total strain and time at the start of this run (an init file may
+    /// carry strain and time of its own).
+    pub strain_start: f64,
+    pub time_start: f64,
+}
+
+/// Sums over the averaging window (after the transient).
+#[derive(Clone, Debug, Default, Serialize, Deserialize, PartialEq)]
+pub(super) struct Window {
+    pub steps: u64,
+    pub t0: f64,
+    pub strain0: f64,
+    pub energy0: f64,
+    pub energy: f64,
+    pub pressure: f64,
+    pub contacts: f64,
+    /// `sum A sigma gamma-dot` at step starts (power input).
+    pub power_in: f64,
+    /// `sum D sum_i |F_i|^2`.
+    pub diss_particles: f64,
+    /// `sum gamma-dot^2 / D_gamma`.
+    pub diss_strain: f64,
+}
+
+/// Block means of gamma-dot for the stationarity test, halved in number
+/// (blocks doubled in length) whenever they reach [`MAX_COARSE_BLOCKS`].
+#[derive(Clone, Debug, Serialize, Deserialize, PartialEq)]
+pub(super) struct Coarse {
+    pub blocks: Vec<f64>,
+    pub len: u64,
+    pub sum: f64,
+    pub count: u64,
+}
+
+impl Coarse {
+    fn new() -> Self {
+        Self {
+            blocks: Vec::new(),
+            len: 1,
+            sum: 0.0,
+            count: 0,
+        }
+    }
+
+    pub fn push(&mut self, v: f64) {
+        self.sum += v;
+        self.count += 1;
+        if self.count == self.len {
+            self.blocks.push(self.sum / self.len as f64);
+            self.sum = 0.0;
+            self.count = 0;
+            if self.blocks.len() >= MAX_COARSE_BLOCKS {
+                self.blocks = self.blocks.chunks(2).map(|c| 0.5 * (c[0] + c[1])).collect();
+                self.len *= 2;
+            }
+        }
+    }
+}
+
+/// The running averages, g(x) and the jamming test.
+#[derive(Clone, Debug, Serialize, Deserialize, PartialEq)]
+pub(super) struct Averages {
+    /// The transient is over and the window is open.
+    pub averaging: bool,
+    pub window: Window,
+    pub gamma_dot: Blocking,
+    pub p_xy: Blocking,
+    pub coarse: Coarse,
+    pub gx: Gx,
+    /// Consecutive steps below the jamming tolerance.
+    pub jam_count: u64,
+    pub jammed_at_strain: Option<f64>,
+    pub last_energy: f64,
+}
+
+/// How far the outputs have been written: a resume cuts them back to this.
+#[derive(Clone, Debug, Serialize, Deserialize, PartialEq)]
+pub(super) struct Cursor {
+    pub timeseries_bytes: u64,
+    pub frames: u64,
+    pub last_frame_step: Option<u64>,
+    pub next_frame_strain: f64,
+    /// The run is finished and its final products are written.
+    pub done: bool,
+}
+
+impl RunState {
+    /// The scalar type's name ("f64" or "f32").
+    pub(super) fn scalar_name(&self) -> &'static str {
+        match self.config.scalar {
+            ScalarKind::F64 => "f64",
+            ScalarKind::F32 => "f32",
+        }
+    }
+
+    /// Total strain `remaps Lx/Ly + gamma` of the saved state.
+    pub(super) fn total_strain(&self) -> f64 {
+        let k = &self.kin;
+        k.remaps as f64 * (k.lx / k.ly) + k.gamma
+    }
+
+    /// The packing fraction of the saved packing.
+    pub(super) fn rho(&self) -> f64 {
+        let k = &self.kin;
+        let a: f64 = k.radius.iter().map(|r| std::f64::consts::PI * r * r).sum();
+        a / (k.lx * k.ly)
+    }
+
+    /// The state's snapshot for output.
+    pub(super) fn snapshot(&self) -> Snapshot {
+        let k = &self.kin;
+        Snapshot {
+            lx: k.lx,
+            ly: k.ly,
+            gamma: k.gamma,
+            strain: self.total_strain(),
+            time: k.time,
+            step: k.step,
+            x: k.x.clone(),
+            y: k.y.clone(),
+            radius: k.radius.clone(),
+            log: Vec::new(),
+        }
+    }
+
+    /// Copies the kernel state in (exact: f32 -> f64 is exact).
+    pub(super) fn sync_from<S: Scalar, B: AsRef<[S]> + AsMut<[S]>>(&mut self, sys: &System<S, B>) {
+        let k = &mut self.kin;
+        for (d, s) in k.x.iter_mut().zip(sys.x()) {
+            *d = s.to_f64();
+        }
+        for (d, s) in k.y.iter_mut().zip(sys.y()) {
+            *d = s.to_f64();
+        }
+        k.gamma = sys.geometry().gamma().to_f64();
+        k.remaps = sys.geometry().remaps();
+    }
+}
+
+/// The starting configuration: read from `init`, or random from `seed`.
+pub(super) fn initial_state(cfg: &RunConfig) -> Result<RunState> {
+    let snap = match &cfg.init {
+        Some(path) => read_init(Path::new(path))?,
+        None => {
+            let n = cfg.n;
+            let mut radius = vec![0.0f64; n];
+            bidisperse_radii(&mut radius);
+            let area: f64 = radius.iter().map(|r| std::f64::consts::PI * r * r).sum();
+            let (lx, ly) = box_for_density(area, cfg.rho, cfg.aspect);
+            let geom = LeesEdwards::new(lx, ly, 0.0).map_err(|e| RunError::Input(e.to_string()))?;
+            let (mut x, mut y) = (vec![0.0; n], vec![0.0; n]);
+            random_positions(&mut Pcg64::seed_from_u64(cfg.seed), &geom, &mut x, &mut y);
+            // Numbered in cell order, so the force loop reads memory in order.
+            crate::neighbours::spatial_sort(lx, ly, &mut x, &mut y, &mut radius);
+            Snapshot {
+                lx,
+                ly,
+                gamma: 0.0,
+                strain: 0.0,
+                time: 0.0,
+                step: 0,
+                x,
+                y,
+                radius,
+                log: Vec::new(),
+            }
+        }
+    };
+    let ratio = snap.lx / snap.ly;
+    let remaps = ((snap.strain - snap.gamma) / ratio).round();
+    let remaps = if remaps.is_finite() { remaps as i64 } else { 0 };
+    let lx = snap.lx;
+    Ok(RunState {
+        config: cfg.clone(),
+        kin: Kinematics {
+            lx: snap.lx,
+            ly: snap.ly,
+            gamma: snap.gamma,
+            remaps,
+            x: snap.x,
+            y: snap.y,
+            radius: snap.radius,
+            step: 0,
+            time: 0.0,
+            dt: cfg.dt.unwrap_or(0.0),
+            dt_auto: cfg.dt.is_none(),
+            unstable: false,
+            lambda_max: 0.0,
+            strain_start: f64::NAN,
+            time_start: 0.0,
+        },
+        avg: Averages {
+            averaging: false,
+            window: Window::default(),
+            gamma_dot: Blocking::new(),
+            p_xy: Blocking::new(),
+            coarse: Coarse::new(),
+            gx: Gx::new(
+                lx,
+                ((lx / 2.0) / cfg.gx_bin).ceil().max(2.0) as usize,
+                cfg.gx_slab,
+            ),
+            jam_count: 0,
+            jammed_at_strain: None,
+            last_energy: 0.0,
+        },
+        cursor: Cursor {
+            timeseries_bytes: super::outputs::TIMESERIES_HEADER.len() as u64,
+            frames: 0,
+            last_frame_step: None,
+            next_frame_strain: 0.0,
+            done: false,
+        },
+    })
+}
+
+/// Reads a start configuration from extended XYZ or GSD (the last frame).
+fn read_init(path: &Path) -> Result<Snapshot> {
+    let ext = path
+        .extension()
+        .and_then(|e| e.to_str())
+        .unwrap_or("")
+        .to_ascii_lowercase();
+    let bad = |e: String| RunError::Input(format!("init = \"{}\": {e}", path.display()));
+    let snap = match ext.as_str() {
+        "gsd" => {
+            let mut r = GsdReader::open(path).map_err(|e| bad(e.to_string()))?;
+            let frames = r.frames();
+            if frames == 0 {
+                return Err(bad("the GSD file has no frames".into()).into());
+            }
+            let mut s = r
+                .read_snapshot(frames - 1)
+                .map_err(|e| bad(e.to_string()))?;
+            // Exact box sides from the log (the box chunk is f32); positions
+            // stay at f32 precision: use final.xyz for an exact restart.
+            let logged = |key: &str| s.log.iter().find(|(k, _)| k == key).map(|(_, v)| *v);
+            if let (Some(lx), Some(ly)) = (logged("box/lx"), logged("box/ly")) {
+                if (lx - s.lx).abs() <= 1e-6 * lx && (ly - s.ly).abs() <= 1e-6 * ly {
+                    s.lx = lx;
+                    s.ly = ly;
+                    for v in s.x.iter_mut() {
+                        *v = crate::io::gsd::wrap_into(*v, lx);
+                    }
+                    for v in s.y.iter_mut() {
+                        *v = crate::io::gsd::wrap_into(*v, ly);
+                    }
+                }
+            }
+            s
+        }
+        _ => xyz::read_xyz(path).map_err(|e| bad(e.to_string()))?,
+    };
+    Ok(snap)
+}

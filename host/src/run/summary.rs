@@ -1,0 +1,215 @@
+//! `summary.json`: the results of a run from its averages, with their error
+//! bars and the run's own checks (power balance, stationarity, the blocking
+//! plateau).
+
+use super::state::RunState;
+use super::Status;
+use crate::config::{EnsembleKind, ScalarKind};
+use crate::stats::stationarity;
+use serde::Serialize;
+
+/// The results of a run: `summary.json`.
+#[derive(Clone, Debug, Serialize)]
+pub struct Summary {
+    /// Particles.
+    pub n: usize,
+    /// Packing fraction.
+    pub rho: f64,
+    /// "stress" or "rate".
+    pub ensemble: EnsembleKind,
+    /// Applied shear stress (stress ensemble), else null.
+    pub sigma: Option<f64>,
+    /// Strain rate (rate ensemble), else null.
+    pub rate: Option<f64>,
+    /// Time step at the end of the run.
+    pub dt: f64,
+    /// True when dt was chosen automatically.
+    pub dt_auto: bool,
+    /// The last stability estimate `lambda_max` (Heun needs dt < 2 / lambda_max).
+    pub lambda_max: f64,
+    /// True when a user dt above the stability limit was run (--allow-unstable).
+    pub unstable_dt: bool,
+    /// Steps taken.
+    pub steps: u64,
+    /// Time run.
+    pub time: f64,
+    /// Total strain accumulated in this run.
+    pub strain: f64,
+    /// Strain discarded before averaging.
+    pub transient: f64,
+    /// Strain and time of the averaging window.
+    pub averaged_strain: f64,
+    /// Time of the averaging window.
+    pub averaged_time: f64,
+    /// Inverse viscosity: `<gamma-dot>/sigma` (stress) or `rate/<p_xy>` (rate).
+    pub inv_eta: Option<f64>,
+    /// Its error (blocking analysis).
+    pub inv_eta_err: Option<f64>,
+    /// Viscosity, `1/inv_eta`.
+    pub eta: Option<f64>,
+    /// Mean strain rate over the window.
+    pub gamma_dot: Option<f64>,
+    /// Its blocking error.
+    pub gamma_dot_err: Option<f64>,
+    /// Mean interaction shear stress.
+    pub p_xy: Option<f64>,
+    /// Its blocking error.
+    pub p_xy_err: Option<f64>,
+    /// Integrated autocorrelation time of the measured series (gamma-dot under
+    /// stress control, p_xy under rate control), in steps.
+    pub tau_int_steps: Option<f64>,
+    /// True when the blocking analysis reached a plateau.
+    pub error_converged: bool,
+    /// Mean pressure.
+    pub pressure: Option<f64>,
+    /// Mean energy per particle.
+    pub energy: Option<f64>,
+    /// Mean contact number per particle, `2 contacts / N`.
+    pub contacts: Option<f64>,
+    /// Power balance over the window: `A sigma <gamma-dot>` ...
+    pub power_in: Option<f64>,
+    /// ... against `D <sum |F|^2> + <gamma-dot^2>/D_gamma + dU/dt`.
+    pub power_dissipated: Option<f64>,
+    /// `(in - dissipated) / in`.
+    pub power_balance_rel: Option<f64>,
+    /// Drift of gamma-dot between the first and last quarter of the window,
+    /// in units of their combined error.
+    pub drift_sigma: Option<f64>,
+    /// False when the gamma-dot series drifts (|drift| >= 3 sigma).
+    pub stationary: Option<bool>,
+    /// The run found a mechanically balanced state.
+    pub jammed: bool,
+    /// Strain (of this run) where it jammed.
+    pub jammed_at_strain: Option<f64>,
+    /// Velocity correlation length (minimum of g(x)).
+    pub xi: Option<f64>,
+    /// Its error (jackknife over blocks).
+    pub xi_err: Option<f64>,
+    /// g(x) samples taken.
+    pub gx_samples: u64,
+    /// Box sides.
+    pub lx: f64,
+    /// Box side along the gradient.
+    pub ly: f64,
+    /// Potential exponent.
+    pub alpha: f64,
+    /// Particle mobility.
+    pub d: f64,
+    /// Strain mobility.
+    pub d_gamma: f64,
+    /// Seed of the random start.
+    pub seed: u64,
+    /// "f64" or "f32".
+    pub scalar: ScalarKind,
+    /// How the run ended.
+    pub status: Status,
+    /// shearjam version.
+    pub version: &'static str,
+}
+
+fn finite(v: f64) -> Option<f64> {
+    v.is_finite().then_some(v)
+}
+
+/// The summary of `st`, which ended with `status`; `final_energy` is the
+/// energy of the last state (for the power balance's energy-change term).
+pub(super) fn summarize(st: &RunState, status: Status, final_energy: f64) -> Summary {
+    let cfg = &st.config;
+    let stress = cfg.ensemble == EnsembleKind::Stress;
+    let strain = st.total_strain() - st.kin.strain_start;
+    let time = st.kin.time - st.kin.time_start;
+    let w = &st.avg.window;
+    let jammed = status == Status::Jammed;
+    let avg = st.avg.averaging && w.steps > 1 && !jammed;
+    let k = w.steps as f64;
+    let window_time = time - w.t0;
+    let window_strain = strain - w.strain0;
+    let gd_est = st.avg.gamma_dot.error();
+    let pxy_est = st.avg.p_xy.error();
+    let gamma_dot = avg.then(|| window_strain / window_time);
+    let gamma_dot_err = if avg { gd_est.map(|e| e.error) } else { None };
+    let p_xy = if avg { st.avg.p_xy.mean() } else { None };
+    let p_xy_err = if avg { pxy_est.map(|e| e.error) } else { None };
+    let (inv_eta, inv_eta_err) = if jammed {
+        (Some(0.0), Some(0.0))
+    } else if stress {
+        (
+            gamma_dot.map(|g| g / cfg.sigma),
+            gamma_dot_err.map(|e| e / cfg.sigma),
+        )
+    } else {
+        match (p_xy, p_xy_err) {
+            (Some(p), Some(e)) if p != 0.0 => (Some(cfg.rate / p), Some(cfg.rate * e / (p * p))),
+            _ => (None, None),
+        }
+    };
+    let eta = inv_eta.and_then(|v| finite(1.0 / v));
+    // The series whose mean is the result: gamma-dot (stress), p_xy (rate).
+    let primary = if stress { gd_est } else { pxy_est };
+    let (power_in, power_dissipated, power_balance_rel) = if avg && stress {
+        let pin = w.power_in / k;
+        let pout =
+            (w.diss_particles + w.diss_strain) / k + (final_energy - w.energy0) / window_time;
+        (Some(pin), Some(pout), finite((pin - pout) / pin))
+    } else {
+        (None, None, None)
+    };
+    let stat =
+        (avg && st.avg.coarse.blocks.len() >= 8).then(|| stationarity(&st.avg.coarse.blocks));
+    let xi = st.avg.gx.xi();
+    let n = st.kin.x.len();
+    Summary {
+        n,
+        rho: st.rho(),
+        ensemble: cfg.ensemble,
+        sigma: stress.then_some(cfg.sigma),
+        rate: (!stress).then_some(cfg.rate),
+        dt: st.kin.dt,
+        dt_auto: st.kin.dt_auto,
+        lambda_max: st.kin.lambda_max,
+        unstable_dt: st.kin.unstable,
+        steps: st.kin.step,
+        time,
+        strain,
+        transient: cfg.transient,
+        averaged_strain: if avg { window_strain } else { 0.0 },
+        averaged_time: if avg { window_time } else { 0.0 },
+        inv_eta: inv_eta.and_then(finite),
+        inv_eta_err: inv_eta_err.and_then(finite),
+        eta,
+        gamma_dot: gamma_dot.and_then(finite),
+        gamma_dot_err: gamma_dot_err.and_then(finite),
+        p_xy: p_xy.and_then(finite),
+        p_xy_err: p_xy_err.and_then(finite),
+        tau_int_steps: if avg {
+            primary.map(|e| e.tau_int).and_then(finite)
+        } else {
+            None
+        },
+        error_converged: avg && primary.is_some_and(|e| e.converged),
+        pressure: avg.then(|| w.pressure / k).and_then(finite),
+        energy: avg.then(|| w.energy / k / n as f64).and_then(finite),
+        contacts: avg
+            .then(|| 2.0 * w.contacts / k / n as f64)
+            .and_then(finite),
+        power_in,
+        power_dissipated,
+        power_balance_rel,
+        drift_sigma: stat.as_ref().and_then(|s| finite(s.drift_sigma)),
+        stationary: stat.as_ref().map(|s| s.stationary),
+        jammed,
+        jammed_at_strain: st.avg.jammed_at_strain,
+        xi: xi.map(|v| v.0).and_then(finite),
+        xi_err: xi.map(|v| v.1).and_then(finite),
+        gx_samples: st.avg.gx.samples(),
+        lx: st.kin.lx,
+        ly: st.kin.ly,
+        alpha: cfg.alpha,
+        d: cfg.d,
+        d_gamma: cfg.d_gamma,
+        seed: cfg.seed,
+        scalar: cfg.scalar,
+        status,
+        version: env!("CARGO_PKG_VERSION"),
+    }
+}
