@@ -22,7 +22,7 @@ use rand_pcg::Pcg64;
 use serde::{Deserialize, Serialize};
 use shearjam_kernel::{
     bidisperse_radii, box_for_density, random_positions, Ensemble, KernelError, LeesEdwards,
-    Neighbours, Params, Potential, Scalar, System, WORK_PER_PARTICLE,
+    Neighbours, Params, Scalar, System, WORK_PER_PARTICLE,
 };
 use std::fs::{File, OpenOptions};
 use std::io::{BufWriter, Write};
@@ -354,7 +354,7 @@ fn params<S: Scalar>(cfg: &RunConfig) -> Params<S> {
         mobility: S::from_f64(cfg.d),
         strain_mobility: S::from_f64(cfg.d_gamma),
         eps: S::one(),
-        potential: Potential::from_alpha(cfg.alpha).unwrap_or(Potential::Harmonic),
+        potential: cfg.alpha,
         ensemble: match cfg.ensemble {
             EnsembleKind::Stress => Ensemble::Stress {
                 sigma: S::from_f64(cfg.sigma),
@@ -369,7 +369,7 @@ fn params<S: Scalar>(cfg: &RunConfig) -> Params<S> {
 /// The starting configuration: read from `init`, or random from `seed`.
 fn initial_state(cfg: &RunConfig) -> Result<RunState> {
     let snap = match &cfg.init {
-        Some(path) => read_init(Path::new(path))?,
+        Some(init) => read_init(init.path())?,
         None => {
             let n = cfg.n;
             let mut radius = vec![0.0f64; n];
@@ -992,7 +992,7 @@ fn summarize(st: &RunState, status: Status, final_energy: f64) -> Summary {
         gx_samples: st.gx.samples(),
         lx: st.lx,
         ly: st.ly,
-        alpha: cfg.alpha,
+        alpha: cfg.alpha.alpha(),
         d: cfg.d,
         d_gamma: cfg.d_gamma,
         seed: cfg.seed,
