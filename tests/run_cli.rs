@@ -523,3 +523,24 @@ fn a_run_starts_from_another_runs_final_xyz_or_gsd() {
         );
     }
 }
+
+#[test]
+fn run_help_lists_every_key_with_its_default_and_range() {
+    let o = run(&["run", "--help"]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let help = String::from_utf8_lossy(&o.stdout);
+    let table = shearjam::config::help_text();
+    for line in table.lines() {
+        assert!(help.contains(line), "run --help lacks {line:?}");
+    }
+    let rows: Vec<&str> = table.lines().skip(1).collect();
+    let keys: Vec<&str> = shearjam::config::key_names().collect();
+    assert_eq!(rows.len(), keys.len());
+    for (row, key) in rows.iter().zip(&keys) {
+        let cols: Vec<&str> = row.split_whitespace().collect();
+        assert_eq!(cols[0], *key, "{row}");
+        assert!(cols.len() >= 4, "{row}: no default, range and meaning");
+    }
+    assert!(help.contains("  sigma            0.001         (0, 10]  "));
+    assert!(help.contains("  strain           5 if no time  (0, 1e7]  "));
+}

@@ -821,7 +821,7 @@ fn text_keys_are_the_string_valued_ones() {
     let text: Vec<&str> = key_names().filter(|k| keys::is_text(k)).collect();
     assert_eq!(text, ["ensemble", "init", "scalar"]);
     assert!(!keys::is_text("nope"));
-    assert!(<Option<InitFile> as KeyType>::TEXT && !<Option<f64> as KeyType>::TEXT);
+    const { assert!(<Option<InitFile> as KeyType>::TEXT && !<Option<f64> as KeyType>::TEXT) };
 }
 
 #[test]
@@ -996,4 +996,91 @@ fn no_panic_on_odd_input() {
     }
     let m = err("n = [[[[[[[[[[[[[[[[[[[[1]]]]]]]]]]]]]]]]]]]]", &[]);
     assert!(m.len() < 200, "{m}");
+}
+
+/// A second, small table through the same macros: a key with string values
+/// (like the `integrator = "heun" | "ros2"` to come) is one enum and one row.
+mod one_row {
+    use super::super::error::ConfigError;
+    use super::super::kinds::{choice_enum, key_table};
+
+    choice_enum! {
+        /// Time integrator.
+        pub enum Integrator {
+            /// Heun's method (the default).
+            #[default]
+            Heun = "heun",
+            /// Two-stage Rosenbrock.
+            Ros2 = "ros2",
+        }
+    }
+
+    key_table! {
+        /// time integrator
+        integrator: Integrator = Integrator::Heun;
+        /// steps between rows
+        every: u64 = 100, where 1 <= x <= 1000;
+    }
+
+    impl RunConfig {
+        fn rules_after(&self, _: &str) -> Result<(), ConfigError> {
+            Ok(())
+        }
+    }
+
+    fn read(text: &str) -> Result<RunConfig, String> {
+        let table: toml::Table = text.parse().expect("TOML");
+        let mut given = Given::default();
+        for (k, v) in &table {
+            given.read(k, v).map_err(|e| e.to_string())?;
+        }
+        RunConfig::build(given).map_err(|e| e.to_string())
+    }
+
+    #[test]
+    fn a_choice_key_is_one_row() {
+        assert_eq!(NAMES, ["integrator", "every"]);
+        assert_eq!(COUNT, 2);
+        let d = RunConfig::default();
+        assert_eq!(d.integrator, Integrator::Heun);
+        d.check_keys().expect("defaults valid");
+        assert_eq!(
+            d.literals(),
+            [
+                ("integrator", Some("\"heun\"".to_owned())),
+                ("every", Some("100".to_owned()))
+            ]
+        );
+        let docs = docs();
+        assert_eq!(docs[0].accepted, "\"heun\" | \"ros2\"");
+        assert_eq!(docs[0].meaning, "time integrator");
+        assert_eq!(docs[1].accepted, "[1, 1000]");
+        assert!(is_text("integrator") && !is_text("every"));
+
+        assert_eq!(
+            read("integrator = \"ros2\"").map(|c| c.integrator),
+            Ok(Integrator::Ros2)
+        );
+        assert_eq!(
+            read("integrator = \"rk4\""),
+            Err("integrator = \"rk4\" is not accepted: expected \"heun\" or \"ros2\"".to_owned())
+        );
+        assert_eq!(
+            read("integrator = 2"),
+            Err("integrator = 2 has the wrong type: expected \"heun\" or \"ros2\"".to_owned())
+        );
+        assert_eq!(
+            read("every = 0"),
+            Err("every = 0 is out of range: accepted [1, 1000]".to_owned())
+        );
+        assert_eq!(
+            read("every = 1.0"),
+            Err("every = 1.0 has the wrong type: expected a positive integer".to_owned())
+        );
+        assert!(read("other = 1").is_err_and(|m| m.starts_with("unknown key \"other\"")));
+        // serde spells the enum the same way
+        let c: RunConfig = toml::from_str("integrator = \"ros2\"").expect("serde");
+        assert_eq!(c.integrator, Integrator::Ros2);
+        assert_eq!(Integrator::Ros2.as_str(), "ros2");
+    }
 }
