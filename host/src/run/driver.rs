@@ -55,8 +55,8 @@ pub(super) fn run_loop<S: Scalar, N: Neighbours<S>>(
         }
         // The step's start: absolute time, strain of this run.
         let (time0, strain0) = (st.kin.time, strain_of_run(&st, &sys));
-        let rep = crate::dispatch::step(&mut sys, cells, dt, st.config.integrator)
-            .with_context(|| format!("{} step", st.config.integrator.name()))?;
+        let rep = crate::dispatch::step(&mut sys, cells, dt, st.config.integrator.kernel())
+            .with_context(|| format!("{} step", st.config.integrator.kernel().name()))?;
         st.kin.step += 1;
         st.kin.time += st.kin.dt;
         st.avg.last_energy = rep.energy.to_f64();

@@ -23,7 +23,7 @@ use crate::neighbours::HostList;
 use crate::signals::StopFlag;
 use anyhow::{Context, Result};
 use serde::{Deserialize, Serialize};
-use shearjam_kernel::{Ensemble, KernelError, Params, Potential, Scalar};
+use shearjam_kernel::{Ensemble, KernelError, Params, Scalar};
 use std::path::Path;
 
 /// The most particles a run accepts.
@@ -173,7 +173,7 @@ fn params<S: Scalar>(cfg: &RunConfig) -> Params<S> {
         mobility: S::from_f64(cfg.d),
         strain_mobility: S::from_f64(cfg.d_gamma),
         eps: S::one(),
-        potential: Potential::from_alpha(cfg.alpha).unwrap_or(Potential::Harmonic),
+        potential: cfg.alpha,
         ensemble: match cfg.ensemble {
             EnsembleKind::Stress => Ensemble::Stress {
                 sigma: S::from_f64(cfg.sigma),

@@ -194,7 +194,7 @@ impl RunState {
 /// The starting configuration: read from `init`, or random from `seed`.
 pub(super) fn initial_state(cfg: &RunConfig) -> Result<RunState> {
     let snap = match &cfg.init {
-        Some(path) => read_init(Path::new(path))?,
+        Some(init) => read_init(init.path())?,
         None => {
             let n = cfg.n;
             let mut radius = vec![0.0f64; n];

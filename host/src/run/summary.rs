@@ -4,7 +4,7 @@
 
 use super::state::RunState;
 use super::Status;
-use crate::config::{EnsembleKind, ScalarKind};
+use crate::config::{EnsembleKind, IntegratorKind, ScalarKind};
 use crate::stats::stationarity;
 use serde::Serialize;
 
@@ -101,6 +101,8 @@ pub struct Summary {
     pub seed: u64,
     /// "f64" or "f32".
     pub scalar: ScalarKind,
+    /// The time integrator: "heun" or "ros2".
+    pub integrator: IntegratorKind,
     /// How the run ended.
     pub status: Status,
     /// shearjam version.
@@ -204,11 +206,12 @@ pub(super) fn summarize(st: &RunState, status: Status, final_energy: f64) -> Sum
         gx_samples: st.avg.gx.samples(),
         lx: st.kin.lx,
         ly: st.kin.ly,
-        alpha: cfg.alpha,
+        alpha: cfg.alpha.alpha(),
         d: cfg.d,
         d_gamma: cfg.d_gamma,
         seed: cfg.seed,
         scalar: cfg.scalar,
+        integrator: cfg.integrator,
         status,
         version: env!("CARGO_PKG_VERSION"),
     }

@@ -86,7 +86,7 @@ pub(super) fn choose<S: Scalar, N: Neighbours<S>>(
     cells: &mut N,
     opts: &RunOptions,
 ) -> Result<Measurement<S>> {
-    let method = st.config.integrator;
+    let method = st.config.integrator.kernel();
     let input = |e: shearjam_kernel::CapacityError| RunError::Input(e.to_string());
     let m = crate::dispatch::measure(sys, cells).map_err(input)?;
     let stiff =
@@ -131,7 +131,7 @@ pub(super) fn recheck<S: Scalar, N: Neighbours<S>>(
     opts: &RunOptions,
     out: &Path,
 ) -> Result<S> {
-    let method = st.config.integrator;
+    let method = st.config.integrator.kernel();
     let stiff = crate::dispatch::stiffness(sys, cells, STIFFNESS_ITERATIONS, method)
         .context("stiffness estimate")?;
     st.kin.lambda_max = stiff.lambda_max;
