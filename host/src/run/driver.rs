@@ -15,7 +15,9 @@ use crate::config::EnsembleKind;
 use crate::progress::Progress;
 use crate::signals::StopFlag;
 use anyhow::{Context, Result};
-use shearjam_kernel::{LeesEdwards, Neighbours, Scalar, StepReport, System, WORK_PER_PARTICLE};
+use shearjam_kernel::{
+    Integrator, LeesEdwards, Neighbours, Scalar, StepReport, System, WORK_PER_PARTICLE,
+};
 use std::path::Path;
 use std::time::Instant;
 
@@ -171,11 +173,17 @@ fn record<S: Scalar>(
     strain0: f64,
 ) {
     let cfg = &st.config;
-    let (gd, gd0, energy) = (
-        rep.gamma_dot.to_f64(),
-        rep.gamma_dot_start.to_f64(),
-        rep.energy.to_f64(),
-    );
+    let gd = rep.gamma_dot.to_f64();
+    // The strain rate of the power balance: Heun's at the step's start
+    // (its stage-1 rate, as it always was); with ROS2 the rate the step
+    // applied, since at dt c >> 1 the explicit rate D_gamma (A sigma -
+    // dU/dgamma) of a state is dominated by the fast strain mode's residual,
+    // which the implicit step damps and never applies.
+    let gd0 = match cfg.integrator.kernel() {
+        Integrator::Heun => rep.gamma_dot_start.to_f64(),
+        Integrator::Ros2 => gd,
+    };
+    let energy = rep.energy.to_f64();
     let avg = &mut st.avg;
     if !avg.averaging && strain0 >= cfg.transient {
         avg.averaging = true;

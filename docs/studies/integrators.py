@@ -1,0 +1,204 @@
+#!/usr/bin/env python3
+"""Heun against ROS2 (the strain-implicit W-method) in the stress ensemble.
+
+Two studies, each writing a CSV and a Markdown table (and a figure when
+matplotlib is installed) into OUT:
+
+  dt     inv_eta, pressure, energy, contacts and xi against dt: Heun at its
+         automatic dt, ROS2 at fixed dts from there up to its own limit and
+         at its automatic dt, several seeds per point, mean +- the error of
+         the mean over seeds (the seed-to-seed spread, which includes each
+         run's own statistical error).
+  timing wall time per unit strain against N for both integrators (same
+         machine, same sitting), from each run's own step count and the
+         wall seconds in its run.log.
+
+    python3 docs/studies/integrators.py dt --out docs/studies/dt
+    python3 docs/studies/integrators.py timing --out docs/studies/timing
+
+Every run is a plain `shearjam run` (the binary from `cargo build
+--release`, or --bin); a finished run folder is reused, so an interrupted
+study continues where it stopped.
+"""
+import argparse
+import csv
+import json
+import math
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[2]
+QUANTITIES = ["inv_eta", "pressure", "energy", "contacts", "xi"]
+
+
+def run(binary, out, sets):
+    """Runs one state point into `out` (reused when finished); its summary
+    and wall seconds."""
+    summary = out / "summary.json"
+    if not summary.exists():
+        if out.exists():
+            subprocess.run([binary, "run", "--resume", str(out), "--quiet"], check=True)
+        else:
+            args = [binary, "run", "--out", str(out), "--quiet"]
+            for k, v in sets.items():
+                args += ["--set", f"{k}={v}"]
+            subprocess.run(args, check=True)
+    s = json.loads(summary.read_text())
+    wall = 0.0
+    for line in (out / "run.log").read_text().splitlines():
+        if line.startswith("wall_seconds"):
+            wall += float(line.split()[1])
+    return s, wall
+
+
+def mean_err(values):
+    v = [x for x in values if x is not None and math.isfinite(x)]
+    if not v:
+        return None, None
+    m = sum(v) / len(v)
+    if len(v) < 2:
+        return m, None
+    var = sum((x - m) ** 2 for x in v) / (len(v) - 1)
+    return m, math.sqrt(var / len(v))
+
+
+def dt_study(a):
+    out = Path(a.out)
+    out.mkdir(parents=True, exist_ok=True)
+    rows = []
+    for n in a.n:
+        for rho in a.rho:
+            for sigma in a.sigma:
+                base = {
+                    "n": n, "rho": rho, "sigma": sigma, "strain": a.strain,
+                    "transient": a.transient, "sample_every": 1000,
+                    "frame_every": 0, "checkpoint_every": 600,
+                }
+                cases = [("heun", None)] + [("ros2", dt) for dt in a.dts] + [("ros2", None)]
+                for integ, dt in cases:
+                    results = []
+                    for seed in range(1, a.seeds + 1):
+                        sets = dict(base, seed=seed, integrator=f'"{integ}"')
+                        if dt is not None:
+                            sets["dt"] = dt
+                        tag = f"n{n}_rho{rho}_s{sigma}_{integ}_dt{dt or 'auto'}_seed{seed}"
+                        s, wall = run(a.bin, out / "runs" / tag, sets)
+                        results.append((s, wall))
+                    row = {"n": n, "rho": rho, "sigma": sigma, "integrator": integ,
+                           "dt": mean_err([s["dt"] for s, _ in results])[0],
+                           "dt_rule": "auto" if dt is None else "fixed",
+                           "seeds": len(results),
+                           "jammed": sum(bool(s["jammed"]) for s, _ in results),
+                           "steps_per_strain": mean_err([s["steps"] / s["strain"] for s, _ in results])[0],
+                           "power_balance_rel": mean_err([s["power_balance_rel"] for s, _ in results])[0]}
+                    for q in QUANTITIES:
+                        m, e = mean_err([s[q] for s, _ in results if not s["jammed"]])
+                        row[q], row[q + "_err"] = m, e
+                    rows.append(row)
+                    print(row, flush=True)
+    write_table(out / "dt_study.csv", out / "dt_study.md", rows,
+                ["n", "rho", "sigma", "integrator", "dt_rule", "dt", "seeds", "jammed"]
+                + sum([[q, q + "_err"] for q in QUANTITIES], [])
+                + ["power_balance_rel", "steps_per_strain"])
+    plot_dt(rows, out / "dt_study.png")
+
+
+def timing(a):
+    out = Path(a.out)
+    out.mkdir(parents=True, exist_ok=True)
+    rows = []
+    for n in a.n:
+        for integ in ["heun", "ros2"]:
+            sets = {"n": n, "rho": a.rho[0], "sigma": a.sigma[0], "strain": a.strain,
+                    "transient": a.transient, "seed": 1, "integrator": f'"{integ}"',
+                    "sample_every": 1000, "frame_every": 0, "checkpoint_every": 600}
+            s, wall = run(a.bin, out / "runs" / f"n{n}_{integ}", sets)
+            rows.append({"n": n, "integrator": integ, "dt": s["dt"], "steps": s["steps"],
+                         "strain": s["strain"], "wall_s": wall,
+                         "wall_per_strain_s": wall / s["strain"]})
+            print(rows[-1], flush=True)
+    by = {(r["n"], r["integrator"]): r for r in rows}
+    for r in rows:
+        h = by.get((r["n"], "heun"))
+        r["heun_over_ros2"] = (h["wall_per_strain_s"] / r["wall_per_strain_s"]) if h and r["integrator"] == "ros2" else None
+    write_table(out / "timing.csv", out / "timing.md", rows,
+                ["n", "integrator", "dt", "steps", "strain", "wall_s", "wall_per_strain_s", "heun_over_ros2"])
+
+
+def fmt(v):
+    if v is None:
+        return ""
+    if isinstance(v, float):
+        return f"{v:.4g}"
+    return str(v)
+
+
+def write_table(csv_path, md_path, rows, cols):
+    with open(csv_path, "w", newline="") as f:
+        w = csv.DictWriter(f, fieldnames=cols, extrasaction="ignore")
+        w.writeheader()
+        for r in rows:
+            w.writerow({c: ("" if r.get(c) is None else r.get(c)) for c in cols})
+    with open(md_path, "w") as f:
+        f.write("| " + " | ".join(cols) + " |\n|" + "---|" * len(cols) + "\n")
+        for r in rows:
+            f.write("| " + " | ".join(fmt(r.get(c)) for c in cols) + " |\n")
+
+
+def plot_dt(rows, path):
+    try:
+        import matplotlib
+        matplotlib.use("Agg")
+        import matplotlib.pyplot as plt
+    except ImportError:
+        print("matplotlib not installed: no figure", file=sys.stderr)
+        return
+    groups = sorted({(r["n"], r["rho"], r["sigma"]) for r in rows})
+    fig, axes = plt.subplots(1, 2, figsize=(10, 4))
+    for (n, rho, sigma) in groups:
+        g = [r for r in rows if (r["n"], r["rho"], r["sigma"]) == (n, rho, sigma) and r["inv_eta"] is not None]
+        heun = [r for r in g if r["integrator"] == "heun"]
+        ros2 = sorted([r for r in g if r["integrator"] == "ros2"], key=lambda r: r["dt"])
+        label = f"N={n}, rho={rho}, sigma={sigma:g}"
+        for ax, q in zip(axes, ["inv_eta", "contacts"]):
+            line = ax.errorbar([r["dt"] for r in ros2], [r[q] for r in ros2],
+                               yerr=[r[q + "_err"] or 0 for r in ros2], marker="o", label=f"ROS2, {label}")
+            c = line[0].get_color()
+            for h in heun:
+                ax.errorbar([h["dt"]], [h[q]], yerr=[h[q + "_err"] or 0], marker="s",
+                            mfc="none", color=c, ls="none", label=f"Heun (automatic dt), {label}")
+    for ax, q in zip(axes, ["inverse viscosity $\\eta^{-1}$", "contact number $z$"]):
+        ax.set_xscale("log")
+        ax.set_xlabel("time step dt")
+        ax.set_ylabel(q)
+    axes[0].legend(fontsize=6)
+    fig.suptitle("Heun (open squares, its automatic dt) vs ROS2 (circles) against dt; mean over seeds")
+    fig.tight_layout()
+    fig.savefig(path, dpi=120)
+
+
+def main():
+    p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument("study", choices=["dt", "timing"])
+    p.add_argument("--out", required=True)
+    p.add_argument("--bin", default=str(ROOT / "target" / "release" / "shearjam"))
+    p.add_argument("--n", type=int, nargs="+", default=None)
+    p.add_argument("--rho", type=float, nargs="+", default=[0.83])
+    p.add_argument("--sigma", type=float, nargs="+", default=[1e-3])
+    p.add_argument("--dts", type=float, nargs="+", default=[0.02, 0.05, 0.1, 0.2])
+    p.add_argument("--seeds", type=int, default=4)
+    p.add_argument("--strain", type=float, default=4.0)
+    p.add_argument("--transient", type=float, default=1.0)
+    a = p.parse_args()
+    if a.study == "dt":
+        a.n = a.n or [256, 1024]
+        dt_study(a)
+    else:
+        a.n = a.n or [256, 512, 1024, 2048, 4096]
+        timing(a)
+
+
+if __name__ == "__main__":
+    main()
