@@ -101,7 +101,7 @@ scalar_tests! {
 }
 
 /// `A sigma <gamma-dot> = D <sum |F|^2> + <gamma-dot^2>/D_gamma + dU/T`
-/// over a run (SPEC.md section 2), in both float types.
+/// over a run (docs/model.md, section 5), in both float types.
 fn power_balance<S: Scalar>(rel: f64) {
     let sigma = 1e-3;
     let mut sys = relaxed::<S>(64, 0.80, 7, sigma, 200);
@@ -142,8 +142,8 @@ fn power_balance_f32() {
     power_balance::<f32>(2e-2);
 }
 
-/// The stiffness estimate predicts the linear instability of SPEC.md
-/// section 3: a small strain perturbation grows step after step at a dt a
+/// The stiffness estimate predicts the linear instability of
+/// docs/model.md, section 6: a small strain perturbation grows step after step at a dt a
 /// little above the estimated limit `2 / lambda_max`, and does not a little
 /// below it. Heun's amplification of a mode with rate lambda is
 /// `1 - z + z^2/2` with `z = lambda dt`: 1.35 per step at 1.15x the limit.

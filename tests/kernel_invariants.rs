@@ -1,5 +1,5 @@
 //! Lees-Edwards and force invariants of the kernel, as properties over random
-//! configurations, for every scalar type (SPEC.md section 4).
+//! configurations, for every scalar type (docs/model.md, section 5).
 
 // `ensure!(a < b)` negates a comparison on purpose: NaN must fail it.
 #![allow(clippy::neg_cmp_op_on_partial_ord, clippy::type_complexity)]
@@ -368,8 +368,18 @@ scalar_tests! {
                 let p_fd = -(eu - ed) / (au - ad);
                 let p = m0.pressure(s0.geometry()).to_f64();
                 ensure!(close(p_fd, p, t.fd, p.abs() + 1e-3), "pressure {p} vs FD {p_fd}");
+                // p_xy, as the kernel normalises it, is the slope of U(gamma)
+                // per area at fixed reduced coordinates.
+                let area = g.area().to_f64();
                 let pxy = m0.p_xy(s0.geometry()).to_f64();
-                ensure!(close(pxy * g.area().to_f64(), m0.du_dgamma.to_f64(), t.same, scale), "p_xy A != dU/dgamma");
+                ensure!(close(pxy, fd / area, t.fd, scale / area), "p_xy {pxy} vs FD (dU/dgamma)/A = {}", fd / area);
+                // A step reports the stresses of the state it starts from.
+                let mut s1 = s0.clone();
+                let rep = s1.step(&mut Cells::new(), S::from_f64(1e-4));
+                ensure!(rep.is_ok(), "a step of 1e-4 failed: {rep:?}");
+                let rep = rep.unwrap();
+                ensure!(close(rep.p_xy.to_f64(), fd / area, t.fd, scale / area), "step's p_xy {:?} vs FD {}", rep.p_xy, fd / area);
+                ensure!(close(rep.pressure.to_f64(), p_fd, t.fd, p.abs() + 1e-3), "step's pressure {:?} vs FD {p_fd}", rep.pressure);
                 Ok(())
             })
             .unwrap();
@@ -378,15 +388,110 @@ scalar_tests! {
     }
 }
 
+/// One Heun step done by hand in f64 from the kernel's own forces: the
+/// predictor at the start's rates, the forces again at the predicted
+/// positions *and* strain, the mean of the two. Returns the new reduced
+/// coordinates (unwrapped), the strain advanced, and the start's `dgamma/dt`.
+fn heun_by_hand(sys: &VecSystem<f64>, dt: f64) -> (Vec<f64>, Vec<f64>, f64, f64) {
+    let p = *sys.params();
+    let g = *sys.geometry();
+    let rate_at = |s: &mut VecSystem<f64>| {
+        let (m, fx, fy) = forces(s, &mut Cells::new());
+        let gam = s.geometry().gamma();
+        let gd = match p.ensemble {
+            Ensemble::Stress { sigma } => {
+                p.strain_mobility * (s.geometry().area() * sigma - m.du_dgamma)
+            }
+            Ensemble::Rate { rate } => rate,
+        };
+        let vx: Vec<f64> = (0..fx.len())
+            .map(|i| p.mobility * (fx[i] - gam * fy[i]))
+            .collect();
+        let vy: Vec<f64> = fy.iter().map(|f| p.mobility * f).collect();
+        (vx, vy, gd)
+    };
+    let mut s0 = sys.clone();
+    let (vx0, vy0, gd0) = rate_at(&mut s0);
+    let xp: Vec<f64> = (0..sys.len())
+        .map(|i| g.wrap_x(sys.x()[i] + dt * vx0[i]))
+        .collect();
+    let yp: Vec<f64> = (0..sys.len())
+        .map(|i| g.wrap_y(sys.y()[i] + dt * vy0[i]))
+        .collect();
+    let mut sp = with_state(sys, g.gamma() + dt * gd0, xp, yp);
+    let (vx1, vy1, gd1) = rate_at(&mut sp);
+    let x1 = (0..sys.len())
+        .map(|i| sys.x()[i] + dt * 0.5 * (vx0[i] + vx1[i]))
+        .collect();
+    let y1 = (0..sys.len())
+        .map(|i| sys.y()[i] + dt * 0.5 * (vy0[i] + vy1[i]))
+        .collect();
+    (x1, y1, dt * 0.5 * (gd0 + gd1), gd0)
+}
+
+/// Each ensemble drives the strain by its own equation, on a dense packing
+/// with contacts: under rate control every step advances the total strain by
+/// exactly `rate dt` and reports `dgamma/dt = rate`, whatever the forces;
+/// under stress control the start's `dgamma/dt` is `D_gamma (A sigma -
+/// dU/dgamma)` of the measured state and the step applies the Heun mean of it
+/// and the predicted state's, so it is not the rate. In both, the particles
+/// follow the Heun step done by hand from the kernel's forces, the predictor
+/// evaluated at the predicted strain (`rate dt` later under rate control).
 #[test]
-fn rate_ensemble_advances_strain_at_the_rate() {
-    let p = Params::rate(2e-3);
-    let mut sys = random_system::<f64>(64, 0.84, 0.1, 5, p);
-    let mut cells = Cells::new();
-    for _ in 0..10 {
-        let r = sys.step(&mut cells, 0.05).unwrap();
-        assert_eq!(r.gamma_dot, 2e-3);
-        assert!(matches!(sys.params().ensemble, Ensemble::Rate { .. }));
+fn each_ensemble_drives_the_strain_by_its_own_equation() {
+    let rate = 2e-3;
+    let dt = 0.05;
+    let stress = Params {
+        strain_mobility: 0.5,
+        ..Params::stress(1e-3)
+    };
+    for params in [Params::rate(rate), stress] {
+        let mut sys = random_system::<f64>(64, 0.84, 0.1, 5, params);
+        let mut cells = Cells::new();
+        let l = sys.geometry().lx();
+        for k in 0..10 {
+            let m = sys.measure(&mut cells).unwrap();
+            assert!(m.contacts > 0, "step {k}: the packing has no contacts");
+            let (x1, y1, dgamma, gd0) = heun_by_hand(&sys, dt);
+            let before = sys.geometry().total_strain();
+            let r = sys.step(&mut cells, dt).unwrap();
+            let advanced = sys.geometry().total_strain() - before;
+            assert_eq!(r.remaps, 0);
+            match params.ensemble {
+                Ensemble::Rate { .. } => {
+                    assert_eq!((r.gamma_dot, r.gamma_dot_start), (rate, rate), "step {k}");
+                    assert!(
+                        (advanced - rate * dt).abs() < 1e-15,
+                        "step {k}: strain advanced {advanced}, not rate dt"
+                    );
+                }
+                Ensemble::Stress { .. } => {
+                    assert!(
+                        (r.gamma_dot_start - gd0).abs() <= 1e-12 * gd0.abs().max(1e-3),
+                        "step {k}: dgamma/dt at the start {} vs D_gamma (A sigma - dU/dgamma) = {gd0}",
+                        r.gamma_dot_start
+                    );
+                    assert!(
+                        (r.gamma_dot * dt - dgamma).abs() <= 1e-12 * dgamma.abs().max(1e-6),
+                        "step {k}: strain step {} vs Heun's {dgamma}",
+                        r.gamma_dot * dt
+                    );
+                    assert!(
+                        (advanced - dgamma).abs() <= 1e-12 * dgamma.abs().max(1e-6),
+                        "step {k}: total strain advanced {advanced} vs {dgamma}"
+                    );
+                    assert!(r.gamma_dot != rate && r.gamma_dot != r.gamma_dot_start);
+                }
+            }
+            for i in 0..sys.len() {
+                let dx = x1[i] - sys.x()[i];
+                let dy = y1[i] - sys.y()[i];
+                let (dx, dy) = (dx - l * (dx / l).round(), dy - l * (dy / l).round());
+                assert!(
+                    dx.abs() < 1e-12 && dy.abs() < 1e-12,
+                    "step {k}: particle {i} off the hand-made Heun step by ({dx}, {dy})"
+                );
+            }
+        }
     }
-    assert!((sys.geometry().total_strain() - (0.1 + 10.0 * 0.05 * 2e-3)).abs() < 1e-15);
 }

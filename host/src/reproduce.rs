@@ -38,7 +38,7 @@ pub struct ReproduceArgs {
 }
 
 /// The quick preset: N = 256 (a size whose flow stays disordered at these
-/// stresses, SPEC.md section 3), densities on both sides of rho_c, three
+/// stresses, docs/model.md section 7), densities on both sides of rho_c, three
 /// stresses a factor two apart, short runs.
 pub const QUICK: &str = r#"# shearjam reproduce --quick: the paper's model at N = 256
 [run]
@@ -354,7 +354,7 @@ fn render_report(r: &ReportInput) -> String {
     let _ = writeln!(
         s,
         "- System size: at most N = {nmax} here against the paper's 1024-2048 (their Fig. 1a shows \
-         the N dependence). Finite systems jam below rho_c under stress control (SPEC.md section 2); \
+         the N dependence). Finite systems jam below rho_c under stress control (docs/model.md in the repository, section 7); \
          jammed points are excluded from the fit, and they cut the rho > rho_c branch at small sigma."
     );
     let _ = writeln!(
@@ -370,7 +370,7 @@ fn render_report(r: &ReportInput) -> String {
     );
     let _ = writeln!(
         s,
-        "- Time step: chosen from the measured stability limit of each state (SPEC.md section 3) rather \
+        "- Time step: chosen from the measured stability limit of each state (docs/model.md in the repository, section 6) rather \
          than the paper's dt ~ 1/N; runs with an unstable step are refused, not reported."
     );
     s
