@@ -450,10 +450,23 @@ fn missing_inputs_are_refused_in_one_line() {
 fn the_binary_links_no_system_font_library() {
     let bin = env!("CARGO_BIN_EXE_shearjam-test-cli");
     let Ok(o) = Command::new("ldd").arg(bin).output() else {
-        eprintln!("skipped: no ldd on this machine");
+        shearjam_tests::skip_or_fail(
+            "the_binary_links_no_system_font_library",
+            "no ldd on this machine",
+        );
         return;
     };
     let libs = String::from_utf8_lossy(&o.stdout).to_lowercase();
+    // A static binary links nothing; any other failure of ldd is no answer.
+    assert!(
+        o.status.success() || String::from_utf8_lossy(&o.stderr).contains("not a dynamic"),
+        "ldd {bin} failed: {}",
+        String::from_utf8_lossy(&o.stderr)
+    );
+    assert!(
+        !o.status.success() || libs.contains("libc") || libs.contains("statically linked"),
+        "ldd listed no libc, so it did not list the libraries:\n{libs}"
+    );
     for lib in ["fontconfig", "freetype"] {
         assert!(!libs.contains(lib), "the binary links {lib}:\n{libs}");
     }

@@ -194,6 +194,29 @@ macro_rules! scalar_tests {
     };
 }
 
+/// Whether the tests run under CI: the environment variable `CI` is `true`
+/// (or `1`), as CI services set it and `.ci/run` exports it.
+pub fn in_ci() -> bool {
+    std::env::var("CI").is_ok_and(|v| v.eq_ignore_ascii_case("true") || v == "1")
+}
+
+/// For a test that cannot run here because a tool is missing: under CI
+/// (`CI=true`, where `.ci/run` installs every tool a test needs) this is a
+/// failure, and it panics with `reason`; elsewhere it prints
+/// `SKIPPED <test>: <reason>` on stderr and returns, and the caller returns.
+///
+/// ```should_panic
+/// std::env::set_var("CI", "true");
+/// shearjam_tests::skip_or_fail("some_test", "no frobnicator installed");
+/// ```
+#[track_caller]
+pub fn skip_or_fail(test: &str, reason: &str) {
+    if in_ci() {
+        panic!("{test} cannot run, and under CI=true a test may not skip: {reason}");
+    }
+    eprintln!("SKIPPED {test}: {reason}");
+}
+
 /// The fuzz target's checks (the file lives in `fuzz/` and is compiled there
 /// too), so the test suite runs them on generated inputs.
 #[path = "../../fuzz/src/kernel_check.rs"]
