@@ -7,7 +7,7 @@ use serde_json::Value;
 use shearjam::io::gsd::{GsdReader, Snapshot};
 use shearjam::io::xyz;
 use std::path::{Path, PathBuf};
-use std::process::{Command, Output, Stdio};
+use std::process::{Child, Command, ExitStatus, Output, Stdio};
 use std::time::{Duration, Instant};
 
 fn cli() -> Command {
@@ -231,26 +231,42 @@ fn assert_same_results(a: &Path, b: &Path) {
     );
 }
 
-/// Starts a run that checkpoints every second and stops it once a checkpoint
-/// exists, with `signal` (SIGKILL or SIGTERM); returns the exit status.
-fn interrupt(out: &Path, sets: &[&str], signal: &str) -> std::process::ExitStatus {
-    let mut args = vec!["run", "--quiet", "--out", out.to_str().unwrap()];
+fn size(path: &Path) -> u64 {
+    std::fs::metadata(path).map_or(0, |m| m.len())
+}
+
+/// A `shearjam run` with `args` and `sets`, started in the background.
+fn spawn(args: &[&str], sets: &[String]) -> Child {
+    let mut c = cli();
+    c.args(args);
     for s in sets {
-        args.extend(["--set", s]);
+        c.args(["--set", s]);
     }
-    let mut child = cli().args(&args).spawn().unwrap();
+    c.spawn().unwrap()
+}
+
+/// Waits until `ready` holds, then sends `signal` (`-KILL`, `-TERM`) to
+/// `child` and returns its exit status. The moment is one the test observes
+/// in the run folder, never a time: a run that ends before it is a failure
+/// that says to make the run longer. The only clock is a guard against a
+/// hang (five minutes without the moment).
+fn signal_when(
+    mut child: Child,
+    signal: &str,
+    moment: &str,
+    mut ready: impl FnMut() -> bool,
+) -> ExitStatus {
     let start = Instant::now();
-    while !out.join("checkpoint").exists() {
-        assert!(
-            start.elapsed() < Duration::from_secs(60),
-            "no checkpoint appeared"
-        );
+    while !ready() {
         if let Some(status) = child.try_wait().unwrap() {
-            panic!("the run ended ({status}) before its first checkpoint: make it longer");
+            panic!("the run ended ({status}) before {moment}: make it longer");
         }
-        std::thread::sleep(Duration::from_millis(50));
+        assert!(
+            start.elapsed() < Duration::from_secs(300),
+            "hung: no sign of {moment} in five minutes"
+        );
+        std::thread::sleep(Duration::from_millis(10));
     }
-    std::thread::sleep(Duration::from_millis(300));
     let ok = Command::new("kill")
         .args([signal, &child.id().to_string()])
         .status()
@@ -259,23 +275,82 @@ fn interrupt(out: &Path, sets: &[&str], signal: &str) -> std::process::ExitStatu
     child.wait().unwrap()
 }
 
-const LONG: [&str; 7] = [
+/// A state point whose runs are killed: N = 256 at rho = 0.82 and sigma =
+/// 2e-3, a checkpoint every second of wall time (the shortest interval the
+/// configuration allows), a line of `timeseries.csv` every 100 steps (the
+/// file grows on disk every 8 KiB, about 7500 steps). The strain target is
+/// added by the tests.
+const LONG: [&str; 6] = [
     "n=256",
     "rho=0.82",
     "sigma=2e-3",
-    "strain=6",
     "transient=0.5",
     "seed=4",
     "checkpoint_every=1",
 ];
 
+/// `LONG` at strain 6: about 145000 steps, so a run stopped after its first
+/// few thousand steps has nearly all of them left at any speed.
+fn long_sets(strain: f64) -> Vec<String> {
+    let mut sets: Vec<String> = LONG.iter().map(|s| s.to_string()).collect();
+    sets.push(format!("strain={strain}"));
+    sets
+}
+
+/// Wall time the uninterrupted run of the SIGKILL test must take at least.
+const MIN_WALL_S: f64 = 4.0;
+
+/// The uninterrupted run of `LONG`, in `tmp/whole-*`, with a strain target
+/// large enough that the run takes at least `MIN_WALL_S` on this machine
+/// in this profile: the target starts at 6 and grows by the power of two
+/// the measured wall time asks for. A run killed after its first periodic
+/// checkpoint (written after one second) is then far from its end however
+/// fast the build is. Returns the folder and the settings.
+fn sized_reference(tmp: &Path) -> (PathBuf, Vec<String>) {
+    let mut strain = 6.0;
+    loop {
+        let dir = tmp.join(format!("whole-{strain}"));
+        let sets = long_sets(strain);
+        let t0 = Instant::now();
+        let refs: Vec<&str> = sets.iter().map(String::as_str).collect();
+        run_ok(&dir, &refs);
+        let wall = t0.elapsed().as_secs_f64();
+        if wall >= MIN_WALL_S || strain >= 6.0 * 64.0 {
+            eprintln!("uninterrupted run: strain {strain} in {wall:.1} s");
+            return (dir, sets);
+        }
+        strain *= (MIN_WALL_S / wall).log2().ceil().max(1.0).exp2();
+    }
+}
+
+/// SIGKILL, which the run cannot see coming, after its first periodic
+/// checkpoint and after it has written more output since (so the resume
+/// must cut `timeseries.csv` and the trajectory back to the checkpoint).
 #[test]
 fn a_killed_run_resumes_bit_for_bit() {
     let tmp = tempfile::tempdir().unwrap();
-    let whole = tmp.path().join("whole");
-    run_ok(&whole, &LONG);
+    let (whole, sets) = sized_reference(tmp.path());
     let killed = tmp.path().join("killed");
-    let status = interrupt(&killed, &LONG, "-KILL");
+    let ts = killed.join("timeseries.csv");
+    let child = spawn(
+        &["run", "--quiet", "--out", killed.to_str().unwrap()],
+        &sets,
+    );
+    let mut at_checkpoint = None;
+    let status = signal_when(
+        child,
+        "-KILL",
+        "its first checkpoint and more output after it",
+        || match at_checkpoint {
+            None => {
+                if killed.join("checkpoint").exists() {
+                    at_checkpoint = Some(size(&ts));
+                }
+                false
+            }
+            Some(s) => size(&ts) > s,
+        },
+    );
     assert!(!status.success());
     assert!(
         !killed.join("summary.json").exists(),
@@ -286,24 +361,56 @@ fn a_killed_run_resumes_bit_for_bit() {
     assert_same_results(&whole, &killed);
 }
 
+/// SIGTERM once the run has taken steps (its first output on disk): it
+/// checkpoints and exits with 3. The resumed run is then SIGKILLed once it
+/// has written output past that checkpoint, and resumed again: the end is
+/// the uninterrupted run's, bit for bit. Nothing here waits for a periodic
+/// checkpoint, so the run needs only to outlast a few thousand steps.
 #[test]
 fn sigterm_checkpoints_and_exits_3_then_resumes_bit_for_bit() {
     let tmp = tempfile::tempdir().unwrap();
+    let sets = long_sets(6.0);
     let whole = tmp.path().join("whole");
-    run_ok(&whole, &LONG);
+    let refs: Vec<&str> = sets.iter().map(String::as_str).collect();
+    run_ok(&whole, &refs);
+    let header = std::fs::read_to_string(whole.join("timeseries.csv"))
+        .unwrap()
+        .lines()
+        .next()
+        .unwrap()
+        .len() as u64
+        + 1;
+
     let stopped = tmp.path().join("stopped");
-    let status = interrupt(&stopped, &LONG, "-TERM");
+    let ts = stopped.join("timeseries.csv");
+    let out = stopped.to_str().unwrap();
+    let child = spawn(&["run", "--quiet", "--out", out], &sets);
+    let status = signal_when(child, "-TERM", "output past the header", || {
+        size(&ts) > header
+    });
     assert_eq!(
         status.code(),
         Some(3),
         "SIGTERM should checkpoint and exit with 3"
     );
-    let o = run(&["run", "--quiet", "--resume", stopped.to_str().unwrap()]);
+    assert!(stopped.join("checkpoint").exists());
+    assert!(!stopped.join("summary.json").exists());
+
+    let at_checkpoint = size(&ts);
+    let child = spawn(&["run", "--quiet", "--resume", out], &[]);
+    let status = signal_when(child, "-KILL", "output past the checkpoint", || {
+        size(&ts) > at_checkpoint
+    });
+    assert!(!status.success());
+    assert!(!stopped.join("summary.json").exists());
+
+    let o = run(&["run", "--quiet", "--resume", out]);
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
     assert_same_results(&whole, &stopped);
     // Resuming a finished run does nothing and succeeds.
-    let o = run(&["run", "--quiet", "--resume", stopped.to_str().unwrap()]);
+    let o = run(&["run", "--quiet", "--resume", out]);
     assert!(o.status.success());
+    assert_same_results(&whole, &stopped);
 }
 
 #[test]
@@ -321,7 +428,7 @@ fn a_corrupt_checkpoint_is_refused() {
 
 #[test]
 fn an_unstable_user_dt_is_refused() {
-    // SPEC.md section 3: N = 256, rho = 0.84, dt = 0.05 is silently wrong.
+    // docs/model.md, section 6: N = 256, rho = 0.84, dt = 0.05 is silently wrong.
     let tmp = tempfile::tempdir().unwrap();
     let out = tmp.path().join("u");
     let o = run(&[
@@ -413,8 +520,9 @@ fn bad_input_fixtures_give_their_message_and_exit_2() {
 
 /// `final.xyz` and `trajectory.gsd` in ASE and the gsd package
 /// (python/check_outputs.py). CI installs them; set SHEARJAM_PYTHON to a
-/// python that has them. Without it the test looks for them in `python3`
-/// and says clearly that it is skipping if they are not there.
+/// python that has them. Without it the test looks for them in `python3`;
+/// if they are not there it fails under CI (`CI=true`) and otherwise says
+/// `SKIPPED` on stderr.
 #[test]
 fn outputs_open_in_ase_and_gsd() {
     let tmp = tempfile::tempdir().unwrap();
@@ -434,13 +542,15 @@ fn outputs_open_in_ase_and_gsd() {
     let python = python.unwrap_or_else(|| "python3".into());
     let has = Command::new(&python)
         .args(["-c", "import ase, gsd.hoomd, numpy"])
+        .stderr(Stdio::null())
         .status()
         .map(|s| s.success())
         .unwrap_or(false);
     if !has {
         assert!(!required, "SHEARJAM_PYTHON={python} lacks ase/gsd/numpy");
-        eprintln!(
-            "SKIPPED outputs_open_in_ase_and_gsd: {python} has no ase/gsd (set SHEARJAM_PYTHON)"
+        shearjam_tests::skip_or_fail(
+            "outputs_open_in_ase_and_gsd",
+            &format!("{python} has no ase/gsd/numpy (set SHEARJAM_PYTHON to a python that has them; .ci/run makes one)"),
         );
         return;
     }

@@ -10,7 +10,7 @@ use std::net::TcpListener;
 use std::path::{Path, PathBuf};
 use std::process::{Child, Command, Output, Stdio};
 use std::sync::{Arc, Mutex};
-use std::time::{Duration, Instant, SystemTime};
+use std::time::{Duration, Instant};
 
 fn cli() -> Command {
     let mut c = Command::new(env!("CARGO_BIN_EXE_shearjam-test-cli"));
@@ -293,7 +293,9 @@ fn a_failing_point_is_recorded_and_stops_nothing() {
     assert_eq!(rows.iter().map(|r| r.index).collect::<Vec<_>>(), [0, 2]);
 }
 
-/// Six points of about 1.5 to 5 s each, checkpointing every second.
+/// Six points of 140000 to 650000 steps each (1 to 4.5 s in the test
+/// profile on a 2-core machine), checkpointing every second; each point's
+/// `timeseries.csv` grows on disk in 8 KiB pieces, 30 to 130 of them.
 const SIX: &str =
     "[run]\nn = 24\nsigma = 1e-4\nstrain = 3\ntransient = 0.05\ncheckpoint_every = 1\n\
                    [grid]\nrho = [0.76, 0.78]\nseed = [1, 2, 3]\n";
@@ -322,23 +324,33 @@ fn spawn_run(dir: &Path) -> Running {
 }
 
 impl Running {
-    /// Waits until `ready` holds, then sends `signal`; returns the exit
-    /// status and the output.
+    /// The stdout lines so far.
+    fn stdout(&self) -> String {
+        self.lines.lock().unwrap().join("\n")
+    }
+
+    /// Waits until `ready` (given the stdout so far) holds, then sends
+    /// `signal`; returns the exit status and the whole output. The moment is
+    /// one the test observes, never a time: a sweep that ends before it
+    /// fails and says so. The only clock guards against a hang.
     fn signal_when(
         mut self,
         signal: &str,
-        mut ready: impl FnMut() -> bool,
+        mut ready: impl FnMut(&str) -> bool,
     ) -> (std::process::ExitStatus, String) {
         let t0 = Instant::now();
-        while !ready() {
+        while !ready(&self.stdout()) {
             if let Some(status) = self.child.try_wait().unwrap() {
                 panic!(
                     "the sweep ended ({status}) before the moment to send {signal}: make the points longer\n{}",
-                    self.lines.lock().unwrap().join("\n")
+                    self.stdout()
                 );
             }
-            assert!(t0.elapsed() < Duration::from_secs(60), "timed out");
-            std::thread::sleep(Duration::from_millis(20));
+            assert!(
+                t0.elapsed() < Duration::from_secs(300),
+                "hung: no moment to send {signal} in five minutes"
+            );
+            std::thread::sleep(Duration::from_millis(10));
         }
         let pid = self.child.id().to_string();
         assert!(Command::new("kill")
@@ -347,8 +359,14 @@ impl Running {
             .unwrap()
             .success());
         let status = self.child.wait().unwrap();
-        std::thread::sleep(Duration::from_millis(100));
-        let text = self.lines.lock().unwrap().join("\n");
+        // The reader thread has seen the end of stdout once the lines stop
+        // growing after the exit (the pipe is closed by then).
+        let mut seen = usize::MAX;
+        while self.lines.lock().unwrap().len() != seen {
+            seen = self.lines.lock().unwrap().len();
+            std::thread::sleep(Duration::from_millis(50));
+        }
+        let text = self.stdout();
         (status, text)
     }
 }
@@ -361,15 +379,24 @@ fn complete(dir: &Path) -> BTreeSet<String> {
         .collect()
 }
 
-/// An incomplete point with a checkpoint written after `since`.
-fn checkpointed_since(dir: &Path, since: SystemTime) -> bool {
+fn len(path: &Path) -> u64 {
+    std::fs::metadata(path).map_or(0, |m| m.len())
+}
+
+/// An incomplete point whose `timeseries.csv` is longer than `than(id)`
+/// bytes: it is running, and has taken steps whose output is on disk.
+fn progressed(dir: &Path, than: impl Fn(&str) -> u64) -> bool {
     manifest(dir).into_iter().any(|(_, id)| {
         let p = point(dir, &id);
-        !p.join("summary.json").exists()
-            && std::fs::metadata(p.join("checkpoint"))
-                .and_then(|m| m.modified())
-                .is_ok_and(|t| t > since)
+        !p.join("summary.json").exists() && len(&p.join("timeseries.csv")) > than(&id)
     })
+}
+
+/// The length of `timeseries.csv`'s header line, from a finished point.
+fn header_len(dir: &Path) -> u64 {
+    let (_, id) = manifest(dir).swap_remove(0);
+    let text = std::fs::read_to_string(point(dir, &id).join("timeseries.csv")).unwrap();
+    text.lines().next().unwrap().len() as u64 + 1
 }
 
 #[test]
@@ -382,33 +409,48 @@ fn a_killed_sweep_resumes_to_the_uninterrupted_table() {
     ok(&["sweep", "run", s(&whole), "--jobs", "2"]);
     let whole_s = t0.elapsed().as_secs_f64();
     ok(&["sweep", "collect", s(&whole)]);
+    let header = header_len(&whole);
 
     ok(&["sweep", "plan", s(&file), "--out", s(&cut)]);
-    // 1. SIGKILL once a point is complete and another has a checkpoint.
-    let since = SystemTime::now();
-    let (status, _) = spawn_run(&cut).signal_when("-KILL", || {
-        !complete(&cut).is_empty() && checkpointed_since(&cut, since)
+    // 1. SIGKILL once a point is complete and another is running with
+    //    output on disk: at least three points are incomplete then.
+    let (status, _) = spawn_run(&cut).signal_when("-KILL", |_| {
+        !complete(&cut).is_empty() && progressed(&cut, |_| header)
     });
     assert!(!status.success());
     let before = complete(&cut);
     assert!(before.len() < 6, "everything finished before the kill");
     let st = ok(&["sweep", "status", s(&cut)]);
     assert!(st.contains("running      0"), "{st}");
-    assert!(!st.contains("checkpointed 0"), "{st}");
 
-    // 2. SIGTERM while a resumed or new point runs: it checkpoints, exit 3.
-    let since = SystemTime::now();
-    let (status, out) = spawn_run(&cut).signal_when("-TERM", || checkpointed_since(&cut, since));
-    assert_eq!(status.code(), Some(3), "{out}");
-    assert!(out.contains("[sweep] stopped"), "{out}");
+    // 2. SIGTERM once a point this run started has written output since it
+    //    started (a resumed point first cuts its files back to its
+    //    checkpoint): the running points checkpoint, exit 3.
     let index_of: BTreeMap<String, usize> =
         manifest(&cut).into_iter().map(|(i, id)| (id, i)).collect();
+    let mut at_start: BTreeMap<String, u64> = BTreeMap::new();
+    let (status, out) = spawn_run(&cut).signal_when("-TERM", |stdout| {
+        for i in started(stdout) {
+            let id = manifest(&cut)[i].1.clone();
+            at_start
+                .entry(id)
+                .or_insert_with_key(|id| len(&point(&cut, id).join("timeseries.csv")));
+        }
+        progressed(&cut, |id| {
+            at_start.get(id).map_or(u64::MAX, |&n| n.max(header))
+        })
+    });
+    assert_eq!(status.code(), Some(3), "{out}");
+    assert!(out.contains("[sweep] stopped"), "{out}");
     for id in &before {
         assert!(
             !started(&out).contains(&index_of[id]),
             "{id} was complete and started again:\n{out}"
         );
     }
+    let st = ok(&["sweep", "status", s(&cut)]);
+    assert!(st.contains("running      0"), "{st}");
+    assert!(!st.contains("checkpointed 0"), "{st}");
     let before = complete(&cut);
 
     // 3. Run to the end.
@@ -448,7 +490,7 @@ fn a_killed_sweep_resumes_to_the_uninterrupted_table() {
 }
 
 // ---------------------------------------------------------------------------
-// A real single-node Slurm (ECOSYSTEM.md 2.6)
+// A real single-node Slurm
 // ---------------------------------------------------------------------------
 
 fn find_program(name: &str) -> Option<PathBuf> {
@@ -610,7 +652,8 @@ fn start_cluster(root: &Path) -> Cluster {
     let real_memory = mem_mb.min(1000);
     let (ctld_port, d_port) = (free_port(), free_port());
     let d = dir.display();
-    // ECOSYSTEM.md 2.6, plus: our own ports (another Slurm on this machine
+    // A minimal single-node configuration (munge authentication, daemons
+    // as root, no accounting, no cgroups), plus: our own ports (another Slurm on this machine
     // must not collide), and MinJobAge = 10 so that `sbatch --wait` polls
     // every 8 s instead of backing off to 32 s.
     let conf = format!(
@@ -640,7 +683,20 @@ fn start_cluster(root: &Path) -> Cluster {
             .spawn()
             .expect("slurmctld"),
     );
-    std::thread::sleep(Duration::from_secs(2));
+    // slurmd registers with a controller that answers.
+    let t0 = Instant::now();
+    loop {
+        let o = cluster.command("scontrol").arg("ping").output();
+        if o.is_ok_and(|o| String::from_utf8_lossy(&o.stdout).contains("UP")) {
+            break;
+        }
+        assert!(
+            t0.elapsed() < Duration::from_secs(40),
+            "slurmctld never answered:\n{}",
+            cluster.logs()
+        );
+        std::thread::sleep(Duration::from_millis(200));
+    }
     cluster.slurmd = Some(
         cluster
             .command("slurmd")
@@ -671,6 +727,9 @@ fn a_real_slurm_array_runs_the_sweep_to_the_local_table() {
     let missing: Vec<&str> = [
         "sbatch",
         "sinfo",
+        "squeue",
+        "scancel",
+        "scontrol",
         "slurmctld",
         "slurmd",
         "munged",
@@ -680,22 +739,25 @@ fn a_real_slurm_array_runs_the_sweep_to_the_local_table() {
     .into_iter()
     .filter(|p| find_program(p).is_none())
     .collect();
+    const TEST: &str = "a_real_slurm_array_runs_the_sweep_to_the_local_table";
     if !missing.is_empty() {
-        eprintln!(
-            "SKIPPED a_real_slurm_array_runs_the_sweep_to_the_local_table: {} not installed (apt-get install slurm-wlm munge; .ci/run does it as root)",
-            missing.join(", ")
+        shearjam_tests::skip_or_fail(
+            TEST,
+            &format!(
+                "{} not installed (apt-get install slurm-wlm munge; .ci/run does it as root)",
+                missing.join(", ")
+            ),
         );
         return;
     }
     if !is_root() {
-        eprintln!(
-            "SKIPPED a_real_slurm_array_runs_the_sweep_to_the_local_table: needs root to start munged, slurmctld and slurmd"
-        );
+        shearjam_tests::skip_or_fail(TEST, "needs root to start munged, slurmctld and slurmd");
         return;
     }
     let t0 = Instant::now();
     let tmp = tempfile::tempdir().unwrap();
-    // Four points of 1.5 to 2 s, checkpointing every second.
+    // Four points of some hundred thousand steps or more each (a third to two
+    // thirds of a million at strain 3 in SIX), checkpointing every second.
     let file = write(
         tmp.path(),
         "four.toml",
@@ -767,16 +829,23 @@ fn a_real_slurm_array_runs_the_sweep_to_the_local_table() {
         .unwrap();
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
     let job_id = String::from_utf8_lossy(&o.stdout).trim().to_owned();
+    // The moment: an array task runs a point and has written output (the
+    // point is far from its end then, whatever the speed).
+    let header = header_len(&local);
     let t1 = Instant::now();
-    let since = SystemTime::now();
-    while !checkpointed_since(&slurm, since) {
+    while !progressed(&slurm, |_| header) {
         assert!(
-            t1.elapsed() < Duration::from_secs(60),
-            "no array task checkpointed a point:\n{}\n{}",
+            complete(&slurm).len() < 4,
+            "the array finished before any point was seen running: make the points longer\n{}",
+            logs_text(&none)
+        );
+        assert!(
+            t1.elapsed() < Duration::from_secs(300),
+            "hung: no array task ran a point in five minutes:\n{}\n{}",
             logs_text(&none),
             cluster.logs()
         );
-        std::thread::sleep(Duration::from_millis(50));
+        std::thread::sleep(Duration::from_millis(10));
     }
     let sc = cluster
         .command("scancel")

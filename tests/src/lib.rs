@@ -203,7 +203,8 @@ pub fn in_ci() -> bool {
 /// For a test that cannot run here because a tool is missing: under CI
 /// (`CI=true`, where `.ci/run` installs every tool a test needs) this is a
 /// failure, and it panics with `reason`; elsewhere it prints
-/// `SKIPPED <test>: <reason>` on stderr and returns, and the caller returns.
+/// `SKIPPED <test>: <reason>` on stderr, visible in `cargo test`'s output
+/// without `--nocapture`, and returns, and the caller returns.
 ///
 /// ```should_panic
 /// std::env::set_var("CI", "true");
@@ -214,7 +215,10 @@ pub fn skip_or_fail(test: &str, reason: &str) {
     if in_ci() {
         panic!("{test} cannot run, and under CI=true a test may not skip: {reason}");
     }
-    eprintln!("SKIPPED {test}: {reason}");
+    // Straight to the process's stderr: the test harness captures what
+    // `eprintln!` prints and shows it only for failing tests.
+    use std::io::Write as _;
+    let _ = writeln!(std::io::stderr(), "SKIPPED {test}: {reason}");
 }
 
 /// The fuzz target's checks (the file lives in `fuzz/` and is compiled there
