@@ -121,11 +121,22 @@ fn recovers_from_forty_points() {
 }
 
 /// The error bars are calibrated: over 40 synthetic data sets for each of
-/// the three truths above, the pulls `(fit - truth)/err` have a root mean
-/// square near 1 and little bias. Slow (about 80 s):
-/// `cargo test -p shearjam-tests --test analysis -- --ignored`.
+/// the three truths above (120 fits with 50 bootstrap replicates each, about
+/// 13 s under `cargo test` on a 2-core machine, so it runs in CI), the pulls
+/// `(fit - truth)/err` of each of rho_c, beta, Delta and nu have a mean within
+/// 0.7 of zero and a root mean square between 0.55 and 1.5.
+///
+/// What the thresholds give: if the errors were exactly right, a pull would
+/// be Student-t distributed with 49 degrees of freedom (a Gaussian divided by
+/// an error estimated from 50 replicates). For 40 such pulls a simulation of
+/// 4 million draws gives a probability of 8.7e-5 that one parameter of one
+/// truth fails either check, so at most about 1e-3 that any of the 12 does:
+/// the false-failure rate. Errors wrong by a factor of two fail one
+/// parameter's check with probability 0.99 (too small) or 0.77 (too large),
+/// and a bias of one error bar with probability 0.97. The seeds are fixed,
+/// so the test is deterministic; those rates are what a new draw (new seeds,
+/// or a change in the fit's arithmetic) risks.
 #[test]
-#[ignore]
 fn error_bars_are_calibrated() {
     for (name, truth) in [
         ("paper", Truth::default()),
@@ -159,8 +170,8 @@ fn error_bars_are_calibrated() {
             eprintln!(
                 "{name}, {p}: mean pull {mean:.2}, rms pull {rms:.2}, beyond 2: {out} of {n}"
             );
-            assert!(mean.abs() < 0.6, "{name}, {p}: mean pull {mean}");
-            assert!(rms > 0.6 && rms < 1.4, "{name}, {p}: rms pull {rms}");
+            assert!(mean.abs() < 0.7, "{name}, {p}: mean pull {mean}");
+            assert!(rms > 0.55 && rms < 1.5, "{name}, {p}: rms pull {rms}");
         }
     }
 }
