@@ -82,6 +82,13 @@ def dt_study(a):
                     for seed in range(1, a.seeds + 1):
                         sets = dict(base, seed=seed, integrator=f'"{integ}"')
                         if dt is not None:
+                            # A fixed dt starts from the Heun run's final
+                            # state of the same seed: the stability check
+                            # of a random start (large overlaps) would
+                            # refuse it, rightly.
+                            heun = f"n{n}_rho{rho}_s{sigma}_heun_dtauto_seed{seed}"
+                            del sets["n"], sets["rho"], sets["seed"]
+                            sets["init"] = f'"{out / "runs" / heun / "final.xyz"}"'
                             sets["dt"] = dt
                         tag = f"n{n}_rho{rho}_s{sigma}_{integ}_dt{dt or 'auto'}_seed{seed}"
                         s, wall = run(a.bin, out / "runs" / tag, sets)
