@@ -88,7 +88,7 @@
 //! other points (5% when none has one), and relative errors are floored at
 //! 0.1%, both with a note.
 
-use crate::run::RunError;
+use crate::error::RunError;
 use crate::table::{self, CollapseFit, Estimate, Point};
 use anyhow::{Context, Result};
 use argmin::core::{CostFunction, Executor, State};

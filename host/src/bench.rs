@@ -10,8 +10,8 @@
 //! through `fix viscous`); ours is a whole Heun step (two force evaluations,
 //! the integration and the observables of [`shearjam_kernel::StepReport`]).
 
+use crate::error::RunError;
 use crate::neighbours::HostList;
-use crate::run::RunError;
 use anyhow::{bail, Context, Result};
 use clap::Args;
 use rand_core::SeedableRng;

@@ -11,7 +11,8 @@
 //! made the running points checkpoint (run the same command again).
 
 use crate::config;
-use crate::run::{self, RunError, RunOptions, Status};
+use crate::error::RunError;
+use crate::run::{self, RunOptions, Status};
 use crate::signals;
 use crate::sweep;
 use clap::{Args, Parser, Subcommand};
@@ -232,7 +233,12 @@ fn sweep_command(cmd: SweepCommand) -> anyhow::Result<u8> {
                 None => std::thread::available_parallelism().map_or(1, |n| n.get()),
             };
             let r = sweep::run(&args.dir, args.selection(), jobs, &stop)?;
-            Ok(r.exit_code())
+            Ok(match r.outcome() {
+                sweep::SweepOutcome::Failed => EXIT_FAILURE,
+                sweep::SweepOutcome::Interrupted => EXIT_INTERRUPTED,
+                // The points another process holds are its to finish.
+                sweep::SweepOutcome::BusyElsewhere | sweep::SweepOutcome::Complete => 0,
+            })
         }
         SweepCommand::Slurm {
             dir,

@@ -10,6 +10,7 @@ pub mod checkpoint;
 pub mod cli;
 pub mod config;
 pub mod dispatch;
+pub mod error;
 pub mod io;
 pub mod neighbours;
 pub mod plot;

@@ -9,8 +9,9 @@
 
 use crate::analysis::{self, FitOptions};
 use crate::checkpoint::write_atomic;
+use crate::error::RunError;
 use crate::plot;
-use crate::run::{RunError, Status};
+use crate::run::Status;
 use crate::signals::StopFlag;
 use crate::sweep::{self, Selection};
 use crate::table::{self, CollapseFit, Estimate};

@@ -67,13 +67,9 @@ pub struct RunOptions {
     pub quiet: bool,
 }
 
-/// Error kinds the binary maps to exit codes.
-#[derive(Debug, thiserror::Error)]
-pub enum RunError {
-    /// Bad input: exit code 2.
-    #[error("{0}")]
-    Input(String),
-}
+/// The input-error marker (it lives in [`crate::error`]; named here too for
+/// the callers that know it as `run::RunError`).
+pub use crate::error::RunError;
 
 /// Sums over the averaging window (after the transient).
 #[derive(Clone, Debug, Default, Serialize, Deserialize, PartialEq)]

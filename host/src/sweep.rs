@@ -31,7 +31,8 @@
 
 use crate::checkpoint::{self, write_atomic};
 use crate::config::{self, RunConfig};
-use crate::run::{self, files, RunError, RunOptions, Status};
+use crate::error::input;
+use crate::run::{self, files, RunOptions, Status};
 use crate::signals::StopFlag;
 use anyhow::{Context, Result};
 use serde::de::{Deserializer, MapAccess, Visitor};
@@ -71,10 +72,6 @@ pub const MAX_POINTS: usize = 100_000;
 pub const WORKER_STACK: usize = 256 << 20;
 /// Longest point id; longer ones are replaced by `p<index>-<crc32>`.
 const MAX_ID_LEN: usize = 160;
-
-fn input(msg: impl Into<String>) -> anyhow::Error {
-    RunError::Input(msg.into()).into()
-}
 
 // ---------------------------------------------------------------------------
 // The sweep file
@@ -1071,16 +1068,35 @@ pub struct RunReport {
     pub busy: usize,
 }
 
+/// What a `sweep run` came to, most serious first (the command line maps it
+/// to an exit code).
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum SweepOutcome {
+    /// Some point failed (its error is in its `failed` file); the others ran.
+    Failed,
+    /// The stop signal left points checkpointed or not started: run the same
+    /// command again to continue.
+    Interrupted,
+    /// Nothing failed or stopped, but some points were skipped because
+    /// another process was running them (that process finishes them).
+    BusyElsewhere,
+    /// Every selected point is complete.
+    Complete,
+}
+
 impl RunReport {
-    /// Exit code: 1 if a point failed, else 3 if the stop signal left points
-    /// unfinished, else 0.
-    pub fn exit_code(&self) -> u8 {
+    /// The outcome: failed if a point failed, else interrupted if the stop
+    /// signal left points unfinished, else busy elsewhere if another process
+    /// held some, else complete.
+    pub fn outcome(&self) -> SweepOutcome {
         if self.failed > 0 {
-            crate::cli::EXIT_FAILURE
+            SweepOutcome::Failed
         } else if self.interrupted + self.not_started > 0 {
-            crate::cli::EXIT_INTERRUPTED
+            SweepOutcome::Interrupted
+        } else if self.busy > 0 {
+            SweepOutcome::BusyElsewhere
         } else {
-            0
+            SweepOutcome::Complete
         }
     }
 }
