@@ -1,0 +1,519 @@
+//! The executor: `shearjam sweep run` and `shearjam sweep status`.
+//!
+//! This module owns running the selected points that are not complete (all
+//! of them, one `--index`, or one `--shard I/K`) on a rayon pool through the
+//! same code as `shearjam run` ([`run::start`] / [`run::resume`]); the
+//! per-point advisory lock (`flock` on `points/<id>/lock`) that keeps two
+//! processes off one point; the `failed` record of a point whose attempt
+//! failed; a point's state as judged from its files; and the outcome of a
+//! sweep run ([`RunReport`], [`SweepOutcome`]), which the command line turns
+//! into an exit code.
+
+use super::manifest::{names, point_dir, read_manifest};
+use crate::checkpoint::{self, write_atomic};
+use crate::config;
+use crate::error::input;
+use crate::run::{self, files, RunOptions, Status};
+use crate::signals::StopFlag;
+use anyhow::{Context, Result};
+use std::fmt::Write as _;
+use std::fs::{self, File};
+use std::io;
+use std::path::Path;
+use std::sync::atomic::{AtomicUsize, Ordering};
+use std::sync::Mutex;
+use std::time::Instant;
+
+/// Stack of each worker thread: runs allocate large cell lists.
+pub const WORKER_STACK: usize = 256 << 20;
+
+/// Where a point stands, judged from its files.
+#[derive(Clone, Debug, PartialEq, Eq)]
+pub enum PointState {
+    /// `summary.json` exists with status `done`.
+    Done,
+    /// `summary.json` exists with status `jammed`.
+    Jammed,
+    /// Another process holds its lock now.
+    Running,
+    /// It has a checkpoint and nobody runs it: the next `sweep run` resumes it.
+    Checkpointed,
+    /// Its last attempt failed (the error is in `failed`).
+    Failed(String),
+    /// Nothing yet.
+    NotStarted,
+}
+
+fn summary_status(pdir: &Path) -> Option<String> {
+    let text = fs::read_to_string(pdir.join(files::SUMMARY)).ok()?;
+    let v: serde_json::Value = serde_json::from_str(&text).ok()?;
+    v.get("status").and_then(|s| s.as_str()).map(str::to_owned)
+}
+
+/// The state of one point.
+pub fn point_state(pdir: &Path) -> PointState {
+    if pdir.join(files::SUMMARY).exists() {
+        return match summary_status(pdir).as_deref() {
+            Some("jammed") => PointState::Jammed,
+            _ => PointState::Done,
+        };
+    }
+    if pdir.join(names::LOCK).exists() {
+        if let Ok(Some(_held)) = PointLock::try_acquire(pdir) {
+            // We got it, so nobody runs the point; dropped at once.
+        } else {
+            return PointState::Running;
+        }
+    }
+    if let Ok(text) = fs::read_to_string(pdir.join(names::FAILED)) {
+        return PointState::Failed(text.lines().next().unwrap_or("").to_owned());
+    }
+    if checkpoint::exists(pdir) {
+        PointState::Checkpointed
+    } else {
+        PointState::NotStarted
+    }
+}
+
+/// An exclusive advisory lock (`flock`) on `points/<id>/lock`, held while a
+/// process runs the point and released by the kernel when it dies, so two
+/// `sweep run`s never run one point at once.
+struct PointLock {
+    _file: File,
+}
+
+impl PointLock {
+    /// `Ok(None)` when another process holds it; `Err` when the filesystem
+    /// cannot lock (the caller goes on without).
+    fn try_acquire(pdir: &Path) -> io::Result<Option<PointLock>> {
+        let file = fs::OpenOptions::new()
+            .create(true)
+            .truncate(false)
+            .write(true)
+            .open(pdir.join(names::LOCK))?;
+        if lock_nonblocking(&file)? {
+            Ok(Some(PointLock { _file: file }))
+        } else {
+            Ok(None)
+        }
+    }
+}
+
+#[cfg(unix)]
+fn lock_nonblocking(file: &File) -> io::Result<bool> {
+    use std::os::unix::io::AsRawFd;
+    // SAFETY: flock on a file descriptor we own; no memory is involved.
+    let r = unsafe { libc::flock(file.as_raw_fd(), libc::LOCK_EX | libc::LOCK_NB) };
+    if r == 0 {
+        return Ok(true);
+    }
+    let e = io::Error::last_os_error();
+    if e.raw_os_error() == Some(libc::EWOULDBLOCK) {
+        Ok(false)
+    } else {
+        Err(e)
+    }
+}
+
+#[cfg(not(unix))]
+fn lock_nonblocking(_file: &File) -> io::Result<bool> {
+    Ok(true)
+}
+
+/// Which points a `sweep run` takes.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Selection {
+    /// Every point.
+    All,
+    /// One point.
+    Index(usize),
+    /// Points `i` with `i % k == shard` (`--shard SHARD/K`).
+    Shard {
+        /// This shard, `0 <= shard < k`.
+        shard: usize,
+        /// Number of shards.
+        k: usize,
+    },
+}
+
+impl Selection {
+    /// The indices of a plan of `m` points this selection takes.
+    pub fn indices(self, m: usize) -> Result<Vec<usize>> {
+        match self {
+            Selection::All => Ok((0..m).collect()),
+            Selection::Index(i) if i < m => Ok(vec![i]),
+            Selection::Index(i) => Err(input(format!(
+                "--index {i}: the plan has {m} points (indices 0 to {})",
+                m.saturating_sub(1)
+            ))),
+            Selection::Shard { shard, k } if k > 0 && shard < k => {
+                Ok((0..m).filter(|i| i % k == shard).collect())
+            }
+            Selection::Shard { shard, k } => Err(input(format!(
+                "--shard {shard}/{k}: expected I/K with 0 <= I < K"
+            ))),
+        }
+    }
+}
+
+/// Parses `I/K`.
+pub fn parse_shard(s: &str) -> Result<(usize, usize), String> {
+    let bad = || format!("{s:?}: expected I/K, e.g. 0/4 (shard I of K, 0 <= I < K)");
+    let (i, k) = s.split_once('/').ok_or_else(bad)?;
+    let (i, k): (usize, usize) = (
+        i.trim().parse().map_err(|_| bad())?,
+        k.trim().parse().map_err(|_| bad())?,
+    );
+    if k == 0 || i >= k {
+        return Err(bad());
+    }
+    Ok((i, k))
+}
+
+/// How `sweep run` ended.
+#[derive(Clone, Debug, Default, PartialEq, Eq)]
+pub struct RunReport {
+    /// Points selected.
+    pub selected: usize,
+    /// Complete before this run started.
+    pub already: usize,
+    /// Finished by this run.
+    pub finished: usize,
+    /// Failed (recorded in their `failed` files).
+    pub failed: usize,
+    /// Checkpointed on the stop signal.
+    pub interrupted: usize,
+    /// Not started because of the stop signal.
+    pub not_started: usize,
+    /// Run by another process at the time (locked).
+    pub busy: usize,
+}
+
+/// What a `sweep run` came to, most serious first (the command line maps it
+/// to an exit code).
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum SweepOutcome {
+    /// Some point failed (its error is in its `failed` file); the others ran.
+    Failed,
+    /// The stop signal left points checkpointed or not started: run the same
+    /// command again to continue.
+    Interrupted,
+    /// Nothing failed or stopped, but some points were skipped because
+    /// another process was running them (that process finishes them).
+    BusyElsewhere,
+    /// Every selected point is complete.
+    Complete,
+}
+
+impl RunReport {
+    /// The outcome: failed if a point failed, else interrupted if the stop
+    /// signal left points unfinished, else busy elsewhere if another process
+    /// held some, else complete.
+    pub fn outcome(&self) -> SweepOutcome {
+        if self.failed > 0 {
+            SweepOutcome::Failed
+        } else if self.interrupted + self.not_started > 0 {
+            SweepOutcome::Interrupted
+        } else if self.busy > 0 {
+            SweepOutcome::BusyElsewhere
+        } else {
+            SweepOutcome::Complete
+        }
+    }
+}
+
+enum Outcome {
+    Finished(Status),
+    Interrupted,
+    Failed(String),
+    AlreadyComplete,
+    Busy,
+}
+
+fn one_line_error(e: &anyhow::Error) -> String {
+    e.chain()
+        .map(|c| c.to_string())
+        .collect::<Vec<_>>()
+        .join(": ")
+        .replace(['\n', '\r'], " ")
+}
+
+fn run_point(pdir: &Path, stop: &StopFlag, resume_line: &dyn Fn(bool)) -> Outcome {
+    let _lock = match PointLock::try_acquire(pdir) {
+        Ok(Some(l)) => Some(l),
+        Ok(None) => return Outcome::Busy,
+        Err(e) => {
+            eprintln!(
+                "warning: cannot lock {} ({e}); running it without a lock",
+                pdir.join(names::LOCK).display()
+            );
+            None
+        }
+    };
+    // Another process may have finished it since we looked.
+    if pdir.join(files::SUMMARY).exists() {
+        return Outcome::AlreadyComplete;
+    }
+    let _ = fs::remove_file(pdir.join(names::FAILED));
+    let opts = RunOptions {
+        allow_unstable: false,
+        quiet: true,
+    };
+    let resume = checkpoint::exists(pdir);
+    resume_line(resume);
+    let attempt = std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| {
+        if resume {
+            run::resume(pdir, &opts, stop)
+        } else {
+            let cfg = config::load(Some(&pdir.join(files::CONFIG)), &[])
+                .map_err(|e| input(e.to_string()))?
+                .config;
+            run::start(&cfg, pdir, &opts, stop)
+        }
+    }));
+    let result = match attempt {
+        Ok(r) => r,
+        Err(panic) => {
+            let msg = panic
+                .downcast_ref::<&str>()
+                .map(|s| s.to_string())
+                .or_else(|| panic.downcast_ref::<String>().cloned())
+                .unwrap_or_else(|| "unknown panic".into());
+            Err(anyhow::anyhow!("the run panicked: {msg}"))
+        }
+    };
+    match result {
+        Ok(Status::Interrupted) => Outcome::Interrupted,
+        Ok(s) => Outcome::Finished(s),
+        Err(e) => {
+            let msg = one_line_error(&e);
+            let _ = write_atomic(&pdir.join(names::FAILED), format!("{msg}\n").as_bytes());
+            Outcome::Failed(msg)
+        }
+    }
+}
+
+fn summary_number(pdir: &Path, key: &str) -> Option<f64> {
+    let text = fs::read_to_string(pdir.join(files::SUMMARY)).ok()?;
+    let v: serde_json::Value = serde_json::from_str(&text).ok()?;
+    v.get(key)?.as_f64()
+}
+
+/// Runs the selected points of the plan in `dir` that are not complete, on
+/// `jobs` worker threads, printing one line per point started and finished.
+/// A stop request makes every running point checkpoint and starts no more.
+pub fn run(dir: &Path, selection: Selection, jobs: usize, stop: &StopFlag) -> Result<RunReport> {
+    let entries = read_manifest(dir)?;
+    let selected = selection.indices(entries.len())?;
+    if jobs == 0 {
+        return Err(input("--jobs 0: expected at least 1"));
+    }
+    let mut report = RunReport {
+        selected: selected.len(),
+        ..RunReport::default()
+    };
+    let mut queue = Vec::new();
+    for &i in &selected {
+        let e = &entries[i];
+        let pdir = point_dir(dir, e);
+        if !pdir.join(files::CONFIG).exists() {
+            return Err(input(format!(
+                "{}: no {} (the plan is incomplete: plan it again)",
+                pdir.display(),
+                files::CONFIG
+            )));
+        }
+        if pdir.join(files::SUMMARY).exists() {
+            report.already += 1;
+        } else {
+            queue.push(e.clone());
+        }
+    }
+    let m = entries.len();
+    let which = match selection {
+        Selection::All => "all".to_owned(),
+        Selection::Index(i) => format!("index {i}"),
+        Selection::Shard { shard, k } => format!("shard {shard}/{k}"),
+    };
+    let threads = jobs.min(queue.len());
+    println!(
+        "[sweep] {}: {which}: {} of {m} points, {} complete, {} to run{}",
+        dir.display(),
+        selected.len(),
+        report.already,
+        queue.len(),
+        if threads > 0 {
+            format!(" on {threads} thread(s)")
+        } else {
+            String::new()
+        }
+    );
+    if queue.is_empty() {
+        return Ok(report);
+    }
+    let pool = rayon::ThreadPoolBuilder::new()
+        .num_threads(threads)
+        .stack_size(WORKER_STACK)
+        .thread_name(|i| format!("shearjam-sweep-{i}"))
+        .build()
+        .context("cannot start the worker threads")?;
+    let next = AtomicUsize::new(0);
+    let shared = Mutex::new(report);
+    pool.scope(|s| {
+        for _ in 0..threads {
+            s.spawn(|_| loop {
+                if stop.requested() {
+                    return;
+                }
+                let k = next.fetch_add(1, Ordering::SeqCst);
+                let Some(e) = queue.get(k) else { return };
+                let pdir = point_dir(dir, e);
+                let t0 = Instant::now();
+                let tag = format!("{:>width$} {}", e.index, e.id, width = digits(m));
+                let outcome = run_point(&pdir, stop, &|resume| {
+                    println!(
+                        "[sweep] start   {tag}{}",
+                        if resume {
+                            " (resuming its checkpoint)"
+                        } else {
+                            ""
+                        }
+                    );
+                });
+                let secs = t0.elapsed().as_secs_f64();
+                let mut r = shared.lock().unwrap_or_else(|p| p.into_inner());
+                match outcome {
+                    Outcome::Finished(status) => {
+                        r.finished += 1;
+                        let inv = summary_number(&pdir, "inv_eta")
+                            .map_or("n/a".into(), |v| format!("{v:.4e}"));
+                        let word = if status == Status::Jammed {
+                            "jammed "
+                        } else {
+                            "done   "
+                        };
+                        println!("[sweep] {word} {tag} inv_eta={inv} ({secs:.1} s)");
+                    }
+                    Outcome::Interrupted => {
+                        r.interrupted += 1;
+                        println!(
+                            "[sweep] stopped {tag}: checkpointed by {} ({secs:.1} s)",
+                            stop.signal_name().unwrap_or("a stop request")
+                        );
+                    }
+                    Outcome::Failed(msg) => {
+                        r.failed += 1;
+                        println!("[sweep] failed  {tag}: {msg}");
+                    }
+                    Outcome::AlreadyComplete => {
+                        r.already += 1;
+                        println!("[sweep] skip    {tag}: completed by another process");
+                    }
+                    Outcome::Busy => {
+                        r.busy += 1;
+                        println!("[sweep] skip    {tag}: another process is running it");
+                    }
+                }
+            });
+        }
+    });
+    let mut report = shared.into_inner().unwrap_or_else(|p| p.into_inner());
+    let taken = next.load(Ordering::SeqCst).min(queue.len());
+    report.not_started = queue.len() - taken;
+    println!(
+        "[sweep] finished {}, failed {}, checkpointed on stop {}, not started {}, already complete {}, busy elsewhere {}",
+        report.finished,
+        report.failed,
+        report.interrupted,
+        report.not_started,
+        report.already,
+        report.busy
+    );
+    Ok(report)
+}
+
+fn digits(m: usize) -> usize {
+    m.saturating_sub(1).max(1).to_string().len()
+}
+
+/// Counts of `shearjam sweep status`.
+#[derive(Clone, Debug, Default, PartialEq, Eq)]
+pub struct StatusCounts {
+    /// Points in the plan.
+    pub total: usize,
+    /// Complete, status done.
+    pub done: usize,
+    /// Complete, status jammed.
+    pub jammed: usize,
+    /// Being run now.
+    pub running: usize,
+    /// Checkpointed, waiting to be resumed.
+    pub checkpointed: usize,
+    /// Last attempt failed: `(index, id, error)`.
+    pub failed: Vec<(usize, String, String)>,
+    /// Not started.
+    pub not_started: usize,
+}
+
+/// The state of every point of the plan in `dir`.
+pub fn status(dir: &Path) -> Result<StatusCounts> {
+    let entries = read_manifest(dir)?;
+    let mut c = StatusCounts {
+        total: entries.len(),
+        ..StatusCounts::default()
+    };
+    for e in &entries {
+        match point_state(&point_dir(dir, e)) {
+            PointState::Done => c.done += 1,
+            PointState::Jammed => c.jammed += 1,
+            PointState::Running => c.running += 1,
+            PointState::Checkpointed => c.checkpointed += 1,
+            PointState::Failed(m) => c.failed.push((e.index, e.id.clone(), m)),
+            PointState::NotStarted => c.not_started += 1,
+        }
+    }
+    Ok(c)
+}
+
+impl StatusCounts {
+    /// The report `shearjam sweep status` prints.
+    pub fn render(&self, dir: &Path) -> String {
+        let mut s = String::new();
+        let _ = writeln!(s, "{}: {} points", dir.display(), self.total);
+        for (label, n) in [
+            ("done", self.done),
+            ("jammed", self.jammed),
+            ("running", self.running),
+            ("checkpointed", self.checkpointed),
+            ("failed", self.failed.len()),
+            ("not started", self.not_started),
+        ] {
+            let _ = writeln!(s, "  {label:<13}{n}");
+        }
+        for (i, id, m) in &self.failed {
+            let _ = writeln!(s, "failed {i} {id}: {m}");
+        }
+        s
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn shards_partition() {
+        for k in 1..=5 {
+            let mut seen = vec![0; 7];
+            for s in 0..k {
+                for i in (Selection::Shard { shard: s, k }).indices(7).unwrap() {
+                    seen[i] += 1;
+                }
+            }
+            assert!(seen.iter().all(|&c| c == 1), "k = {k}: {seen:?}");
+        }
+        assert!(Selection::Index(7).indices(7).is_err());
+        assert_eq!(parse_shard("2/5"), Ok((2, 5)));
+        assert!(parse_shard("5/5").is_err() && parse_shard("1").is_err());
+    }
+}

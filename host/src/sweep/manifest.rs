@@ -1,0 +1,237 @@
+//! The plan on disk: what `shearjam sweep plan` writes and every later
+//! command reads.
+//!
+//! This module owns the copy `DIR/sweep.toml` (which marks the folder as
+//! this plan's), `DIR/points/<id>/config.toml` and `value.json`, and
+//! `DIR/manifest.csv` (`index,id,<keys>`, written last: a plan is complete
+//! when it exists); re-planning the same file writes nothing, and a folder
+//! that holds anything else is refused.
+
+use super::language::{expand, parse, Plan};
+use crate::checkpoint::write_atomic;
+use crate::error::input;
+use crate::run::files;
+use anyhow::{Context, Result};
+use std::fmt::Write as _;
+use std::fs;
+use std::path::{Path, PathBuf};
+
+/// File and folder names of a plan.
+pub mod names {
+    /// The copy of the sweep file.
+    pub const SWEEP: &str = "sweep.toml";
+    /// One row per point.
+    pub const MANIFEST: &str = "manifest.csv";
+    /// The point folders.
+    pub const POINTS: &str = "points";
+    /// A point's grid values.
+    pub const VALUE: &str = "value.json";
+    /// The error of a point's failed attempt.
+    pub const FAILED: &str = "failed";
+    /// Held while a process runs the point.
+    pub const LOCK: &str = "lock";
+    /// The collected table.
+    pub const TABLE: &str = "summary.csv";
+    /// Slurm output files.
+    pub const LOGS: &str = "logs";
+}
+
+/// A CSV cell, quoted when it must be.
+pub(super) fn csv_cell(s: &str) -> String {
+    if s.contains([',', '"', '\n', '\r']) {
+        format!("\"{}\"", s.replace('"', "\"\""))
+    } else {
+        s.to_owned()
+    }
+}
+
+/// A TOML value in a CSV cell: floats with `{:e}`.
+fn csv_value(v: &toml::Value) -> String {
+    match v {
+        toml::Value::Integer(i) => i.to_string(),
+        toml::Value::Float(x) => format!("{x:e}"),
+        toml::Value::String(s) => csv_cell(s),
+        other => csv_cell(&other.to_string()),
+    }
+}
+
+fn json_value(v: &toml::Value) -> String {
+    match v {
+        toml::Value::Integer(i) => i.to_string(),
+        toml::Value::Float(x) if x.is_finite() => {
+            serde_json::to_string(x).unwrap_or_else(|_| "null".into())
+        }
+        toml::Value::String(s) => serde_json::to_string(s).unwrap_or_else(|_| "null".into()),
+        _ => "null".into(),
+    }
+}
+
+/// `value.json`: the point's values, in key order.
+fn value_json(values: &[(String, toml::Value)]) -> String {
+    let body = values
+        .iter()
+        .map(|(k, v)| {
+            format!(
+                "  {}: {}",
+                json_value(&toml::Value::String(k.clone())),
+                json_value(v)
+            )
+        })
+        .collect::<Vec<_>>()
+        .join(",\n");
+    if body.is_empty() {
+        "{}\n".into()
+    } else {
+        format!("{{\n{body}\n}}\n")
+    }
+}
+
+fn manifest_csv(plan: &Plan) -> String {
+    let mut out = String::from("index,id");
+    for k in &plan.keys {
+        out.push(',');
+        out.push_str(k);
+    }
+    out.push('\n');
+    for p in &plan.points {
+        let _ = write!(out, "{},{}", p.index, p.id);
+        for k in &plan.keys {
+            out.push(',');
+            if let Some((_, v)) = p.values.iter().find(|(key, _)| key == k) {
+                out.push_str(&csv_value(v));
+            }
+        }
+        out.push('\n');
+    }
+    out
+}
+
+/// What `plan` did.
+#[derive(Clone, Debug, PartialEq, Eq)]
+pub struct PlanReport {
+    /// Points in the plan.
+    pub points: usize,
+    /// Files written (0 when the same plan was there already).
+    pub written: usize,
+}
+
+/// Writes the plan of `file` into `out` (see the module docs). Re-planning
+/// the same file into the same folder writes nothing; a folder that holds
+/// another plan, or something else, is refused.
+pub fn plan(file: &Path, out: &Path) -> Result<PlanReport> {
+    let bytes =
+        fs::read(file).map_err(|e| input(format!("cannot read {}: {e}", file.display())))?;
+    let text = String::from_utf8(bytes.clone())
+        .map_err(|_| input(format!("{}: not UTF-8 text", file.display())))?;
+    let sweep = parse(&text, &file.display().to_string()).map_err(input)?;
+    let base = std::env::current_dir().context("the working directory")?;
+    let plan = expand(&sweep, &base).map_err(|e| input(format!("{}: {e}", file.display())))?;
+
+    let copy = out.join(names::SWEEP);
+    match fs::read(&copy) {
+        Ok(old) if old == bytes => {}
+        Ok(_) => {
+            return Err(input(format!(
+                "--out {}: it holds the plan of another sweep file ({} differs from {}); plan into another folder",
+                out.display(),
+                copy.display(),
+                file.display()
+            )))
+        }
+        Err(_) => {
+            if let Ok(mut entries) = fs::read_dir(out) {
+                if entries.next().is_some() {
+                    return Err(input(format!(
+                        "--out {}: the folder exists and holds no sweep plan ({} missing); use a new or empty folder",
+                        out.display(),
+                        names::SWEEP
+                    )));
+                }
+            }
+        }
+    }
+    fs::create_dir_all(out).with_context(|| format!("cannot create {}", out.display()))?;
+    let mut written = 0;
+    let mut put = |path: &Path, content: &[u8]| -> Result<()> {
+        match fs::read(path) {
+            Ok(old) if old == content => Ok(()),
+            Ok(_) => Err(input(format!(
+                "{} differs from what this plan gives (was it edited, or written by another shearjam version?); plan into another folder",
+                path.display()
+            ))),
+            Err(_) => {
+                write_atomic(path, content)
+                    .with_context(|| format!("cannot write {}", path.display()))?;
+                written += 1;
+                Ok(())
+            }
+        }
+    };
+    // The copy first: it marks the folder as this plan's.
+    put(&copy, &bytes)?;
+    for p in &plan.points {
+        let dir = out.join(names::POINTS).join(&p.id);
+        fs::create_dir_all(&dir).with_context(|| format!("cannot create {}", dir.display()))?;
+        put(&dir.join(files::CONFIG), p.config.to_toml().as_bytes())?;
+        put(&dir.join(names::VALUE), value_json(&p.values).as_bytes())?;
+    }
+    // The manifest last: a plan is complete when it exists.
+    put(&out.join(names::MANIFEST), manifest_csv(&plan).as_bytes())?;
+    Ok(PlanReport {
+        points: plan.points.len(),
+        written,
+    })
+}
+
+/// A point as the manifest lists it.
+#[derive(Clone, Debug, PartialEq, Eq)]
+pub struct Entry {
+    /// Index.
+    pub index: usize,
+    /// Id, the folder under `points/`.
+    pub id: String,
+}
+
+/// Reads `DIR/manifest.csv`.
+pub fn read_manifest(dir: &Path) -> Result<Vec<Entry>> {
+    let path = dir.join(names::MANIFEST);
+    let text = fs::read_to_string(&path).map_err(|_| {
+        input(format!(
+            "{}: no {} (not a sweep plan; make one with `shearjam sweep plan SWEEP.toml --out {}`)",
+            dir.display(),
+            names::MANIFEST,
+            dir.display()
+        ))
+    })?;
+    let mut lines = text.lines();
+    if !lines.next().is_some_and(|h| h.starts_with("index,id")) {
+        return Err(input(format!("{}: no index,id header", path.display())));
+    }
+    let mut out = Vec::new();
+    for (row, line) in lines.enumerate() {
+        let mut cells = line.splitn(3, ',');
+        let index = cells.next().and_then(|s| s.parse::<usize>().ok());
+        let id = cells
+            .next()
+            .filter(|s| !s.is_empty() && !s.contains(['/', '\\']));
+        match (index, id) {
+            (Some(i), Some(id)) if i == row => out.push(Entry {
+                index: i,
+                id: id.to_owned(),
+            }),
+            _ => {
+                return Err(input(format!(
+                    "{} line {}: expected index {row} and an id",
+                    path.display(),
+                    row + 2
+                )))
+            }
+        }
+    }
+    Ok(out)
+}
+
+/// The folder of a point.
+pub(super) fn point_dir(dir: &Path, e: &Entry) -> PathBuf {
+    dir.join(names::POINTS).join(&e.id)
+}

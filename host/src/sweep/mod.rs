@@ -1,0 +1,56 @@
+//! Sweeps: many state points from one file, run anywhere (`shearjam sweep`).
+//!
+//! Every point runs through exactly the code of `shearjam run`
+//! ([`crate::run::start`] / [`crate::run::resume`]) in its own folder, and can
+//! be started, killed, resumed and collected independently: on one machine,
+//! as a Slurm job array, or with GNU parallel. The submodules, one concern
+//! each:
+//!
+//! - [`language`]: the sweep file (its `[run]`, `[grid]` and `[[rule]]`
+//!   tables, the ranges `linspace`/`geomspace`/`arange`, the rule
+//!   conditions) and its expansion into numbered points with stable ids.
+//! - [`manifest`]: the plan on disk (`sweep.toml`, `manifest.csv`,
+//!   `points/<id>/{config.toml,value.json}`), written by `sweep plan` and
+//!   read by everything after it.
+//! - [`executor`]: `sweep run`, the points that are not complete (all, one
+//!   `--index`, or one `--shard I/K`) in parallel with rayon, the per-point
+//!   lock and `failed` record, each point's state and the `sweep status`
+//!   counts; it returns a [`RunReport`] whose [`SweepOutcome`] the command
+//!   line turns into an exit code.
+//! - [`slurm`]: the sbatch script of a job array over the points.
+//! - [`collect`]: the collected table `summary.csv` (read back by
+//!   [`crate::table::read_table`]).
+//!
+//! A point is complete exactly when its `summary.json` exists (the run writes
+//! it atomically, last). Nothing here ever removes or rewrites a run's
+//! outputs: a complete point is skipped, a point with a checkpoint is resumed,
+//! any other point is started afresh.
+//!
+//! # Layout of a plan
+//!
+//! ```text
+//! DIR/sweep.toml              the sweep file, byte for byte (marks the plan's owner)
+//! DIR/manifest.csv            index,id,<point keys>: one row per point (written last)
+//! DIR/points/<id>/config.toml the point's fully resolved RunConfig
+//! DIR/points/<id>/value.json  the point's grid values (glotzerlab `row` reads it)
+//! DIR/points/<id>/...         the run's own outputs (summary.json, checkpoint, ...)
+//! DIR/points/<id>/failed      the last error, if the point's last attempt failed
+//! DIR/points/<id>/lock        held (flock) while a process runs the point
+//! DIR/summary.csv             `shearjam sweep collect`
+//! DIR/logs/                   Slurm output (`shearjam sweep slurm`)
+//! ```
+
+pub mod collect;
+pub mod executor;
+pub mod language;
+pub mod manifest;
+pub mod slurm;
+
+pub use collect::{collect, CollectReport};
+pub use executor::{
+    parse_shard, point_state, run, status, PointState, RunReport, Selection, StatusCounts,
+    SweepOutcome, WORKER_STACK,
+};
+pub use language::{expand, parse, Plan, PlannedPoint, Sweep, MAX_POINTS};
+pub use manifest::{names, plan, read_manifest, Entry, PlanReport};
+pub use slurm::{slurm_script, SlurmOptions, SIGNAL_LEAD_S};
