@@ -1352,34 +1352,35 @@ pub mod synthetic {
     /// `lx = ly = sqrt(area)` where the area is known).
     pub fn to_csv(points: &[Point]) -> String {
         let opt = |v: Option<f64>| v.map(|x| format!("{x:e}")).unwrap_or_default();
-        let mut s = String::from(
-            "index,id,dir,n,rho,sigma,inv_eta,inv_eta_err,xi,xi_err,jammed,stationary,lx,ly\n",
-        );
+        let mut w = table::csv_writer(Vec::new());
+        let header =
+            "index,id,dir,n,rho,sigma,inv_eta,inv_eta_err,xi,xi_err,jammed,stationary,lx,ly";
+        w.write_record(header.split(','))
+            .expect("writing to memory");
         for p in points {
             let l = p.area.map(f64::sqrt);
-            let _ = writeln!(
-                s,
-                "{},p{},{},{},{:e},{:e},{},{},{},{},{},{},{},{}",
-                p.index,
-                p.index,
+            let row = [
+                p.index.to_string(),
+                format!("p{}", p.index),
                 p.dir
                     .as_ref()
                     .map(|d| d.display().to_string())
                     .unwrap_or_default(),
-                p.n,
-                p.rho,
-                p.sigma,
+                p.n.to_string(),
+                format!("{:e}", p.rho),
+                format!("{:e}", p.sigma),
                 opt(p.inv_eta),
                 opt(p.inv_eta_err),
                 opt(p.xi),
                 opt(p.xi_err),
-                p.jammed,
+                p.jammed.to_string(),
                 p.stationary.map(|b| b.to_string()).unwrap_or_default(),
                 opt(l),
                 opt(l),
-            );
+            ];
+            w.write_record(&row).expect("writing to memory");
         }
-        s
+        String::from_utf8(w.into_inner().expect("writing to memory")).expect("UTF-8 cells")
     }
 }
 

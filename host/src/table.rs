@@ -4,6 +4,14 @@
 //! Columns are `index,id,dir` followed by the keys of each point's
 //! `summary.json` in their order; a JSON null is an empty cell. Readers look
 //! columns up by name, so extra columns are harmless.
+//!
+//! This module also owns the one CSV dialect of the sweep's tables
+//! (`summary.csv` and `manifest.csv`), written with [`csv_writer`] and read
+//! with [`csv_reader`] (the `csv` crate): comma-separated, `\n` line ends, a
+//! field quoted with `"` only when it holds a comma, a quote or a line break
+//! (a quote inside doubled), so any field round-trips. Readers trim the
+//! space around fields and skip blank lines, as hand-edited tables have them
+//! (so a field's own leading or trailing space does not survive a read).
 
 use anyhow::{bail, Context, Result};
 use serde::{Deserialize, Serialize};
@@ -71,6 +79,48 @@ pub struct CollapseFit {
     pub n_bootstrap: usize,
 }
 
+/// A writer of the tables' dialect (see the module docs). Fields are written
+/// as given; the writer quotes those that need it.
+pub fn csv_writer<W: std::io::Write>(w: W) -> csv::Writer<W> {
+    csv::WriterBuilder::new()
+        .delimiter(b',')
+        .quote(b'"')
+        .double_quote(true)
+        .quote_style(csv::QuoteStyle::Necessary)
+        .terminator(csv::Terminator::Any(b'\n'))
+        .from_writer(w)
+}
+
+/// A reader of the tables' dialect (see the module docs). It yields every
+/// row, the header too (`has_headers(false)`), with fields trimmed and rows
+/// of any length; [`records`] skips the blank ones.
+pub fn csv_reader<R: std::io::Read>(r: R) -> csv::Reader<R> {
+    csv::ReaderBuilder::new()
+        .delimiter(b',')
+        .quote(b'"')
+        .double_quote(true)
+        .terminator(csv::Terminator::CRLF)
+        .has_headers(false)
+        .flexible(true)
+        .trim(csv::Trim::All)
+        .from_reader(r)
+}
+
+/// The rows of a table in the dialect, blank rows left out, each with its
+/// 1-based line number (the header is the first row).
+pub fn records(text: &str) -> Result<Vec<(u64, csv::StringRecord)>> {
+    let mut out = Vec::new();
+    for record in csv_reader(text.as_bytes()).into_records() {
+        let record = record.context("not a CSV table")?;
+        if record.iter().all(str::is_empty) {
+            continue;
+        }
+        let line = record.position().map_or(0, |p| p.line());
+        out.push((line, record));
+    }
+    Ok(out)
+}
+
 fn parse_opt(v: &str) -> Option<f64> {
     let v = v.trim();
     if v.is_empty() {
@@ -87,11 +137,11 @@ pub fn read_table(path: &Path) -> Result<Vec<Point>> {
     parse_table(&text).with_context(|| format!("{}", path.display()))
 }
 
-/// Parses a sweep table from CSV text (no quoted fields with commas).
+/// Parses a sweep table from CSV text in the tables' dialect.
 pub fn parse_table(text: &str) -> Result<Vec<Point>> {
-    let mut lines = text.lines().filter(|l| !l.trim().is_empty());
-    let header: Vec<&str> = match lines.next() {
-        Some(h) => h.split(',').map(str::trim).collect(),
+    let mut rows = records(text)?.into_iter();
+    let header: Vec<String> = match rows.next() {
+        Some((_, h)) => h.iter().map(str::to_owned).collect(),
         None => bail!("the table is empty"),
     };
     let col = |name: &str| header.iter().position(|h| *h == name);
@@ -102,10 +152,8 @@ pub fn parse_table(text: &str) -> Result<Vec<Point>> {
         (col("jammed"), col("stationary"), col("dir"), col("index"));
     let (c_lx, c_ly) = (col("lx"), col("ly"));
     let mut points = Vec::new();
-    for (row, line) in lines.enumerate() {
-        let cells: Vec<&str> = line.split(',').collect();
-        let get = |c: Option<usize>| c.and_then(|i| cells.get(i)).map(|s| s.trim()).unwrap_or("");
-        let line_no = row + 2;
+    for (row, (line_no, cells)) in rows.enumerate() {
+        let get = |c: Option<usize>| c.and_then(|i| cells.get(i)).unwrap_or("");
         let n = get(Some(c_n)).parse::<usize>().with_context(|| {
             format!("line {line_no}: n = {:?} is not an integer", get(Some(c_n)))
         })?;
@@ -160,5 +208,48 @@ mod tests {
         assert!(p[1].jammed);
         assert_eq!(p[1].stationary, None);
         assert!(parse_table("n,rho\n1,2\n").is_err());
+    }
+
+    #[test]
+    fn quoted_fields_round_trip() {
+        let rows = [
+            vec!["index", "id", "dir", "n", "rho", "sigma", "inv_eta", "note"],
+            vec![
+                "0",
+                "a",
+                "points/a,b",
+                "64",
+                "8e-1",
+                "1e-3",
+                "1.5",
+                "say \"hi\"\nthere",
+            ],
+            vec!["1", "b", "points/b", "64", "9e-1", "1e-3", "", ""],
+        ];
+        let mut w = csv_writer(Vec::new());
+        for r in &rows {
+            w.write_record(r).unwrap();
+        }
+        let text = String::from_utf8(w.into_inner().unwrap()).unwrap();
+        // Plain fields as they are, a field that needs quotes quoted.
+        assert!(text.starts_with("index,id,dir,n,rho,sigma,inv_eta,note\n0,a,\"points/a,b\",64,"));
+        assert!(text.ends_with("\n1,b,points/b,64,9e-1,1e-3,,\n"));
+        let back: Vec<Vec<String>> = records(&text)
+            .unwrap()
+            .into_iter()
+            .map(|(_, r)| r.iter().map(str::to_owned).collect())
+            .collect();
+        let want: Vec<Vec<String>> = rows
+            .iter()
+            .map(|r| r.iter().map(|s| s.to_string()).collect())
+            .collect();
+        assert_eq!(back, want);
+        let p = parse_table(&text).unwrap();
+        assert_eq!(p[0].dir, Some(PathBuf::from("points/a,b")));
+        assert_eq!(p[0].rho, 0.8);
+        assert_eq!(p[1].inv_eta, None);
+        // Blank lines are skipped and errors name the file's own line.
+        let e = parse_table("n,rho,sigma,inv_eta\n\n  \nx,0.8,1e-3,1\n").unwrap_err();
+        assert!(e.to_string().starts_with("line 4: n = \"x\""), "{e}");
     }
 }

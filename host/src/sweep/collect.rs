@@ -5,42 +5,18 @@
 //! order, with JSON values written as table cells (null empty, integers as
 //! integers, other numbers with Rust `{:e}`). [`crate::table`] reads it back.
 
-use super::manifest::{csv_cell, names, point_dir, read_manifest};
+use super::manifest::{names, point_dir, read_manifest};
 use crate::checkpoint::write_atomic;
 use crate::run::files;
+use crate::table;
 use anyhow::{Context, Result};
-use serde::de::{Deserializer, MapAccess, Visitor};
-use serde::Deserialize;
-use std::fmt::Write as _;
 use std::fs;
 use std::io;
 use std::path::{Path, PathBuf};
 
-/// A JSON object with its keys in file order.
-struct Ordered(Vec<(String, serde_json::Value)>);
-
-impl<'de> Deserialize<'de> for Ordered {
-    fn deserialize<D: Deserializer<'de>>(d: D) -> Result<Self, D::Error> {
-        struct V;
-        impl<'de> Visitor<'de> for V {
-            type Value = Ordered;
-            fn expecting(&self, f: &mut std::fmt::Formatter) -> std::fmt::Result {
-                f.write_str("a JSON object")
-            }
-            fn visit_map<A: MapAccess<'de>>(self, mut m: A) -> Result<Ordered, A::Error> {
-                let mut out = Vec::new();
-                while let Some(entry) = m.next_entry::<String, serde_json::Value>()? {
-                    out.push(entry);
-                }
-                Ok(Ordered(out))
-            }
-        }
-        d.deserialize_map(V)
-    }
-}
-
-/// A JSON value in a CSV cell: null empty, integers as integers, other
-/// numbers with Rust `{:e}`, booleans `true`/`false`, strings as they are.
+/// A JSON value as a table cell: null empty, integers as integers, other
+/// numbers with Rust `{:e}`, booleans `true`/`false`, strings as they are
+/// (the writer quotes), arrays and objects as JSON.
 fn json_cell(v: &serde_json::Value) -> String {
     use serde_json::Value as J;
     match v {
@@ -55,8 +31,8 @@ fn json_cell(v: &serde_json::Value) -> String {
                 n.as_f64().map_or(String::new(), |x| format!("{x:e}"))
             }
         }
-        J::String(s) => csv_cell(s),
-        other => csv_cell(&other.to_string()),
+        J::String(s) => s.clone(),
+        other => other.to_string(),
     }
 }
 
@@ -90,34 +66,38 @@ pub fn collect(dir: &Path) -> Result<CollectReport> {
             }
             Err(err) => return Err(err).with_context(|| format!("cannot read {}", path.display())),
         };
-        let Ordered(fields) = serde_json::from_str(&text)
+        // serde_json's `preserve_order`: the keys in the file's order.
+        let fields: serde_json::Map<String, serde_json::Value> = serde_json::from_str(&text)
             .with_context(|| format!("{} is not a JSON object", path.display()))?;
-        for (k, _) in &fields {
+        for k in fields.keys() {
             if !columns.contains(k) {
                 columns.push(k.clone());
             }
         }
         rows.push((e, fields));
     }
-    let mut out = String::from("index,id,dir");
-    for c in &columns {
-        out.push(',');
-        out.push_str(&csv_cell(c));
-    }
-    out.push('\n');
+    let mut w = table::csv_writer(Vec::new());
+    let header = ["index", "id", "dir"]
+        .into_iter()
+        .map(str::to_owned)
+        .chain(columns.iter().cloned());
+    w.write_record(header)?;
     for (e, fields) in &rows {
-        let _ = write!(out, "{},{},{}/{}", e.index, e.id, names::POINTS, e.id);
-        for c in &columns {
-            out.push(',');
-            if let Some((_, v)) = fields.iter().find(|(k, _)| k == c) {
-                out.push_str(&json_cell(v));
-            }
-        }
-        out.push('\n');
+        let mut row = vec![
+            e.index.to_string(),
+            e.id.clone(),
+            format!("{}/{}", names::POINTS, e.id),
+        ];
+        row.extend(
+            columns
+                .iter()
+                .map(|c| fields.get(c).map_or(String::new(), json_cell)),
+        );
+        w.write_record(&row)?;
     }
+    let out = w.into_inner().context("the table")?;
     let path = dir.join(names::TABLE);
-    write_atomic(&path, out.as_bytes())
-        .with_context(|| format!("cannot write {}", path.display()))?;
+    write_atomic(&path, &out).with_context(|| format!("cannot write {}", path.display()))?;
     Ok(CollectReport {
         path,
         rows: rows.len(),
@@ -136,7 +116,23 @@ mod tests {
         let cells: Vec<String> = v.as_array().unwrap().iter().map(json_cell).collect();
         assert_eq!(
             cells,
-            ["", "true", "3", "-2", "2.5e-1", "1e0", "\"a,b\"", "1e-300"]
+            ["", "true", "3", "-2", "2.5e-1", "1e0", "a,b", "1e-300"]
+        );
+        let mut w = table::csv_writer(Vec::new());
+        w.write_record(&cells).unwrap();
+        let line = String::from_utf8(w.into_inner().unwrap()).unwrap();
+        assert_eq!(line, ",true,3,-2,2.5e-1,1e0,\"a,b\",1e-300\n");
+    }
+
+    #[test]
+    fn summary_keys_keep_their_file_order() {
+        // The columns follow summary.json, which is not alphabetical.
+        let m: serde_json::Map<String, serde_json::Value> =
+            serde_json::from_str(r#"{"n": 1, "rho": 0.8, "ensemble": "stress", "alpha": 2}"#)
+                .unwrap();
+        assert_eq!(
+            m.keys().collect::<Vec<_>>(),
+            ["n", "rho", "ensemble", "alpha"]
         );
     }
 }

@@ -11,8 +11,8 @@ use super::language::{expand, parse, Plan};
 use crate::checkpoint::write_atomic;
 use crate::error::input;
 use crate::run::files;
+use crate::table;
 use anyhow::{Context, Result};
-use std::fmt::Write as _;
 use std::fs;
 use std::path::{Path, PathBuf};
 
@@ -36,74 +36,59 @@ pub mod names {
     pub const LOGS: &str = "logs";
 }
 
-/// A CSV cell, quoted when it must be.
-pub(super) fn csv_cell(s: &str) -> String {
-    if s.contains([',', '"', '\n', '\r']) {
-        format!("\"{}\"", s.replace('"', "\"\""))
-    } else {
-        s.to_owned()
-    }
-}
-
-/// A TOML value in a CSV cell: floats with `{:e}`.
-fn csv_value(v: &toml::Value) -> String {
+/// A TOML value as a table cell: floats with `{:e}` (the writer quotes).
+fn cell(v: &toml::Value) -> String {
     match v {
         toml::Value::Integer(i) => i.to_string(),
         toml::Value::Float(x) => format!("{x:e}"),
-        toml::Value::String(s) => csv_cell(s),
-        other => csv_cell(&other.to_string()),
+        toml::Value::String(s) => s.clone(),
+        other => other.to_string(),
     }
 }
 
-fn json_value(v: &toml::Value) -> String {
+/// A TOML value as JSON: a non-finite float, or anything but a number or a
+/// string, is null.
+fn json_value(v: &toml::Value) -> serde_json::Value {
     match v {
-        toml::Value::Integer(i) => i.to_string(),
-        toml::Value::Float(x) if x.is_finite() => {
-            serde_json::to_string(x).unwrap_or_else(|_| "null".into())
+        toml::Value::Integer(i) => (*i).into(),
+        toml::Value::Float(x) => {
+            serde_json::Number::from_f64(*x).map_or(serde_json::Value::Null, Into::into)
         }
-        toml::Value::String(s) => serde_json::to_string(s).unwrap_or_else(|_| "null".into()),
-        _ => "null".into(),
+        toml::Value::String(s) => s.clone().into(),
+        _ => serde_json::Value::Null,
     }
 }
 
 /// `value.json`: the point's values, in key order.
 fn value_json(values: &[(String, toml::Value)]) -> String {
-    let body = values
+    let map: serde_json::Map<String, serde_json::Value> = values
         .iter()
-        .map(|(k, v)| {
-            format!(
-                "  {}: {}",
-                json_value(&toml::Value::String(k.clone())),
-                json_value(v)
-            )
-        })
-        .collect::<Vec<_>>()
-        .join(",\n");
-    if body.is_empty() {
-        "{}\n".into()
-    } else {
-        format!("{{\n{body}\n}}\n")
-    }
+        .map(|(k, v)| (k.clone(), json_value(v)))
+        .collect();
+    serde_json::to_string_pretty(&map).expect("JSON of plain values") + "\n"
 }
 
-fn manifest_csv(plan: &Plan) -> String {
-    let mut out = String::from("index,id");
-    for k in &plan.keys {
-        out.push(',');
-        out.push_str(k);
-    }
-    out.push('\n');
+/// `manifest.csv`: `index,id,<keys>`, one row per point.
+fn manifest_csv(plan: &Plan) -> Result<Vec<u8>> {
+    let mut w = table::csv_writer(Vec::new());
+    let header = ["index", "id"]
+        .into_iter()
+        .map(str::to_owned)
+        .chain(plan.keys.iter().cloned());
+    w.write_record(header)?;
     for p in &plan.points {
-        let _ = write!(out, "{},{}", p.index, p.id);
+        let mut row = vec![p.index.to_string(), p.id.clone()];
         for k in &plan.keys {
-            out.push(',');
-            if let Some((_, v)) = p.values.iter().find(|(key, _)| key == k) {
-                out.push_str(&csv_value(v));
-            }
+            row.push(
+                p.values
+                    .iter()
+                    .find(|(key, _)| key == k)
+                    .map_or(String::new(), |(_, v)| cell(v)),
+            );
         }
-        out.push('\n');
+        w.write_record(&row)?;
     }
-    out
+    w.into_inner().context("the manifest")
 }
 
 /// What `plan` did.
@@ -176,7 +161,7 @@ pub fn plan(file: &Path, out: &Path) -> Result<PlanReport> {
         put(&dir.join(names::VALUE), value_json(&p.values).as_bytes())?;
     }
     // The manifest last: a plan is complete when it exists.
-    put(&out.join(names::MANIFEST), manifest_csv(&plan).as_bytes())?;
+    put(&out.join(names::MANIFEST), &manifest_csv(&plan)?)?;
     Ok(PlanReport {
         points: plan.points.len(),
         written,
@@ -203,16 +188,19 @@ pub fn read_manifest(dir: &Path) -> Result<Vec<Entry>> {
             dir.display()
         ))
     })?;
-    let mut lines = text.lines();
-    if !lines.next().is_some_and(|h| h.starts_with("index,id")) {
+    let rows = table::records(&text).map_err(|e| input(format!("{}: {e}", path.display())))?;
+    let mut rows = rows.into_iter();
+    if !rows
+        .next()
+        .is_some_and(|(_, h)| h.get(0) == Some("index") && h.get(1) == Some("id"))
+    {
         return Err(input(format!("{}: no index,id header", path.display())));
     }
     let mut out = Vec::new();
-    for (row, line) in lines.enumerate() {
-        let mut cells = line.splitn(3, ',');
-        let index = cells.next().and_then(|s| s.parse::<usize>().ok());
+    for (row, (line, cells)) in rows.enumerate() {
+        let index = cells.get(0).and_then(|s| s.parse::<usize>().ok());
         let id = cells
-            .next()
+            .get(1)
             .filter(|s| !s.is_empty() && !s.contains(['/', '\\']));
         match (index, id) {
             (Some(i), Some(id)) if i == row => out.push(Entry {
@@ -221,9 +209,8 @@ pub fn read_manifest(dir: &Path) -> Result<Vec<Entry>> {
             }),
             _ => {
                 return Err(input(format!(
-                    "{} line {}: expected index {row} and an id",
-                    path.display(),
-                    row + 2
+                    "{} line {line}: expected index {row} and an id",
+                    path.display()
                 )))
             }
         }
