@@ -1,8 +1,8 @@
 //! GSD trajectory files (HOOMD schema 1.4 on GSD file layer 2.1), written and read
 //! without any external crate.
 //!
-//! This module owns shearjam's primary trajectory format and the [`Snapshot`]
-//! interchange struct that every I/O module (see `xyz.rs`) converts to and from.
+//! This module owns shearjam's primary trajectory format: it writes and reads
+//! [`Snapshot`]s (the interchange struct of `snapshot.rs`, re-exported here).
 //! GSD was chosen because it carries what a sheared 2D packing needs natively: a 2D
 //! box whose tilt `xy` is the dimensionless working strain, per-particle diameters,
 //! type names and free-form per-frame `log/` scalars. It is append-only and survives
@@ -48,41 +48,11 @@
 //! * Positions are f32: a trajectory frame is for analysis and viewing. Bit-exact
 //!   state belongs in the checkpoint (or the extended-XYZ `reduced` column).
 
+pub use super::snapshot::{type_ids, validate_snapshot, wrap_into, Snapshot, TYPE_NAMES};
 use std::collections::HashMap;
 use std::fs::{File, OpenOptions};
 use std::io::{self, Read, Seek, SeekFrom, Write};
 use std::path::{Path, PathBuf};
-
-/// Interchange representation of one configuration of the sheared packing.
-///
-/// Coordinates are reduced: `x ∈ [0, lx)`, `y ∈ [0, ly)`, lab position
-/// `(x + gamma * y, y)`.
-#[derive(Clone, Debug, PartialEq)]
-pub struct Snapshot {
-    /// Box length along the flow direction.
-    pub lx: f64,
-    /// Box length along the gradient direction.
-    pub ly: f64,
-    /// Working strain: the box tilt (Lees-Edwards offset divided by `ly`).
-    pub gamma: f64,
-    /// Total accumulated strain (not reduced by box remaps).
-    pub strain: f64,
-    /// Simulation time.
-    pub time: f64,
-    /// Integration step counter.
-    pub step: u64,
-    /// Reduced x coordinates.
-    pub x: Vec<f64>,
-    /// Reduced y coordinates.
-    pub y: Vec<f64>,
-    /// Particle radii.
-    pub radius: Vec<f64>,
-    /// Extra per-frame scalars (GSD `log/<name>` chunks, extended-XYZ comment keys).
-    pub log: Vec<(String, f64)>,
-}
-
-/// Particle type names shared by all formats: `A` = small, `B` = big.
-pub const TYPE_NAMES: [&str; 2] = ["A", "B"];
 
 /// GSD magic number (first 8 bytes of every GSD file).
 pub const GSD_MAGIC: u64 = 0x65DF_65DF_65DF_65DF;
@@ -198,80 +168,6 @@ pub enum GsdError {
 
 /// Result alias for this module.
 pub type Result<T> = std::result::Result<T, GsdError>;
-
-// ---------------------------------------------------------------------------
-// Helpers shared with the other I/O modules
-// ---------------------------------------------------------------------------
-
-/// Wraps `v` into `[0, l)` (`l > 0`), returning `+0.0` rather than `-0.0` and never `l`.
-pub fn wrap_into(v: f64, l: f64) -> f64 {
-    let r = v.rem_euclid(l) + 0.0;
-    if r >= l {
-        0.0
-    } else {
-        r
-    }
-}
-
-/// Type id of each particle: 0 (`A`, small) when its radius is below the mean of
-/// the smallest and largest radius, else 1 (`B`, big). A monodisperse system is all `A`.
-pub fn type_ids(radius: &[f64]) -> Vec<u32> {
-    let min = radius.iter().copied().fold(f64::INFINITY, f64::min);
-    let max = radius.iter().copied().fold(f64::NEG_INFINITY, f64::max);
-    if min >= max {
-        return vec![0; radius.len()];
-    }
-    let mid = 0.5 * (min + max);
-    radius.iter().map(|&r| u32::from(r >= mid)).collect()
-}
-
-/// Checks the invariants every writer relies on: equal lengths, a finite positive
-/// box, finite coordinates, strains and time, finite positive radii, and log names
-/// that are non-empty and unique. Returns a description of the first violation.
-pub fn validate_snapshot(s: &Snapshot) -> std::result::Result<(), String> {
-    let n = s.x.len();
-    if s.y.len() != n || s.radius.len() != n {
-        return Err(format!(
-            "length mismatch: x has {}, y has {}, radius has {}",
-            n,
-            s.y.len(),
-            s.radius.len()
-        ));
-    }
-    if !(s.lx.is_finite() && s.lx > 0.0 && s.ly.is_finite() && s.ly > 0.0) {
-        return Err(format!(
-            "box must be finite and positive, got {} x {}",
-            s.lx, s.ly
-        ));
-    }
-    for (what, v) in [("gamma", s.gamma), ("strain", s.strain), ("time", s.time)] {
-        if !v.is_finite() {
-            return Err(format!("{what} is not finite ({v})"));
-        }
-    }
-    for i in 0..n {
-        if !(s.x[i].is_finite() && s.y[i].is_finite()) {
-            return Err(format!("particle {i}: coordinates are not finite"));
-        }
-        if !(s.radius[i].is_finite() && s.radius[i] > 0.0) {
-            return Err(format!(
-                "particle {i}: radius {} is not positive",
-                s.radius[i]
-            ));
-        }
-    }
-    for (k, (name, _)) in s.log.iter().enumerate() {
-        if name.is_empty() || name.contains('\0') {
-            return Err(format!(
-                "log entry {k}: name {name:?} is empty or contains NUL"
-            ));
-        }
-        if s.log[..k].iter().any(|(other, _)| other == name) {
-            return Err(format!("log entry {k}: duplicate name {name:?}"));
-        }
-    }
-    Ok(())
-}
 
 // ---------------------------------------------------------------------------
 // Raw file layer
@@ -1581,13 +1477,6 @@ mod tests {
     }
 
     #[test]
-    fn monodisperse_is_all_type_a() {
-        assert_eq!(type_ids(&[0.5, 0.5]), vec![0, 0]);
-        assert_eq!(type_ids(&[0.5, 0.7, 0.6]), vec![0, 1, 1]);
-        assert_eq!(type_ids(&[]), Vec::<u32>::new());
-    }
-
-    #[test]
     fn append_after_reopen_and_growth() {
         let dir = tempfile::tempdir().unwrap();
         let p = dir.path().join("t.gsd");
@@ -1798,14 +1687,5 @@ mod tests {
         assert_eq!(w.frames(), 0);
         w.write_frame(&snap(4, 0.0, 0)).unwrap();
         assert_eq!(w.frames(), 1);
-    }
-
-    #[test]
-    fn wrap_into_is_half_open() {
-        assert_eq!(wrap_into(-1e-300, 2.0), 0.0);
-        assert_eq!(wrap_into(-0.0, 2.0).to_bits(), 0.0f64.to_bits());
-        assert_eq!(wrap_into(2.0, 2.0), 0.0);
-        assert_eq!(wrap_into(-0.5, 2.0), 1.5);
-        assert!(wrap_into(-1e-17, 1.0) < 1.0);
     }
 }

@@ -1,8 +1,11 @@
-//! File formats: GSD trajectories, extended XYZ snapshots, and the small CSV
-//! products of a run.
+//! File formats: GSD trajectories, extended XYZ snapshots, the snapshot type
+//! they share, and the small CSV products of a run.
 
 pub mod gsd;
+pub mod snapshot;
 pub mod xyz;
+
+pub use snapshot::Snapshot;
 
 use crate::checkpoint::write_atomic;
 use crate::stats::Gx;

@@ -50,7 +50,7 @@ use std::fs::{File, OpenOptions};
 use std::io::{self, BufWriter, Write};
 use std::path::{Path, PathBuf};
 
-use super::gsd::{type_ids, validate_snapshot, wrap_into, Snapshot, TYPE_NAMES};
+use super::snapshot::{type_ids, validate_snapshot, wrap_into, Snapshot, TYPE_NAMES};
 
 /// Element symbols written as `species` for type ids 0 (small) and 1 (big).
 pub const SPECIES: [&str; 2] = ["H", "He"];
