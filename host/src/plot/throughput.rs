@@ -1,0 +1,98 @@
+//! The throughput figure of `shearjam bench --plot`: particle-steps per
+//! second against N, one curve per code, drawn with the chart toolkit.
+
+use super::chart::{
+    csv_text, num, register_font, write_figure, Axis, Csv, Figure, Fill, Mode, Panel, Plotted,
+    Series, Style, BASE,
+};
+use anyhow::{Context, Result};
+use std::fmt::Write as _;
+use std::path::{Path, PathBuf};
+
+/// One timed point: N, the median rate and its bar.
+struct Timing {
+    n: f64,
+    median: f64,
+    err: Option<f64>,
+}
+
+impl Plotted for Timing {
+    fn x(&self) -> f64 {
+        self.n
+    }
+    fn y(&self) -> f64 {
+        self.median
+    }
+    fn y_err(&self) -> Option<f64> {
+        self.err
+    }
+    fn filled(&self) -> bool {
+        true
+    }
+    fn faded(&self) -> bool {
+        false
+    }
+}
+
+/// A labelled curve of `(n, median, min, max)` points.
+pub type Curve = (String, Vec<(f64, f64, f64, f64)>);
+
+/// Draws `throughput.svg` and `throughput.png` into `out`: particle-steps
+/// per second against N, one curve per code. Each curve is a label and
+/// `(n, median, min, max)` points; the bars span min to max.
+pub fn plot_throughput(curves: &[Curve], title: &str, out: &Path) -> Result<Vec<PathBuf>> {
+    register_font()?;
+    std::fs::create_dir_all(out)
+        .with_context(|| format!("cannot create the figure directory {}", out.display()))?;
+    let mut panel = Panel::new(
+        title.into(),
+        Axis::log("N"),
+        Axis::log("particle-steps per second"),
+    );
+    for (k, (label, points)) in curves.iter().enumerate() {
+        let timings = points
+            .iter()
+            .map(|&(n, median, lo, hi)| Timing {
+                n,
+                median,
+                // Symmetric bars in the log plot would misstate a skewed
+                // spread: the larger side is drawn.
+                err: Some((hi - median).max(median - lo)).filter(|e| e.is_finite()),
+            })
+            .collect();
+        panel.series.push(Series {
+            label: label.clone(),
+            style: Style::nth(k),
+            fill: Fill::Always,
+            mode: Mode::Points,
+            points: timings,
+            in_legend: true,
+            join: true,
+        });
+    }
+    let mut text = String::from("code,n,particle_steps_per_s,min,max\n");
+    for (label, points) in curves {
+        for &(n, m, lo, hi) in points {
+            let _ = writeln!(
+                text,
+                "{},{},{},{},{}",
+                csv_text(label),
+                n,
+                num(m),
+                num(lo),
+                num(hi)
+            );
+        }
+    }
+    let fig = Figure {
+        name: "throughput",
+        size: (BASE.0 + 260.0, BASE.1),
+        panels: vec![(panel, 1.0)],
+        csvs: vec![Csv {
+            name: "throughput.csv".into(),
+            text,
+        }],
+        notes: Vec::new(),
+    };
+    write_figure(&fig, out)
+}
