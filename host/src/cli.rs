@@ -173,18 +173,16 @@ struct RunArgs {
     quiet: bool,
 }
 
-/// Parses the arguments, runs, and maps the outcome to an exit code.
+/// Parses the arguments, runs, and maps the outcome to an exit code. A
+/// panic (a bug) is a failure too: exit code 1 after the panic's message.
 pub fn main() -> ExitCode {
     let cli = Cli::parse();
-    // Cell lists for big systems are large values: give the run a big stack.
-    let worker = std::thread::Builder::new()
-        .name("shearjam-run".into())
-        .stack_size(512 << 20)
-        .spawn(move || execute(cli));
-    match worker.map(|h| h.join()) {
-        Ok(Ok(code)) => code,
-        _ => {
-            eprintln!("error: the run thread failed");
+    // The work runs on the main thread's ordinary stack: the neighbour
+    // storage is on the heap (`HostList`) and nothing recurses deeply.
+    match std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| execute(cli))) {
+        Ok(code) => code,
+        Err(_) => {
+            eprintln!("error: the run failed with a panic (a bug; its message is above)");
             ExitCode::from(EXIT_FAILURE)
         }
     }

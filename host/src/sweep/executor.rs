@@ -24,9 +24,6 @@ use std::sync::atomic::{AtomicUsize, Ordering};
 use std::sync::Mutex;
 use std::time::Instant;
 
-/// Stack of each worker thread: runs allocate large cell lists.
-pub const WORKER_STACK: usize = 256 << 20;
-
 /// Where a point stands, judged from its files.
 #[derive(Clone, Debug, PartialEq, Eq)]
 pub enum PointState {
@@ -353,7 +350,6 @@ pub fn run(dir: &Path, selection: Selection, jobs: usize, stop: &StopFlag) -> Re
     }
     let pool = rayon::ThreadPoolBuilder::new()
         .num_threads(threads)
-        .stack_size(WORKER_STACK)
         .thread_name(|i| format!("shearjam-sweep-{i}"))
         .build()
         .context("cannot start the worker threads")?;

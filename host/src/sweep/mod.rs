@@ -49,7 +49,7 @@ pub mod slurm;
 pub use collect::{collect, CollectReport};
 pub use executor::{
     parse_shard, point_state, run, status, PointState, RunReport, Selection, StatusCounts,
-    SweepOutcome, WORKER_STACK,
+    SweepOutcome,
 };
 pub use language::{expand, parse, Plan, PlannedPoint, Sweep, MAX_POINTS};
 pub use manifest::{names, plan, read_manifest, Entry, PlanReport};
