@@ -1211,10 +1211,8 @@ pub fn command(args: AnalyzeArgs) -> Result<()> {
 }
 
 fn collapse_command(a: CollapseArgs) -> Result<()> {
-    let points = table::read_table(&a.table).map_err(|e| {
-        let chain: Vec<String> = e.chain().map(|c| c.to_string()).collect();
-        input_error(chain.join(": "))
-    })?;
+    let points =
+        table::read_table(&a.table).map_err(|e| input_error(crate::error::one_line(&e)))?;
     let opts = FitOptions {
         rho_c_range: a.rho_c_range,
         bootstrap: a.bootstrap,
@@ -1226,7 +1224,7 @@ fn collapse_command(a: CollapseArgs) -> Result<()> {
         ..FitOptions::default()
     };
     let analysis = analyze_collapse(&points, &opts).map_err(|e| {
-        if e.downcast_ref::<RunError>().is_some() {
+        if crate::error::is_input(&e) {
             input_error(format!("{}: {e}", a.table.display()))
         } else {
             e
@@ -1421,7 +1419,7 @@ mod tests {
     }
 
     fn is_input_error(e: &anyhow::Error) -> bool {
-        e.downcast_ref::<RunError>().is_some()
+        crate::error::is_input(e)
     }
 
     #[test]

@@ -11,7 +11,7 @@
 //! made the running points checkpoint (run the same command again).
 
 use crate::config;
-use crate::error::RunError;
+use crate::error::{self, RunError};
 use crate::run::{self, RunOptions, Status};
 use crate::signals;
 use crate::sweep;
@@ -288,10 +288,8 @@ fn plot_command(args: PlotArgs) -> anyhow::Result<()> {
         Some(t) if t.is_relative() && !t.exists() => args.sweep_dir.join(t),
         Some(t) => t,
     };
-    let points = crate::table::read_table(&table).map_err(|e| {
-        let chain: Vec<String> = e.chain().map(|c| c.to_string()).collect();
-        input(format!("--table: {}", chain.join(": ")))
-    })?;
+    let points = crate::table::read_table(&table)
+        .map_err(|e| input(format!("--table: {}", error::one_line(&e))))?;
     let fit = match &args.fit {
         None => None,
         Some(f) => {
@@ -357,8 +355,7 @@ fn report_error(e: anyhow::Error) -> ExitCode {
         eprintln!("error: {input}");
         ExitCode::from(EXIT_INPUT)
     } else {
-        let chain: Vec<String> = e.chain().map(|c| c.to_string()).collect();
-        eprintln!("error: {}", chain.join(": "));
+        eprintln!("error: {}", error::one_line(&e));
         ExitCode::from(EXIT_FAILURE)
     }
 }

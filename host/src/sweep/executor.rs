@@ -12,7 +12,7 @@
 use super::manifest::{names, point_dir, read_manifest};
 use crate::checkpoint::{self, write_atomic};
 use crate::config;
-use crate::error::input;
+use crate::error::{self, input};
 use crate::run::{self, files, RunOptions, Status};
 use crate::signals::StopFlag;
 use anyhow::{Context, Result};
@@ -227,12 +227,9 @@ enum Outcome {
     Busy,
 }
 
+/// The error on one line, line breaks and all (for `failed` and the log).
 fn one_line_error(e: &anyhow::Error) -> String {
-    e.chain()
-        .map(|c| c.to_string())
-        .collect::<Vec<_>>()
-        .join(": ")
-        .replace(['\n', '\r'], " ")
+    error::one_line(e).replace(['\n', '\r'], " ")
 }
 
 fn run_point(pdir: &Path, stop: &StopFlag, resume_line: &dyn Fn(bool)) -> Outcome {
