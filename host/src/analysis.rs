@@ -88,7 +88,7 @@
 //! other points (5% when none has one), and relative errors are floored at
 //! 0.1%, both with a note.
 
-use crate::run::RunError;
+use crate::error::RunError;
 use crate::table::{self, CollapseFit, Estimate, Point};
 use anyhow::{Context, Result};
 use argmin::core::{CostFunction, Executor, State};
@@ -1211,10 +1211,8 @@ pub fn command(args: AnalyzeArgs) -> Result<()> {
 }
 
 fn collapse_command(a: CollapseArgs) -> Result<()> {
-    let points = table::read_table(&a.table).map_err(|e| {
-        let chain: Vec<String> = e.chain().map(|c| c.to_string()).collect();
-        input_error(chain.join(": "))
-    })?;
+    let points =
+        table::read_table(&a.table).map_err(|e| input_error(crate::error::one_line(&e)))?;
     let opts = FitOptions {
         rho_c_range: a.rho_c_range,
         bootstrap: a.bootstrap,
@@ -1226,7 +1224,7 @@ fn collapse_command(a: CollapseArgs) -> Result<()> {
         ..FitOptions::default()
     };
     let analysis = analyze_collapse(&points, &opts).map_err(|e| {
-        if e.downcast_ref::<RunError>().is_some() {
+        if crate::error::is_input(&e) {
             input_error(format!("{}: {e}", a.table.display()))
         } else {
             e
@@ -1352,34 +1350,35 @@ pub mod synthetic {
     /// `lx = ly = sqrt(area)` where the area is known).
     pub fn to_csv(points: &[Point]) -> String {
         let opt = |v: Option<f64>| v.map(|x| format!("{x:e}")).unwrap_or_default();
-        let mut s = String::from(
-            "index,id,dir,n,rho,sigma,inv_eta,inv_eta_err,xi,xi_err,jammed,stationary,lx,ly\n",
-        );
+        let mut w = table::csv_writer(Vec::new());
+        let header =
+            "index,id,dir,n,rho,sigma,inv_eta,inv_eta_err,xi,xi_err,jammed,stationary,lx,ly";
+        w.write_record(header.split(','))
+            .expect("writing to memory");
         for p in points {
             let l = p.area.map(f64::sqrt);
-            let _ = writeln!(
-                s,
-                "{},p{},{},{},{:e},{:e},{},{},{},{},{},{},{},{}",
-                p.index,
-                p.index,
+            let row = [
+                p.index.to_string(),
+                format!("p{}", p.index),
                 p.dir
                     .as_ref()
                     .map(|d| d.display().to_string())
                     .unwrap_or_default(),
-                p.n,
-                p.rho,
-                p.sigma,
+                p.n.to_string(),
+                format!("{:e}", p.rho),
+                format!("{:e}", p.sigma),
                 opt(p.inv_eta),
                 opt(p.inv_eta_err),
                 opt(p.xi),
                 opt(p.xi_err),
-                p.jammed,
+                p.jammed.to_string(),
                 p.stationary.map(|b| b.to_string()).unwrap_or_default(),
                 opt(l),
                 opt(l),
-            );
+            ];
+            w.write_record(&row).expect("writing to memory");
         }
-        s
+        String::from_utf8(w.into_inner().expect("writing to memory")).expect("UTF-8 cells")
     }
 }
 
@@ -1420,7 +1419,7 @@ mod tests {
     }
 
     fn is_input_error(e: &anyhow::Error) -> bool {
-        e.downcast_ref::<RunError>().is_some()
+        crate::error::is_input(e)
     }
 
     #[test]

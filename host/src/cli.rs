@@ -11,7 +11,8 @@
 //! made the running points checkpoint (run the same command again).
 
 use crate::config;
-use crate::run::{self, RunError, RunOptions, Status};
+use crate::error::{self, RunError};
+use crate::run::{self, RunOptions, Status};
 use crate::signals;
 use crate::sweep;
 use clap::{Args, Parser, Subcommand};
@@ -172,18 +173,16 @@ struct RunArgs {
     quiet: bool,
 }
 
-/// Parses the arguments, runs, and maps the outcome to an exit code.
+/// Parses the arguments, runs, and maps the outcome to an exit code. A
+/// panic (a bug) is a failure too: exit code 1 after the panic's message.
 pub fn main() -> ExitCode {
     let cli = Cli::parse();
-    // Cell lists for big systems are large values: give the run a big stack.
-    let worker = std::thread::Builder::new()
-        .name("shearjam-run".into())
-        .stack_size(512 << 20)
-        .spawn(move || execute(cli));
-    match worker.map(|h| h.join()) {
-        Ok(Ok(code)) => code,
-        _ => {
-            eprintln!("error: the run thread failed");
+    // The work runs on the main thread's ordinary stack: the neighbour
+    // storage is on the heap (`HostList`) and nothing recurses deeply.
+    match std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| execute(cli))) {
+        Ok(code) => code,
+        Err(_) => {
+            eprintln!("error: the run failed with a panic (a bug; its message is above)");
             ExitCode::from(EXIT_FAILURE)
         }
     }
@@ -232,7 +231,12 @@ fn sweep_command(cmd: SweepCommand) -> anyhow::Result<u8> {
                 None => std::thread::available_parallelism().map_or(1, |n| n.get()),
             };
             let r = sweep::run(&args.dir, args.selection(), jobs, &stop)?;
-            Ok(r.exit_code())
+            Ok(match r.outcome() {
+                sweep::SweepOutcome::Failed => EXIT_FAILURE,
+                sweep::SweepOutcome::Interrupted => EXIT_INTERRUPTED,
+                // The points another process holds are its to finish.
+                sweep::SweepOutcome::BusyElsewhere | sweep::SweepOutcome::Complete => 0,
+            })
         }
         SweepCommand::Slurm {
             dir,
@@ -284,10 +288,8 @@ fn plot_command(args: PlotArgs) -> anyhow::Result<()> {
         Some(t) if t.is_relative() && !t.exists() => args.sweep_dir.join(t),
         Some(t) => t,
     };
-    let points = crate::table::read_table(&table).map_err(|e| {
-        let chain: Vec<String> = e.chain().map(|c| c.to_string()).collect();
-        input(format!("--table: {}", chain.join(": ")))
-    })?;
+    let points = crate::table::read_table(&table)
+        .map_err(|e| input(format!("--table: {}", error::one_line(&e))))?;
     let fit = match &args.fit {
         None => None,
         Some(f) => {
@@ -353,8 +355,7 @@ fn report_error(e: anyhow::Error) -> ExitCode {
         eprintln!("error: {input}");
         ExitCode::from(EXIT_INPUT)
     } else {
-        let chain: Vec<String> = e.chain().map(|c| c.to_string()).collect();
-        eprintln!("error: {}", chain.join(": "));
+        eprintln!("error: {}", error::one_line(&e));
         ExitCode::from(EXIT_FAILURE)
     }
 }

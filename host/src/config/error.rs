@@ -3,7 +3,6 @@
 
 use std::path::PathBuf;
 
-use super::keys::EnsembleKind;
 use super::text::{location, num, one_line, toml_string};
 
 /// `n, rho, ensemble, ...`: the list in the unknown-key message.
@@ -114,16 +113,16 @@ pub enum ConfigError {
     },
     /// `sigma` set in the rate ensemble, or `rate` in the stress ensemble.
     #[error("{key} = {} is set, but ensemble = {}: {key} applies only to ensemble = {}; remove {key} or set ensemble = {}",
-        one_line(.value), toml_string(.ensemble.as_str()), toml_string(.needs.as_str()), toml_string(.needs.as_str()))]
+        one_line(.value), toml_string(.ensemble), toml_string(.needs), toml_string(.needs))]
     WrongEnsemble {
         /// `sigma` or `rate`.
         key: &'static str,
         /// Its value.
         value: String,
-        /// The ensemble in force.
-        ensemble: EnsembleKind,
-        /// The ensemble the key belongs to.
-        needs: EnsembleKind,
+        /// The ensemble in force (its spelling).
+        ensemble: &'static str,
+        /// The ensemble the key belongs to (its spelling).
+        needs: &'static str,
     },
     /// `n` or `rho` set together with `init`, which supplies them.
     #[error("{key} = {} conflicts with init = {}: {key} is taken from init; remove one", one_line(.value), toml_string(.init))]

@@ -212,8 +212,8 @@ fn check_given(given: &Given) -> Result<(), ConfigError> {
         return Err(ConfigError::WrongEnsemble {
             key,
             value: num(value),
-            ensemble,
-            needs,
+            ensemble: ensemble.as_str(),
+            needs: needs.as_str(),
         });
     }
     if let Some(init) = &given.init {

@@ -50,13 +50,9 @@ pub struct RunOptions {
     pub quiet: bool,
 }
 
-/// Error kinds the binary maps to exit codes.
-#[derive(Debug, thiserror::Error)]
-pub enum RunError {
-    /// Bad input: exit code 2.
-    #[error("{0}")]
-    Input(String),
-}
+/// The input-error marker (it lives in [`crate::error`]; named here too for
+/// the callers that know it as `run::RunError`).
+pub use crate::error::RunError;
 
 /// Names of the files of a run directory.
 pub mod files {
@@ -74,6 +70,9 @@ pub mod files {
     pub const CONFIG: &str = "config.toml";
     /// Wall-clock and machine facts (not deterministic, so not in the summary).
     pub const LOG: &str = "run.log";
+    /// The first line of `timeseries.csv`.
+    pub const TIMESERIES_HEADER: &str =
+        "time,strain,gamma_dot,energy_per_particle,pressure,p_xy,contact_number,max_speed\n";
 }
 
 /// The checkpoint kind of a run of scalar type `name`: the scalar type is in

@@ -14,9 +14,7 @@ use std::fs::{File, OpenOptions};
 use std::io::{BufWriter, Write};
 use std::path::Path;
 
-/// The first line of `timeseries.csv`.
-pub(super) const TIMESERIES_HEADER: &str =
-    "time,strain,gamma_dot,energy_per_particle,pressure,p_xy,contact_number,max_speed\n";
+use super::files::TIMESERIES_HEADER;
 
 /// The open outputs of a running run.
 pub(super) struct Outputs {

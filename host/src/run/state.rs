@@ -259,7 +259,7 @@ pub(super) fn initial_state(cfg: &RunConfig) -> Result<RunState> {
             last_energy: 0.0,
         },
         cursor: Cursor {
-            timeseries_bytes: super::outputs::TIMESERIES_HEADER.len() as u64,
+            timeseries_bytes: super::files::TIMESERIES_HEADER.len() as u64,
             frames: 0,
             last_frame_step: None,
             next_frame_strain: 0.0,
