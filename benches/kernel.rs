@@ -23,7 +23,7 @@
 use criterion::{criterion_group, criterion_main, BenchmarkId, Criterion, Throughput};
 use shearjam::bench::sheared_state;
 use shearjam::dispatch::{self, Isa};
-use shearjam_kernel::{CellList, Fix, Neighbours, Scalar};
+use shearjam_kernel::{CellList, Fix, Integrator, Neighbours, Scalar};
 use std::hint::black_box;
 use std::time::Duration;
 
@@ -53,10 +53,15 @@ fn bench_type<S: Scalar>(c: &mut Criterion, sizes: &[usize]) {
         group.warm_up_time(Duration::from_millis(500));
 
         group.bench_with_input(BenchmarkId::new("heun_step", n), &n, |b, _| {
-            b.iter(|| black_box(dispatch::step(&mut sys, &mut list, dt).unwrap()))
+            b.iter(|| black_box(dispatch::step(&mut sys, &mut list, dt, Integrator::Heun).unwrap()))
         });
         group.bench_with_input(BenchmarkId::new("heun_step_baseline", n), &n, |b, _| {
-            b.iter(|| black_box(dispatch::step_at(Isa::Baseline, &mut sys, &mut list, dt).unwrap()))
+            b.iter(|| {
+                black_box(
+                    dispatch::step_at(Isa::Baseline, &mut sys, &mut list, dt, Integrator::Heun)
+                        .unwrap(),
+                )
+            })
         });
         group.bench_with_input(BenchmarkId::new("force_eval", n), &n, |b, _| {
             b.iter(|| black_box(dispatch::measure(&mut sys, &mut list).unwrap()))
@@ -68,7 +73,7 @@ fn bench_type<S: Scalar>(c: &mut Criterion, sizes: &[usize]) {
             let g = *sys.geometry();
             b.iter(|| {
                 list.invalidate();
-                list.prepare(&g, sys.x(), sys.y(), sys.radius(), sys.cutoff())
+                list.rebuild(&g, sys.x(), sys.y(), sys.radius(), sys.cutoff())
                     .unwrap()
             })
         });

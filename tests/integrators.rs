@@ -4,7 +4,7 @@
 //! same trajectory, stability far beyond Heun's limit at the particle
 //! modes' limit, and instability above that limit.
 
-use shearjam_kernel::{Ensemble, Integrator, Params, Scalar};
+use shearjam_kernel::{Integrator, Params, Scalar};
 use shearjam_tests::{
     lattice_system, random_system, scalar_tests, verlet_list, with_state, Cells, VecSystem,
 };
