@@ -6,7 +6,8 @@
 
 use shearjam_kernel::{Integrator, Params, Scalar};
 use shearjam_tests::{
-    lattice_system, random_system, scalar_tests, verlet_list, with_state, Cells, VecSystem,
+    distance, lattice_system, random_system, scalar_tests, verlet_list, with_state, Cells,
+    VecSystem,
 };
 
 /// Relaxes a random start with Heun at half its own limit.
@@ -21,20 +22,6 @@ fn relaxed(n: usize, rho: f64, seed: u64, sigma: f64, steps: usize) -> VecSystem
         sys.step(&mut cells, dt).unwrap();
     }
     sys
-}
-
-/// Largest coordinate or strain difference between two systems.
-fn distance<S: Scalar>(a: &VecSystem<S>, b: &VecSystem<S>) -> f64 {
-    let g = a.geometry();
-    let mut d = (g.total_strain() - b.geometry().total_strain()).abs();
-    for i in 0..a.len() {
-        let dy =
-            shearjam_kernel::periodic_difference(a.y()[i] - b.y()[i], g.ly(), S::one() / g.ly());
-        let dx =
-            shearjam_kernel::periodic_difference(a.x()[i] - b.x()[i], g.lx(), S::one() / g.lx());
-        d = d.max(dx.to_f64().abs()).max(dy.to_f64().abs());
-    }
-    d
 }
 
 /// The bits of a system's coordinates and strain.

@@ -3,7 +3,7 @@
 //! stiffness estimate against the instability it predicts.
 
 use shearjam_kernel::{Params, Scalar};
-use shearjam_tests::{random_system, scalar_tests, verlet_list, Cells, VecSystem};
+use shearjam_tests::{distance, random_system, scalar_tests, verlet_list, Cells, VecSystem};
 
 /// A stable time step for `sys` (half the Heun limit, at most 0.1).
 fn safe_dt<S: Scalar>(sys: &mut VecSystem<S>) -> f64 {
@@ -20,21 +20,6 @@ fn relaxed<S: Scalar>(n: usize, rho: f64, seed: u64, sigma: f64, steps: usize) -
         sys.step(&mut cells, dt).unwrap();
     }
     sys
-}
-
-/// Largest coordinate difference between two systems, minimum image, and the
-/// strain difference.
-fn distance<S: Scalar>(a: &VecSystem<S>, b: &VecSystem<S>) -> f64 {
-    let g = a.geometry();
-    let mut d = (a.geometry().total_strain() - b.geometry().total_strain()).abs();
-    for i in 0..a.len() {
-        let dy =
-            shearjam_kernel::periodic_difference(a.y()[i] - b.y()[i], g.ly(), S::one() / g.ly());
-        let dx =
-            shearjam_kernel::periodic_difference(a.x()[i] - b.x()[i], g.lx(), S::one() / g.lx());
-        d = d.max(dx.to_f64().abs()).max(dy.to_f64().abs());
-    }
-    d
 }
 
 scalar_tests! {

@@ -159,6 +159,21 @@ pub fn lattice_system<S: Scalar>(
     system_from(l, l, gamma, &x, &y, &r, params)
 }
 
+/// Largest coordinate difference between two systems, minimum image, and the
+/// strain difference.
+pub fn distance<S: Scalar>(a: &VecSystem<S>, b: &VecSystem<S>) -> f64 {
+    let g = a.geometry();
+    let mut d = (g.total_strain() - b.geometry().total_strain()).abs();
+    for i in 0..a.len() {
+        let dy =
+            shearjam_kernel::periodic_difference(a.y()[i] - b.y()[i], g.ly(), S::one() / g.ly());
+        let dx =
+            shearjam_kernel::periodic_difference(a.x()[i] - b.x()[i], g.lx(), S::one() / g.lx());
+        d = d.max(dx.to_f64().abs()).max(dy.to_f64().abs());
+    }
+    d
+}
+
 /// Forces at the current state, as `f64`, with the pair sums.
 pub fn forces<S: Scalar, N: Neighbours<S>>(
     sys: &mut VecSystem<S>,
