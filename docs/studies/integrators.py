@@ -77,6 +77,7 @@ def dt_study(a):
                     "frame_every": 0, "checkpoint_every": 600,
                 }
                 cases = [("heun", None)] + [("ros2", dt) for dt in a.dts] + [("ros2", None)]
+                cases = [c for c in cases if c[0] in a.integrators]
                 for integ, dt in cases:
                     results = []
                     for seed in range(1, a.seeds + 1):
@@ -196,6 +197,8 @@ def main():
     p.add_argument("--sigma", type=float, nargs="+", default=[1e-3])
     p.add_argument("--dts", type=float, nargs="+", default=[0.02, 0.05, 0.1, 0.2])
     p.add_argument("--seeds", type=int, default=4)
+    p.add_argument("--integrators", nargs="+", default=["heun", "ros2"],
+                   help="which integrators' runs to make (heun first: the fixed-dt ROS2 runs start from its final states)")
     p.add_argument("--strain", type=float, default=4.0)
     p.add_argument("--transient", type=float, default=1.0)
     a = p.parse_args()

@@ -390,12 +390,11 @@ struct Block<S> {
 /// `x` and `y` have one entry per particle of the build (at least one).
 #[inline(always)]
 #[allow(clippy::too_many_arguments)]
-fn pair_block<S: Scalar, const FULL: bool, const HERTZ: bool>(
+fn pair_block<S: Scalar, I: Indices, const FULL: bool, const HERTZ: bool>(
     geom: &LeesEdwards<S>,
     gamma: S,
     eps: S,
-    pi: &[u32],
-    pj: &[u32],
+    ix: &I,
     dist: &[S],
     x: &[S],
     y: &[S],
@@ -403,14 +402,12 @@ fn pair_block<S: Scalar, const FULL: bool, const HERTZ: bool>(
 ) {
     let (lx, ly) = (geom.lx(), geom.ly());
     let (ilx, ily) = (S::one() / lx, S::one() / ly);
-    let len = pi.len().min(pj.len()).min(dist.len()).min(BLOCK);
+    let len = ix.len().min(dist.len()).min(BLOCK);
     let (zero, one) = (S::zero(), S::one());
-    let last = last_index(x.len().min(y.len()));
-    let (x, y) = (&x[..=last as usize], &y[..=last as usize]);
     for k in 0..len {
-        let (i, j) = (clamp(pi[k], last), clamp(pj[k], last));
-        let (xi, yi) = (x[i], y[i]);
-        let (xj, yj) = (x[j], y[j]);
+        let (i, j) = ix.pair(k);
+        let (xi, yi) = (ix.load(x, i), ix.load(y, i));
+        let (xj, yj) = (ix.load(x, j), ix.load(y, j));
         let dy = (yi - yj).periodic_rint(ly, ily);
         let dx = (xi - xj + gamma * dy).periodic_rint(lx, ilx);
         let r2 = dx * dx + dy * dy;
@@ -457,13 +454,135 @@ fn last_index(n: usize) -> u32 {
     (n.max(1) - 1).min((u32::MAX / 2) as usize) as u32
 }
 
-/// A stored pair index, clamped to `last`: the identity for every index the
-/// list stores (all are below its particle count), and the reason the loops
-/// need no bounds checks (the compiler sees `i <= last < len`) and no
-/// `unsafe`, whatever the caller's storage returns.
+/// How the force loop reads a block's pair indices and the particle arrays
+/// they index: [`Verified`] when one pass over the block has shown every
+/// index in range (the usual case: the list wrote them itself), [`Clamped`]
+/// otherwise (a caller's storage that returned other contents than the list
+/// wrote). Both give the same pairs for indices in range.
+trait Indices {
+    /// Pairs in the block.
+    fn len(&self) -> usize;
+    /// The `k`-th pair's indices, `k < len()`.
+    fn pair(&self, k: usize) -> (usize, usize);
+    /// `v[i]`, for `i` from [`Indices::pair`] and `v` at least `n` long.
+    fn load<S: Copy>(&self, v: &[S], i: usize) -> S;
+    /// `&mut v[i]`, as [`Indices::load`].
+    fn at<'v, S>(&self, v: &'v mut [S], i: usize) -> &'v mut S;
+}
+
+/// A block whose indices were checked, all at once, to be below `n`, with
+/// every particle array it is used on at least `n` long: loads need no
+/// bounds check. [`Verified::new`] is the only way to make one.
+struct Verified<'a> {
+    pi: &'a [u32],
+    pj: &'a [u32],
+}
+
+impl<'a> Verified<'a> {
+    /// The block if every index of `pi` and `pj` is below `n` and they have
+    /// the same length (one pass the compiler vectorises), else `None`.
+    #[inline(always)]
+    fn new(pi: &'a [u32], pj: &'a [u32], n: usize) -> Option<Self> {
+        let largest = |v: &[u32]| v.iter().fold(0u32, |m, &i| m.max(i));
+        let fits =
+            pi.len() == pj.len() && (pi.is_empty() || (largest(pi).max(largest(pj)) as usize) < n);
+        fits.then_some(Verified { pi, pj })
+    }
+}
+
+impl Indices for Verified<'_> {
+    #[inline(always)]
+    fn len(&self) -> usize {
+        self.pi.len()
+    }
+    #[inline(always)]
+    fn pair(&self, k: usize) -> (usize, usize) {
+        (self.pi[k] as usize, self.pj[k] as usize)
+    }
+    #[inline(always)]
+    #[allow(unsafe_code)]
+    fn load<S: Copy>(&self, v: &[S], i: usize) -> S {
+        debug_assert!(i < v.len());
+        // SAFETY: `i` comes from `pair`, so it is an entry of `pi` or `pj`,
+        // which `new` checked to be below `n` (the slices are shared
+        // borrows: they cannot change after the check); `run_pairs` passes
+        // only arrays it has cut to exactly `n` entries. So `i < v.len()`.
+        unsafe { *v.get_unchecked(i) }
+    }
+    #[inline(always)]
+    #[allow(unsafe_code)]
+    fn at<'v, S>(&self, v: &'v mut [S], i: usize) -> &'v mut S {
+        debug_assert!(i < v.len());
+        // SAFETY: as for `load`.
+        unsafe { v.get_unchecked_mut(i) }
+    }
+}
+
+/// A block read with each index clamped to the last particle: safe
+/// whatever the indices are (an index out of range reads and writes the last
+/// particle instead of memory out of bounds), at the cost of a comparison
+/// per load. Only a caller's storage that changed under the list gets here.
+struct Clamped<'a> {
+    pi: &'a [u32],
+    pj: &'a [u32],
+    last: u32,
+}
+
+impl Indices for Clamped<'_> {
+    #[inline(always)]
+    fn len(&self) -> usize {
+        self.pi.len().min(self.pj.len())
+    }
+    #[inline(always)]
+    fn pair(&self, k: usize) -> (usize, usize) {
+        (
+            self.pi[k].min(self.last) as usize,
+            self.pj[k].min(self.last) as usize,
+        )
+    }
+    #[inline(always)]
+    fn load<S: Copy>(&self, v: &[S], i: usize) -> S {
+        v[i]
+    }
+    #[inline(always)]
+    fn at<'v, S>(&self, v: &'v mut [S], i: usize) -> &'v mut S {
+        &mut v[i]
+    }
+}
+
+/// The pair sums of the force loop, carried from block to block.
+struct Sums<S> {
+    energy: S,
+    du: S,
+    virial: S,
+    d2u: S,
+}
+
+/// The scalar pass over one block: the forces to the particles and the
+/// pair sums in list order.
 #[inline(always)]
-fn clamp(i: u32, last: u32) -> usize {
-    i.min(last) as usize
+fn scatter<S: Scalar, I: Indices, const FULL: bool>(
+    ix: &I,
+    b: &Block<S>,
+    len: usize,
+    fx: &mut [S],
+    fy: &mut [S],
+    sums: &mut Sums<S>,
+) {
+    for k in 0..len.min(ix.len()).min(BLOCK) {
+        let (i, j) = ix.pair(k);
+        let (a, c) = (b.fx[k], b.fy[k]);
+        *ix.at(fx, i) += a;
+        *ix.at(fy, i) += c;
+        *ix.at(fx, j) -= a;
+        *ix.at(fy, j) -= c;
+        sums.du += b.du[k];
+        if FULL {
+            sums.energy += b.energy[k];
+            sums.virial += b.virial[k];
+            sums.d2u += b.d2u[k];
+        }
+    }
 }
 
 impl<S: Scalar, R: AsRef<[S]> + AsMut<[S]>, U: AsRef<[u32]> + AsMut<[u32]>> VerletList<S, R, U> {
@@ -507,22 +626,29 @@ impl<S: Scalar, R: AsRef<[S]> + AsMut<[S]>, U: AsRef<[u32]> + AsMut<[u32]>> Verl
             let end = (start + BLOCK).min(pi.len());
             let (bi, bj) = (&pi[start..end], &pj[start..end]);
             let bd = &dist[start..end];
-            pair_block::<S, FULL, HERTZ>(geom, gamma, eps, bi, bj, bd, x, y, &mut b);
             let len = end - start;
-            for k in 0..len {
-                let (i, j) = (clamp(bi[k], last), clamp(bj[k], last));
-                let (a, c) = (b.fx[k], b.fy[k]);
-                fx[i] += a;
-                fy[i] += c;
-                fx[j] -= a;
-                fy[j] -= c;
-                du += b.du[k];
-                if FULL {
-                    energy += b.energy[k];
-                    virial += b.virial[k];
-                    d2u += b.d2u[k];
+            let mut sums = Sums {
+                energy,
+                du,
+                virial,
+                d2u,
+            };
+            match Verified::new(bi, bj, n) {
+                Some(ix) => {
+                    pair_block::<S, _, FULL, HERTZ>(geom, gamma, eps, &ix, bd, x, y, &mut b);
+                    scatter::<S, _, FULL>(&ix, &b, len, fx, fy, &mut sums);
+                }
+                None => {
+                    let ix = Clamped {
+                        pi: bi,
+                        pj: bj,
+                        last,
+                    };
+                    pair_block::<S, _, FULL, HERTZ>(geom, gamma, eps, &ix, bd, x, y, &mut b);
+                    scatter::<S, _, FULL>(&ix, &b, len, fx, fy, &mut sums);
                 }
             }
+            (energy, du, virial, d2u) = (sums.energy, sums.du, sums.virial, sums.d2u);
             if FULL {
                 // Integer counts: any order gives the same sum.
                 let chunks = b.contact[..len].chunks_exact(LANES);
