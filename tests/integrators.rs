@@ -224,3 +224,50 @@ fn ros2_is_stable_up_to_the_particle_modes_limit() {
         "Heun at 4x its limit: perturbation grew only {heun_there}x"
     );
 }
+
+/// With `dt c >> 1` the strain is slaved to the particles: its rate is what
+/// keeps `dU/dgamma` at `A sigma - gamma_dot / D_gamma` while the particles
+/// move. A W whose strain row held the strain's own stiffness alone would
+/// let the strain lag, and keep it moving only through a residual
+/// `D_gamma (A sigma - dU/dgamma)` about `0.7 c dt` times the rate it
+/// applies (5 to 10 times here): a stress deficit felt by the particles, a
+/// power balance off by `O(dt)`. With the coupling row the residual at a
+/// step's start is the rate the step applies, as in the exact dynamics, and
+/// the power balance closes.
+#[test]
+fn ros2_strain_tracks_the_particles_without_lag() {
+    let mut sys = relaxed(256, 0.83, 5, 1e-3, 400);
+    let mut list = verlet_list::<f64>(sys.len());
+    let (dt, sigma, skip, steps) = (0.2, 1e-3, 1500, 1500);
+    let p = *sys.params();
+    let c = p.strain_mobility * sys.measure(&mut list).unwrap().d2u_dgamma2;
+    assert!(c * dt > 5.0, "not the stiff regime: c dt = {}", c * dt);
+    let (mut applied, mut residual, mut power_in, mut dissipated) = (0.0, 0.0, 0.0, 0.0);
+    let mut u_start = 0.0;
+    for k in 0..skip + steps {
+        let area = sys.geometry().area();
+        let r = sys.step_with(&mut list, dt, Integrator::Ros2).unwrap();
+        if k < skip {
+            continue;
+        }
+        if k == skip {
+            u_start = r.energy;
+        }
+        applied += r.gamma_dot;
+        residual += r.gamma_dot_start;
+        power_in += area * sigma * r.gamma_dot * dt;
+        dissipated += (p.mobility * r.sum_f2 + r.gamma_dot * r.gamma_dot / p.strain_mobility) * dt;
+    }
+    let u_end = sys.measure(&mut list).unwrap().energy;
+    let ratio = residual / applied;
+    let balance = (power_in - dissipated - (u_end - u_start)) / power_in;
+    eprintln!(
+        "c dt = {}, residual/applied = {ratio}, power balance {balance}",
+        c * dt
+    );
+    assert!(
+        (0.8..1.25).contains(&ratio),
+        "mean residual rate / applied rate = {ratio} (1 without lag)"
+    );
+    assert!(balance.abs() < 1e-3, "power balance off by {balance}");
+}

@@ -2,8 +2,8 @@
 //! W-method (ROS2) that treats the strain mode linearly implicitly, so that
 //! its stiffness, which grows with N, does not bound the step.
 //!
-//! Both are two-stage, second-order methods with two force evaluations per
-//! step, the second at the predicted state (the strain included). For the
+//! Both are two-stage, second-order methods, the second stage at the
+//! predicted state (the strain included). For the
 //! state `y = (x_i, y_i, gamma)` with `y' = f(y)`:
 //!
 //! - **Heun** (explicit trapezoidal): `k1 = f(y)`, `k2 = f(y + dt k1)`,
@@ -12,17 +12,33 @@
 //! - **ROS2** (Verwer, Spee, Blom and Hundsdorfer, SIAM J. Sci. Comput. 20,
 //!   1456 (1999); second order for any approximation `J` of the Jacobian):
 //!   `W = I - g dt J`, `W k1 = f(y)`, `W k2 = f(y + dt k1) - 2 k1`,
-//!   `y' = y + dt (3/2 k1 + 1/2 k2)`, `g = 1 + 1/sqrt(2)`. Here `J` is the
-//!   strain's own stiffness alone, `J = diag(0, ..., 0, -c)` with
+//!   `y' = y + dt (3/2 k1 + 1/2 k2)`, `g = 1 + 1/sqrt(2)`. Here `J` is
+//!   zero but for its strain row: the strain's own stiffness `-c`, with
 //!   `c = D_gamma d2U/dgamma2 >= 0` at the start of the step (clamped at 0),
-//!   so `W` is diagonal: on the particles `W = 1` and the method *is* Heun's
-//!   (the same formulas are used, so the same bits), and on the strain
-//!   inverting `W` is one division by `w = 1 + g dt c`. With no contacts
-//!   (`c = 0`) or under rate control (no strain mode) it is exactly Heun,
-//!   bit for bit. With `dt c >> 1` the strain relaxes to its quasi-static
-//!   value (the method is L-stable for the strain mode: the stability
-//!   function vanishes at infinity), and the step is limited by the
-//!   particle modes alone ([`crate::System::stiffness_for`]).
+//!   and the coupling `a = d(dgamma/dt)/dx`, how the strain rate changes as
+//!   the particles move. `W` is then lower triangular: on the particles
+//!   `W = 1` and the method *is* Heun's (the same formulas are used, so the
+//!   same bits), and the strain's stage is `k_gamma = (f_gamma + g dt a.k_x)
+//!   / w` with `w = 1 + g dt c`. With no contacts (`c = 0`) or under rate
+//!   control (no strain mode) it is exactly Heun, bit for bit. With `dt c >>
+//!   1` the strain relaxes to its quasi-static value (the method is L-stable
+//!   for the strain mode: the stability function vanishes at infinity), and
+//!   the step is limited by the particle modes alone
+//!   ([`crate::System::stiffness_for`]).
+//!
+//!   The coupling is what keeps the slaved strain from lagging. Without it
+//!   (`J = diag(0, ..., -c)`) the strain keeps pace with the particles only
+//!   through a residual `D_gamma (A sigma - dU/dgamma)` about `0.7 c dt`
+//!   times the rate it applies, a shear-stress deficit of relative size
+//!   `~0.7 dt (d2U/dgamma2) gamma_dot / (A sigma)` that the particles feel
+//!   and the power balance shows (5e-3 at dt = 0.2 near jamming). `a` is
+//!   needed only along the stage velocities: along the first, `a.k1 =
+//!   (f_gamma(x + dt k1, gamma) - f_gamma(x, gamma)) / dt`, one more force
+//!   evaluation at the predicted positions and the old strain; `J`'s row is
+//!   `a` projected on `k1`, so `a.k2 = a.k1 (k1.k2)/|k1|^2`. That `J` is fixed
+//!   for the step, as a W-method needs, so the method stays second order.
+//!   A ROS2 step with contacts under stress control costs three force
+//!   evaluations, Heun's two.
 
 use crate::error::StepError;
 use crate::forces::{max_abs, Measurement};
@@ -168,9 +184,39 @@ impl<S: Scalar, B: AsRef<[S]> + AsMut<[S]>> System<S, B> {
             xp[i] = x[i] + dt * k1x[i];
             yp[i] = y[i] + dt * k1y[i];
         }
-        // The strain's first stage, W k1 = f: k1 = f / w (= f exactly for
-        // w = 1).
-        let k1g = if w == S::one() { gd0 } else { gd0 / w };
+        // ROS2's coupling: the strain row of `J` also holds how the strain
+        // rate changes as the particles move, `a . v` with `a = d(dgamma/dt)
+        // / dx` (see `coupling`); measured along the first stage's
+        // velocities by a difference of `dU/dgamma` over the stage at fixed
+        // strain.
+        let alpha = if w == S::one() {
+            S::zero()
+        } else {
+            nb.rebuild(&self.geom, xp, yp, self.radius.as_ref(), self.cutoff)?;
+            let ma = evaluate(
+                &self.geom,
+                gamma0,
+                &self.params,
+                self.cutoff,
+                nb,
+                xp,
+                yp,
+                self.radius.as_ref(),
+                fxp,
+                fyp,
+                false,
+            );
+            let moved = strain_rate(&self.params, self.geom.area(), ma.du_dgamma);
+            (moved - gd0) / dt
+        };
+        let g_dt = S::from_f64(ROS2_GAMMA) * dt;
+        // The strain's first stage, (W k1)_gamma = f_gamma: k1 = (f + g dt
+        // a.k1x) / w (= f exactly for w = 1).
+        let k1g = if w == S::one() {
+            gd0
+        } else {
+            (gd0 + g_dt * alpha) / w
+        };
         let dgamma_pred = dt * k1g;
         let gamma_p = gamma0 + dgamma_pred;
 
@@ -193,6 +239,20 @@ impl<S: Scalar, B: AsRef<[S]> + AsMut<[S]>> System<S, B> {
         );
         let gdp = strain_rate(&self.params, self.geom.area(), mp.du_dgamma);
         let half_dt = dt * S::half();
+        // ROS2's second particle stage is `f(pred) - 2 k1`; its overlap with
+        // the first, `k1 . k2 / |k1|^2`, carries the coupling to the second
+        // strain stage (`a` is known along `k1` only: J's strain row is `a`
+        // projected on `k1`, a fixed matrix for the step, as a W-method
+        // needs).
+        let (mut k12, mut k11) = (S::zero(), S::zero());
+        if w != S::one() {
+            for i in 0..n {
+                let k2x = mobility * (fxp[i] - gamma_p * fyp[i]) - (k1x[i] + k1x[i]);
+                let k2y = mobility * fyp[i] - (k1y[i] + k1y[i]);
+                k12 += k1x[i] * k2x + k1y[i] * k2y;
+                k11 += k1x[i] * k1x[i] + k1y[i] * k1y[i];
+            }
+        }
         for i in 0..n {
             let k2x = mobility * (fxp[i] - gamma_p * fyp[i]);
             let k2y = mobility * fyp[i];
@@ -211,7 +271,12 @@ impl<S: Scalar, B: AsRef<[S]> + AsMut<[S]>> System<S, B> {
             // W k2 = f(pred) - 2 k1; the step applies 3/2 k1 + 1/2 k2, and
             // the second stage changes the predictor's strain by
             // dt (1/2 k1 + 1/2 k2).
-            let k2g = (gdp - (k1g + k1g)) / w;
+            let along = if k11 > S::zero() {
+                k12 / k11
+            } else {
+                S::zero()
+            };
+            let k2g = (gdp - (k1g + k1g) + g_dt * alpha * along) / w;
             let applied = S::from_f64(1.5) * k1g + S::half() * k2g;
             (applied, half_dt * (k1g + k2g))
         };

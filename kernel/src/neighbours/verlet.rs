@@ -389,7 +389,7 @@ struct Block<S> {
 ///
 /// `x` and `y` have one entry per particle of the build (at least one).
 #[inline(always)]
-#[allow(clippy::too_many_arguments)]
+#[allow(clippy::too_many_arguments, clippy::needless_range_loop)]
 fn pair_block<S: Scalar, I: Indices, const FULL: bool, const HERTZ: bool>(
     geom: &LeesEdwards<S>,
     gamma: S,
