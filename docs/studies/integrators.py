@@ -9,9 +9,10 @@ matplotlib is installed) into OUT:
          at its automatic dt, several seeds per point, mean +- the error of
          the mean over seeds (the seed-to-seed spread, which includes each
          run's own statistical error).
-  timing wall time per unit strain against N for both integrators (same
-         machine, same sitting), from each run's own step count and the
-         wall seconds in its run.log.
+  timing wall time per unit time and per unit strain against N for both
+         integrators (same machine, same sitting, the same steady start at
+         each N), from each run's own step count and the wall seconds in its
+         run.log.
 
     python3 docs/studies/integrators.py dt --out docs/studies/dt
     python3 docs/studies/integrators.py timing --out docs/studies/timing
@@ -114,25 +115,42 @@ def dt_study(a):
 
 
 def timing(a):
+    """Both integrators from the same steady state at each N (a ROS2 run of
+    strain 1 from the random start), Heun for a strain that shrinks as 1/N
+    (its cost per unit strain grows as N^2), ROS2 for strain 1. The wall
+    time per unit of simulated time is the clean comparison (the strain a
+    short window covers fluctuates with the flow); per unit strain it is that
+    over the run's mean strain rate."""
     out = Path(a.out)
     out.mkdir(parents=True, exist_ok=True)
     rows = []
+    base = {"rho": a.rho[0], "sigma": a.sigma[0], "transient": 0.0, "seed": 1,
+            "sample_every": 1000, "frame_every": 0, "checkpoint_every": 600}
     for n in a.n:
+        prep, _ = run(a.bin, out / "runs" / f"n{n}_prep",
+                      dict(base, n=n, strain=1.0, integrator='"ros2"'))
+        start = out / "runs" / f"n{n}_prep" / "final.xyz"
         for integ in ["heun", "ros2"]:
-            sets = {"n": n, "rho": a.rho[0], "sigma": a.sigma[0], "strain": a.strain,
-                    "transient": a.transient, "seed": 1, "integrator": f'"{integ}"',
-                    "sample_every": 1000, "frame_every": 0, "checkpoint_every": 600}
+            strain = a.heun_strain * 256 / n if integ == "heun" else a.strain
+            sets = dict(base, strain=strain, integrator=f'"{integ}"', init=f'"{start}"')
+            del sets["rho"], sets["seed"]
             s, wall = run(a.bin, out / "runs" / f"n{n}_{integ}", sets)
             rows.append({"n": n, "integrator": integ, "dt": s["dt"], "steps": s["steps"],
-                         "strain": s["strain"], "wall_s": wall,
+                         "strain": s["strain"], "time": s["time"], "wall_s": wall,
+                         "us_per_step": 1e6 * wall / s["steps"],
+                         "wall_per_time_s": wall / s["time"],
                          "wall_per_strain_s": wall / s["strain"]})
             print(rows[-1], flush=True)
     by = {(r["n"], r["integrator"]): r for r in rows}
     for r in rows:
         h = by.get((r["n"], "heun"))
-        r["heun_over_ros2"] = (h["wall_per_strain_s"] / r["wall_per_strain_s"]) if h and r["integrator"] == "ros2" else None
+        ros2 = r["integrator"] == "ros2" and h
+        r["heun_over_ros2_per_time"] = h["wall_per_time_s"] / r["wall_per_time_s"] if ros2 else None
+        r["heun_over_ros2_per_strain"] = h["wall_per_strain_s"] / r["wall_per_strain_s"] if ros2 else None
     write_table(out / "timing.csv", out / "timing.md", rows,
-                ["n", "integrator", "dt", "steps", "strain", "wall_s", "wall_per_strain_s", "heun_over_ros2"])
+                ["n", "integrator", "dt", "steps", "strain", "time", "wall_s", "us_per_step",
+                 "wall_per_time_s", "wall_per_strain_s", "heun_over_ros2_per_time",
+                 "heun_over_ros2_per_strain"])
 
 
 def fmt(v):
@@ -201,12 +219,18 @@ def main():
                    help="which integrators' runs to make (heun first: the fixed-dt ROS2 runs start from its final states)")
     p.add_argument("--strain", type=float, default=4.0)
     p.add_argument("--transient", type=float, default=1.0)
+    p.add_argument("--heun-strain", type=float, default=1.0,
+                   help="timing: Heun's strain at N = 256 (scaled as 256/N)")
     a = p.parse_args()
     if a.study == "dt":
         a.n = a.n or [256, 1024]
         dt_study(a)
     else:
         a.n = a.n or [256, 512, 1024, 2048, 4096]
+        if a.rho == [0.83]:
+            a.rho = [0.84]
+        if a.strain == 4.0:
+            a.strain = 1.0
         timing(a)
 
 

@@ -49,8 +49,8 @@ key_table! {
     aspect: f64 = 1.0, where 0.25 <= x <= 4;
     /// floating-point type of the simulation state
     scalar: ScalarKind = ScalarKind::F64;
-    /// time integrator: heun (explicit, the reference) or ros2 (strain implicit; dt set by the particles, not N)
-    integrator: IntegratorKind = IntegratorKind::Heun;
+    /// time integrator: ros2 (strain implicit; dt set by the particles, not N; Heun's method exactly under rate control) or heun (explicit, the reference)
+    integrator: IntegratorKind = IntegratorKind::Ros2;
     /// strain discarded before averaging
     transient: f64 = 1.0, where 0 <= x <= 1e7 as "[0, strain)";
     /// steps between time-series rows

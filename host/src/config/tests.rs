@@ -493,7 +493,7 @@ fn unusual(ensemble: EnsembleKind, init: Option<String>) -> RunConfig {
         d_gamma: 0.001,
         aspect: 0.25,
         scalar: ScalarKind::F32,
-        integrator: IntegratorKind::Ros2,
+        integrator: IntegratorKind::Heun,
         transient: 9_999_999.999_999_998,
         sample_every: 1_000_000_000,
         frame_every: 0.0,
@@ -876,7 +876,7 @@ fn every_key_set_in_a_file_round_trips() {
 fn checkpoint_encoding_of_the_config_is_unchanged() {
     // postcard bytes of the defaults, as the config.rs before the key table
     // wrote them into a checkpoint (alpha as the f64 2.0, init as a string),
-    // with the integrator key after scalar (variant 0, heun)
+    // with the integrator key after scalar (variant 1, ros2, the default)
     let hex: String = encoded(&RunConfig::default())
         .iter()
         .map(|b| format!("{b:02x}"))
@@ -889,7 +889,7 @@ fn checkpoint_encoding_of_the_config_is_unchanged() {
 }
 
 /// See [`checkpoint_encoding_of_the_config_is_unchanged`].
-const DEFAULTS_POSTCARD: &str = "80028fc2f5285c8fea3f00fca9f1d24d62503f2d431cebe2361a3f00000001000000000000000040000000000000f03f000000000000f03f000000000000f03f0000000000000000f03f64000000000000e03fc801000000000000d03f000000000000f03f000000000000e03f8dedb5a0f7c6b03e0000000000004e40";
+const DEFAULTS_POSTCARD: &str = "80028fc2f5285c8fea3f00fca9f1d24d62503f2d431cebe2361a3f00000001000000000000000040000000000000f03f000000000000f03f000000000000f03f0001000000000000f03f64000000000000e03fc801000000000000d03f000000000000f03f000000000000e03f8dedb5a0f7c6b03e0000000000004e40";
 
 #[test]
 fn defaults_are_valid_and_strain_target() {

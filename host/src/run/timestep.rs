@@ -12,6 +12,7 @@
 use super::state::RunState;
 use super::{RunError, RunOptions};
 use crate::checkpoint;
+use crate::config::EnsembleKind;
 use anyhow::{bail, Context, Result};
 use shearjam_kernel::{Integrator, Measurement, Neighbours, Scalar, Stiffness, System};
 use std::path::Path;
@@ -33,6 +34,7 @@ const MAX_STEP_DISPLACEMENT: f64 = 0.05;
 /// Chooses the automatic dt from a stiffness estimate and the current speeds.
 fn auto_dt(
     method: Integrator,
+    stress: bool,
     safety: f64,
     stiff: &Stiffness,
     m: &Measurement<f64>,
@@ -54,9 +56,11 @@ fn auto_dt(
     } else {
         f64::INFINITY
     };
+    // Under rate control there is no strain mode and a ROS2 step is Heun's,
+    // bit for bit: so is its dt.
     let cap = match method {
-        Integrator::Heun => DT_MAX,
-        Integrator::Ros2 => DT_MAX_ROS2,
+        Integrator::Ros2 if stress => DT_MAX_ROS2,
+        _ => DT_MAX,
     };
     stable.min(by_speed).min(by_shear).min(cap)
 }
@@ -94,7 +98,14 @@ pub(super) fn choose<S: Scalar, N: Neighbours<S>>(
     st.kin.lambda_max = stiff.lambda_max;
     let cutoff = sys.cutoff().to_f64();
     if st.kin.dt_auto {
-        st.kin.dt = auto_dt(method, st.config.dt_safety, &stiff, &in_f64(&m), cutoff);
+        st.kin.dt = auto_dt(
+            method,
+            st.config.ensemble == EnsembleKind::Stress,
+            st.config.dt_safety,
+            &stiff,
+            &in_f64(&m),
+            cutoff,
+        );
     } else if st.kin.dt >= stiff.stable_dt() {
         if !opts.allow_unstable {
             return Err(RunError::Input(format!(
@@ -139,6 +150,7 @@ pub(super) fn recheck<S: Scalar, N: Neighbours<S>>(
         let m = crate::dispatch::measure(sys, cells)?;
         let want = auto_dt(
             method,
+            st.config.ensemble == EnsembleKind::Stress,
             st.config.dt_safety,
             &stiff,
             &in_f64(&m),
