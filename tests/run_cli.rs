@@ -289,8 +289,9 @@ const LONG: [&str; 6] = [
     "checkpoint_every=1",
 ];
 
-/// `LONG` at strain 6: about 145000 steps, so a run stopped after its first
-/// few thousand steps has nearly all of them left at any speed.
+/// `LONG` at strain 6: about 145000 steps with Heun, about 12 times fewer with ROS2 (the
+/// default), so a run stopped after its first few thousand steps has most of
+/// them left at any speed.
 fn long_sets(strain: f64) -> Vec<String> {
     let mut sets: Vec<String> = LONG.iter().map(|s| s.to_string()).collect();
     sets.push(format!("strain={strain}"));
@@ -369,7 +370,10 @@ fn a_killed_run_resumes_bit_for_bit() {
 #[test]
 fn sigterm_checkpoints_and_exits_3_then_resumes_bit_for_bit() {
     let tmp = tempfile::tempdir().unwrap();
-    let sets = long_sets(6.0);
+    // Heun here, the default (ROS2) in the SIGKILL test: both integrators
+    // resume bit for bit.
+    let mut sets = long_sets(6.0);
+    sets.push("integrator=\"heun\"".to_owned());
     let whole = tmp.path().join("whole");
     let refs: Vec<&str> = sets.iter().map(String::as_str).collect();
     run_ok(&whole, &refs);

@@ -16,6 +16,7 @@ matplotlib is installed) into OUT:
 
     python3 docs/studies/integrators.py dt --out docs/studies/dt
     python3 docs/studies/integrators.py timing --out docs/studies/timing
+    python3 docs/studies/integrators.py merge --out ALL DIR1 DIR2 ...
 
 Every run is a plain `shearjam run` (the binary from `cargo build
 --release`, or --bin); a finished run folder is reused, so an interrupted
@@ -77,7 +78,11 @@ def dt_study(a):
                     "transient": a.transient, "sample_every": 1000,
                     "frame_every": 0, "checkpoint_every": 600,
                 }
-                cases = [("heun", None)] + [("ros2", dt) for dt in a.dts] + [("ros2", None)]
+                # "cont": Heun again at its automatic dt, from its own final
+                # state, the protocol of the fixed-dt ROS2 runs (which start
+                # there too): it separates the start from the integrator.
+                cases = ([("heun", None), ("heun", "cont")] + [("ros2", dt) for dt in a.dts]
+                         + [("ros2", None)])
                 cases = [c for c in cases if c[0] in a.integrators]
                 for integ, dt in cases:
                     results = []
@@ -91,13 +96,14 @@ def dt_study(a):
                             heun = f"n{n}_rho{rho}_s{sigma}_heun_dtauto_seed{seed}"
                             del sets["n"], sets["rho"], sets["seed"]
                             sets["init"] = f'"{out / "runs" / heun / "final.xyz"}"'
-                            sets["dt"] = dt
+                            if dt != "cont":
+                                sets["dt"] = dt
                         tag = f"n{n}_rho{rho}_s{sigma}_{integ}_dt{dt or 'auto'}_seed{seed}"
                         s, wall = run(a.bin, out / "runs" / tag, sets)
                         results.append((s, wall))
                     row = {"n": n, "rho": rho, "sigma": sigma, "integrator": integ,
                            "dt": mean_err([s["dt"] for s, _ in results])[0],
-                           "dt_rule": "auto" if dt is None else "fixed",
+                           "dt_rule": {None: "auto", "cont": "auto, continued"}.get(dt, "fixed"),
                            "seeds": len(results),
                            "jammed": sum(bool(s["jammed"]) for s, _ in results),
                            "steps_per_strain": mean_err([s["steps"] / s["strain"] for s, _ in results])[0],
@@ -153,6 +159,31 @@ def timing(a):
                  "heun_over_ros2_per_strain"])
 
 
+def merge(a):
+    """One table and one figure from several dt studies' dt_study.csv."""
+    out = Path(a.out)
+    out.mkdir(parents=True, exist_ok=True)
+    rows, cols = [], None
+    for d in a.dirs:
+        with open(Path(d) / "dt_study.csv") as f:
+            r = csv.DictReader(f)
+            cols = cols or r.fieldnames
+            for row in r:
+                rows.append({k: num(v) for k, v in row.items()})
+    write_table(out / "dt_study.csv", out / "dt_study.md", rows, cols)
+    plot_dt(rows, out / "dt_study.png")
+
+
+def num(v):
+    if v == "":
+        return None
+    try:
+        x = float(v)
+        return int(x) if x.is_integer() and "." not in v and "e" not in v else x
+    except ValueError:
+        return v
+
+
 def fmt(v):
     if v is None:
         return ""
@@ -182,32 +213,56 @@ def plot_dt(rows, path):
         print("matplotlib not installed: no figure", file=sys.stderr)
         return
     groups = sorted({(r["n"], r["rho"], r["sigma"]) for r in rows})
-    fig, axes = plt.subplots(1, 2, figsize=(10, 4))
-    for (n, rho, sigma) in groups:
-        g = [r for r in rows if (r["n"], r["rho"], r["sigma"]) == (n, rho, sigma) and r["inv_eta"] is not None]
-        heun = [r for r in g if r["integrator"] == "heun"]
-        ros2 = sorted([r for r in g if r["integrator"] == "ros2"], key=lambda r: r["dt"])
+    quantities = [("inv_eta", "inverse viscosity"), ("pressure", "pressure"),
+                  ("contacts", "contact number")]
+    fig, axes = plt.subplots(1, 3, figsize=(13, 4.2))
+    for gi, (n, rho, sigma) in enumerate(groups):
+        g = [r for r in rows if (r["n"], r["rho"], r["sigma"]) == (n, rho, sigma)
+             and r["inv_eta"] is not None]
+        ref = [r for r in g if r["integrator"] == "heun" and r["dt_rule"] == "auto"]
+        if not ref:
+            continue
+        ref = ref[0]
         label = f"N={n}, rho={rho}, sigma={sigma:g}"
-        for ax, q in zip(axes, ["inv_eta", "contacts"]):
-            line = ax.errorbar([r["dt"] for r in ros2], [r[q] for r in ros2],
-                               yerr=[r[q + "_err"] or 0 for r in ros2], marker="o", label=f"ROS2, {label}")
+        # Side by side within a group, so the bars do not hide each other.
+        shift = 1.0 + 0.03 * (gi - (len(groups) - 1) / 2)
+        for ax, (q, _) in zip(axes, quantities):
+            def rel(r):
+                e = math.hypot((r[q + "_err"] or 0) / r[q], (ref[q + "_err"] or 0) / ref[q])
+                return r[q] / ref[q], e * r[q] / ref[q]
+            fixed = sorted([r for r in g if r["integrator"] == "ros2" and r["dt_rule"] == "fixed"],
+                           key=lambda r: r["dt"])
+            v = [rel(r) for r in fixed]
+            line = ax.errorbar([r["dt"] * shift for r in fixed], [x for x, _ in v],
+                               yerr=[e for _, e in v], marker="o", ms=4, capsize=2,
+                               label=f"ROS2 fixed dt, {label}")
             c = line[0].get_color()
-            for h in heun:
-                ax.errorbar([h["dt"]], [h[q]], yerr=[h[q + "_err"] or 0], marker="s",
-                            mfc="none", color=c, ls="none", label=f"Heun (automatic dt), {label}")
-    for ax, q in zip(axes, ["inverse viscosity $\\eta^{-1}$", "contact number $z$"]):
+            for r in g:
+                if r is ref or r in fixed:
+                    continue
+                x, e = rel(r)
+                marker = "*" if r["integrator"] == "ros2" else "s"
+                ax.errorbar([r["dt"] * shift], [x], yerr=[e], marker=marker, ms=7, mfc="none",
+                            color=c, ls="none", capsize=2)
+            ax.errorbar([ref["dt"] * shift], [1.0], yerr=[(ref[q + "_err"] or 0) / ref[q]],
+                        marker="D", color=c, ls="none", capsize=2)
+    for ax, (_, name) in zip(axes, quantities):
+        ax.axhline(1.0, color="grey", lw=0.8)
         ax.set_xscale("log")
         ax.set_xlabel("time step dt")
-        ax.set_ylabel(q)
+        ax.set_ylabel(f"{name} / Heun's (automatic dt)")
     axes[0].legend(fontsize=6)
-    fig.suptitle("Heun (open squares, its automatic dt) vs ROS2 (circles) against dt; mean over seeds")
+    fig.suptitle("Against Heun at its automatic dt (diamonds, random start): ROS2 at fixed dt (circles, "
+                 "continued from Heun's end), Heun continued (open squares), ROS2 automatic (open stars); "
+                 "mean over seeds", fontsize=8)
     fig.tight_layout()
     fig.savefig(path, dpi=120)
 
 
 def main():
     p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    p.add_argument("study", choices=["dt", "timing"])
+    p.add_argument("study", choices=["dt", "timing", "merge"])
+    p.add_argument("dirs", nargs="*", help="merge: the dt studies' folders")
     p.add_argument("--out", required=True)
     p.add_argument("--bin", default=str(ROOT / "target" / "release" / "shearjam"))
     p.add_argument("--n", type=int, nargs="+", default=None)
@@ -222,7 +277,9 @@ def main():
     p.add_argument("--heun-strain", type=float, default=1.0,
                    help="timing: Heun's strain at N = 256 (scaled as 256/N)")
     a = p.parse_args()
-    if a.study == "dt":
+    if a.study == "merge":
+        merge(a)
+    elif a.study == "dt":
         a.n = a.n or [256, 1024]
         dt_study(a)
     else:
