@@ -208,6 +208,24 @@ fn same_seed_gives_identical_output() {
     }
 }
 
+/// `rho` in summary.json is the requested density, exactly as given (what a
+/// sweep groups and fits on); the realised packing fraction is `phi`.
+#[test]
+fn summary_rho_is_the_requested_density_and_phi_the_realised_one() {
+    let tmp = tempfile::tempdir().unwrap();
+    for rho in ["0.80", "0.84", "0.7"] {
+        let s = run_ok(
+            &tmp.path().join(rho),
+            &["n=32", &format!("rho={rho}"), "strain=0.02", "transient=0"],
+        );
+        let want: f64 = rho.parse().unwrap();
+        assert_eq!(num(&s, "rho"), want, "rho {rho}: {s}");
+        assert!((num(&s, "phi") - want).abs() < 1e-12, "phi: {s}");
+        let area: f64 = num(&s, "lx") * num(&s, "ly");
+        assert!(area > 0.0);
+    }
+}
+
 fn frames(path: &Path) -> Vec<Snapshot> {
     let mut r = GsdReader::open(path).unwrap();
     (0..r.frames())

@@ -105,13 +105,19 @@ enum Branch {
     Unknown,
 }
 
+/// Densities within this of `rho_c` count as at `rho_c`: left out of Figs.
+/// 1b, 3 and 4 (where `|rho - rho_c|` is an axis or a scale), so that a
+/// density that differs from `rho_c` only by rounding cannot put a point at
+/// `rho_c - rho = 1e-13` and stretch the axes.
+pub const AT_RHO_C: f64 = 1e-6;
+
 impl Branch {
     fn of(rho: f64, fit: Option<&CollapseFit>) -> Branch {
         match fit {
             None => Branch::Unknown,
+            Some(f) if (rho - f.rho_c.value).abs() <= AT_RHO_C => Branch::At,
             Some(f) if rho > f.rho_c.value => Branch::Above,
-            Some(f) if rho < f.rho_c.value => Branch::Below,
-            Some(_) => Branch::At,
+            Some(_) => Branch::Below,
         }
     }
     fn name(self) -> &'static str {
@@ -440,7 +446,7 @@ fn fig1b(data: &Data) -> Result<Figure<Row>, String> {
         .drawable
         .iter()
         .copied()
-        .filter(|p| same(p.sigma, sigma) && p.rho < rho_c)
+        .filter(|p| same(p.sigma, sigma) && Branch::of(p.rho, data.fit) == Branch::Below)
         .collect();
     if at.is_empty() {
         return Err(format!(
@@ -562,7 +568,7 @@ fn critical_amplitude(
         .filter_map(|p| {
             let d = (p.rho - fit.rho_c.value).abs();
             let y = y_of(p).filter(|y| y.is_finite() && *y > 0.0)?;
-            (d > 0.0).then(|| (p.sigma / d.powf(fit.delta.value), p.sigma, y))
+            (d > AT_RHO_C).then(|| (p.sigma / d.powf(fit.delta.value), p.sigma, y))
         })
         .collect();
     zs.sort_by(|a, b| b.0.total_cmp(&a.0));
@@ -662,7 +668,7 @@ fn fig3(data: &Data) -> Result<Figure<Row>, String> {
     let mut rows = Vec::new();
     for p in &pts {
         let d = (p.rho - rho_c).abs();
-        if d == 0.0 {
+        if d <= AT_RHO_C {
             at_rho_c += 1;
             continue;
         }
@@ -911,7 +917,7 @@ fn fig4(data: &Data, sweep_dir: &Path) -> Result<Figure<Row>, String> {
             let mut rows = Vec::new();
             for p in &pts {
                 let d = (p.rho - rho_c).abs();
-                if d == 0.0 {
+                if d <= AT_RHO_C {
                     continue;
                 }
                 let xi = p.xi.unwrap_or(1.0);
@@ -970,6 +976,57 @@ mod tests {
         assert_eq!(fmt_estimate(e(0.84153, 0.00042)), "0.84153 ± 0.00042");
         assert_eq!(fmt_estimate(e(1.65, 0.08)), "1.650 ± 0.080");
         assert_eq!(fmt_estimate(e(1.2, 0.0)), "1.2");
+    }
+
+    fn pt(index: usize, rho: f64, sigma: f64) -> Point {
+        let v = (0.85 - rho).abs().powf(1.6) + sigma;
+        Point {
+            index,
+            dir: None,
+            n: 256,
+            rho,
+            sigma,
+            inv_eta: Some(v),
+            inv_eta_err: Some(0.03 * v),
+            xi: Some(3.0),
+            xi_err: Some(0.1),
+            jammed: false,
+            stationary: Some(true),
+            area: None,
+        }
+    }
+
+    #[test]
+    fn a_density_at_rho_c_up_to_rounding_is_not_drawn_against_rho_c_minus_rho() {
+        // rho_c differs from the density 0.83 by rounding only: without the
+        // guard, 0.83 would sit at rho_c - rho = 1e-13 and z = 1e10.
+        let mut pts = Vec::new();
+        for (i, rho) in [0.80, 0.81, 0.82, 0.83, 0.84, 0.85].iter().enumerate() {
+            for (k, s) in [1e-4, 1e-3].iter().enumerate() {
+                pts.push(pt(2 * i + k, *rho, *s));
+            }
+        }
+        let e = |value| Estimate { value, err: 0.01 };
+        let fit = CollapseFit {
+            rho_c: e(0.83 + 1e-13),
+            beta: e(1.6),
+            delta: e(1.2),
+            nu: Some(e(0.6)),
+            quality: 1.0,
+            used: Vec::new(),
+            excluded: Vec::new(),
+            n_bootstrap: 10,
+        };
+        let data = Data::new(&pts, Some(&fit));
+        let f1b = fig1b(&data).unwrap();
+        let xs: Vec<f64> = panel_rows(&f1b.panels[0].0).iter().map(|r| r.x).collect();
+        assert_eq!(xs.len(), 3, "{xs:?}");
+        assert!(xs.iter().all(|x| *x > 5e-3), "{xs:?}");
+        let f3 = fig3(&data).unwrap();
+        let rows = panel_rows(&f3.panels[0].0);
+        assert_eq!(rows.len(), 10);
+        assert!(rows.iter().all(|r| r.x < 1e6 && (r.rho - 0.83).abs() > 1e-3));
+        assert!(f3.notes.iter().any(|n| n.contains("2 at rho = rho_c left out")));
     }
 
     #[test]

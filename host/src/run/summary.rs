@@ -13,8 +13,12 @@ use serde::Serialize;
 pub struct Summary {
     /// Particles.
     pub n: usize,
-    /// Packing fraction.
+    /// The requested packing fraction (the `rho` key, exactly as given; with
+    /// `init`, the realised one): what a sweep groups and fits on.
     pub rho: f64,
+    /// The realised packing fraction `sum pi r^2 / (Lx Ly)` of the packing
+    /// (equal to `rho` up to rounding for a random start).
+    pub phi: f64,
     /// "stress" or "rate".
     pub ensemble: EnsembleKind,
     /// Applied shear stress (stress ensemble), else null.
@@ -162,7 +166,8 @@ pub(super) fn summarize(st: &RunState, status: Status, final_energy: f64) -> Sum
     let n = st.kin.x.len();
     Summary {
         n,
-        rho: st.rho(),
+        rho: if cfg.init.is_some() { st.rho() } else { cfg.rho },
+        phi: st.rho(),
         ensemble: cfg.ensemble,
         sigma: stress.then_some(cfg.sigma),
         rate: (!stress).then_some(cfg.rate),
