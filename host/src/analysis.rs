@@ -78,7 +78,10 @@
 //!
 //! Left out, each with its reason in [`CollapseFit::excluded`]: jammed runs
 //! (no flowing state); no or a non-positive `inv_eta`; `sigma <= 0`; runs
-//! whose gamma-dot series failed the stationarity test; dilute points,
+//! whose gamma-dot series failed the stationarity test; rows that repeat
+//! a state point (same `N`, `rho`, `sigma`: other seeds), which are averaged
+//! into its first row with the spread between the seeds in the error
+//! ([`average_seeds`]); dilute points,
 //! `inv_eta > 0.5 Lx Ly` (half the no-contact value `D_gamma Lx Ly`: not in the
 //! critical regime); `sigma` above `--sigma-max`; where the same `(rho, sigma)`
 //! was run at several `N`, all but the largest `N` (finite size); during the
@@ -286,8 +289,98 @@ fn same(a: f64, b: f64) -> bool {
     (a - b).abs() <= 1e-9 * a.abs().max(b.abs())
 }
 
+/// Averages repeated runs of one state point (rows with the same `N`, `rho`
+/// and `sigma`: other seeds) into one point, so that a fit or a figure counts
+/// a state point once. The averaged point keeps the first row's index; its
+/// `inv_eta` and `xi` are the plain means over the runs, each with the error
+/// `max(sqrt(sum err_k^2) / k, s / sqrt(k))`: the propagated error bars or the
+/// standard error from the spread `s` between the runs, whichever is larger
+/// (the runs' own error bars may be too small, the spread of two runs is
+/// itself uncertain). A run without `xi` leaves `xi` to the others. Returns
+/// the points (state points in the order of their first row) and, for every
+/// other row of a group, `(index, reason)` naming the row it went into.
+pub fn average_seeds(points: &[&Point]) -> (Vec<Point>, Vec<(usize, String)>) {
+    let mut groups: Vec<Vec<&Point>> = Vec::new();
+    for p in points {
+        match groups
+            .iter_mut()
+            .find(|g| g[0].n == p.n && same(g[0].rho, p.rho) && same(g[0].sigma, p.sigma))
+        {
+            Some(g) => g.push(p),
+            None => groups.push(vec![p]),
+        }
+    }
+    let mut out = Vec::new();
+    let mut merged = Vec::new();
+    for g in groups {
+        if g.len() == 1 {
+            out.push(g[0].clone());
+            continue;
+        }
+        let first = g[0];
+        let mut p = first.clone();
+        let (inv, inv_err) = mean_with_spread(g.iter().map(|q| (q.inv_eta, q.inv_eta_err)));
+        p.inv_eta = inv;
+        p.inv_eta_err = inv_err;
+        let (xi, xi_err) = mean_with_spread(g.iter().map(|q| (q.xi, q.xi_err)));
+        p.xi = xi;
+        p.xi_err = xi_err;
+        let areas: Vec<f64> = g.iter().filter_map(|q| q.area).collect();
+        p.area = (!areas.is_empty()).then(|| areas.iter().sum::<f64>() / areas.len() as f64);
+        p.stationary = if g.iter().any(|q| q.stationary == Some(false)) {
+            Some(false)
+        } else if g.iter().all(|q| q.stationary == Some(true)) {
+            Some(true)
+        } else {
+            None
+        };
+        for q in &g[1..] {
+            merged.push((
+                q.index,
+                format!(
+                    "averaged with other seeds: into #{} ({} runs of N = {}, rho = {}, sigma = {:e})",
+                    first.index,
+                    g.len(),
+                    first.n,
+                    first.rho,
+                    first.sigma
+                ),
+            ));
+        }
+        out.push(p);
+    }
+    (out, merged)
+}
+
+/// The mean of the values present and its error (see [`average_seeds`]).
+fn mean_with_spread(
+    items: impl Iterator<Item = (Option<f64>, Option<f64>)>,
+) -> (Option<f64>, Option<f64>) {
+    let vals: Vec<(f64, Option<f64>)> = items
+        .filter_map(|(v, e)| v.filter(|v| v.is_finite()).map(|v| (v, e)))
+        .collect();
+    let k = vals.len();
+    if k == 0 {
+        return (None, None);
+    }
+    let kf = k as f64;
+    let mean = vals.iter().map(|v| v.0).sum::<f64>() / kf;
+    if k == 1 {
+        return (Some(mean), vals[0].1);
+    }
+    let errs: Vec<f64> = vals
+        .iter()
+        .filter_map(|v| v.1.filter(|e| e.is_finite() && *e >= 0.0))
+        .collect();
+    let propagated = (errs.len() == k).then(|| errs.iter().map(|e| e * e).sum::<f64>().sqrt() / kf);
+    let spread = (vals.iter().map(|v| (v.0 - mean).powi(2)).sum::<f64>() / (kf - 1.0)).sqrt();
+    let between = spread / kf.sqrt();
+    (Some(mean), Some(propagated.map_or(between, |p| p.max(between))))
+}
+
 /// Applies the selection rules of the module docs that do not depend on the
-/// fit (everything except `--rho-window` and overlap).
+/// fit (everything except `--rho-window` and overlap), after averaging the
+/// repeated seeds of a state point ([`average_seeds`]).
 pub fn select(points: &[Point], opts: &FitOptions) -> Selection {
     let mut sel = Selection::default();
     let mut valid = Vec::new();
@@ -321,6 +414,9 @@ pub fn select(points: &[Point], opts: &FitOptions) -> Selection {
             None => valid.push(p),
         }
     }
+    let (merged, averaged) = average_seeds(&valid);
+    sel.excluded.extend(averaged);
+    let valid: Vec<&Point> = merged.iter().collect();
     for p in &valid {
         let bigger = valid
             .iter()
@@ -1578,6 +1674,51 @@ mod tests {
         z.area = None;
         let sel = select(&[z], &FitOptions::default());
         assert!(sel.excluded[0].1.starts_with("inv_eta <= 0"));
+    }
+
+    #[test]
+    fn repeated_seeds_are_averaged_with_their_spread_in_the_error() {
+        let mut a = point(0, 256, 0.82, 1e-3, 1.0);
+        let mut b = point(1, 256, 0.82, 1e-3, 1.2);
+        let c = point(2, 256, 0.82, 2e-3, 2.0);
+        let d = point(3, 1024, 0.82, 1e-3, 1.5);
+        a.inv_eta_err = Some(0.01);
+        b.inv_eta_err = Some(0.01);
+        let (pts, merged) = average_seeds(&[&a, &b, &c, &d]);
+        assert_eq!(pts.len(), 3);
+        assert_eq!(merged.len(), 1);
+        assert_eq!(merged[0].0, 1);
+        assert!(merged[0].1.starts_with("averaged with other seeds: into #0"));
+        let m = &pts[0];
+        assert_eq!(m.index, 0);
+        assert!((m.inv_eta.unwrap() - 1.1).abs() < 1e-12);
+        // The spread between the seeds (0.1414 / sqrt 2) beats the error
+        // bars (0.01 / sqrt 2).
+        assert!((m.inv_eta_err.unwrap() - 0.1).abs() < 1e-12, "{m:?}");
+        // When the runs agree, the error bars are kept.
+        b.inv_eta = Some(1.0);
+        let (pts, _) = average_seeds(&[&a, &b]);
+        assert!((pts[0].inv_eta_err.unwrap() - 0.01 / 2f64.sqrt()).abs() < 1e-12);
+        // In a fit, three seeds of every state point count as one point each.
+        let one = synthetic::points(&Truth::default(), 6);
+        let mut three = Vec::new();
+        for s in 0..3u64 {
+            for p in synthetic::points(&Truth::default(), 10 + s) {
+                let mut p = p;
+                p.index += s as usize * one.len();
+                three.push(p);
+            }
+        }
+        let opts = FitOptions {
+            bootstrap: 4,
+            ..FitOptions::default()
+        };
+        let sel = select(&three, &opts);
+        assert_eq!(sel.usable.len(), one.len());
+        assert_eq!(sel.excluded.len(), 2 * one.len());
+        let a = analyze_collapse(&three, &opts).unwrap();
+        assert!(a.fit.used.iter().all(|i| *i < one.len()));
+        assert_eq!(a.usable, one.len());
     }
 
     #[test]

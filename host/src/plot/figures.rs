@@ -12,6 +12,8 @@
 //! What is drawn:
 //! - jammed points and points without a positive `inv_eta` never are (they are
 //!   counted in the notes);
+//! - rows that repeat a state point (other seeds) are drawn once, averaged
+//!   as the fit averages them ([`crate::analysis::average_seeds`]);
 //! - Figs. 2, 3 and 4 use, at each density, the largest N that has drawable
 //!   points (the paper's "systems large enough that finite size effects are
 //!   negligible"); one density keeps one colour and marker in all three;
@@ -70,7 +72,22 @@ pub fn plot_figures(
     std::fs::create_dir_all(out)
         .with_context(|| format!("cannot create the figure directory {}", out.display()))?;
     let mut report = PlotReport::default();
-    let data = Data::new(points, fit);
+    // Repeated seeds of a state point are drawn once, averaged as the fit
+    // averages them.
+    let (drawable, mut shown): (Vec<&Point>, Vec<Point>) = {
+        let (d, rest): (Vec<&Point>, Vec<&Point>) = points.iter().partition(|p| is_drawable(p));
+        (d, rest.into_iter().cloned().collect())
+    };
+    let (averaged, merged) = crate::analysis::average_seeds(&drawable);
+    shown.extend(averaged);
+    shown.sort_by_key(|p| p.index);
+    if !merged.is_empty() {
+        report.notes.push(format!(
+            "{} rows repeat a state point (other seeds) and are drawn averaged into its first row",
+            merged.len()
+        ));
+    }
+    let data = Data::new(&shown, fit);
     report.notes.push(data.summary_note());
 
     let figures: Vec<Result<Figure<Row>, String>> = vec![
@@ -201,10 +218,7 @@ struct Data<'a> {
 impl<'a> Data<'a> {
     fn new(points: &'a [Point], fit: Option<&'a CollapseFit>) -> Data<'a> {
         let jammed = points.iter().filter(|p| p.jammed).count();
-        let drawable: Vec<&Point> = points
-            .iter()
-            .filter(|p| !p.jammed && p.inv_eta.is_some_and(|v| v.is_finite() && v > 0.0))
-            .collect();
+        let drawable: Vec<&Point> = points.iter().filter(|p| is_drawable(p)).collect();
         let no_inv_eta = points.len() - jammed - drawable.len();
         let rhos = distinct(drawable.iter().map(|p| p.rho));
         let rho_decimals = decimals_to_tell_apart(&rhos);
@@ -263,6 +277,11 @@ impl<'a> Data<'a> {
     fn jammed_note(&self) -> Option<String> {
         (self.jammed > 0).then(|| format!("{} jammed points not shown", self.jammed))
     }
+}
+
+/// Not jammed, with a finite positive inv_eta.
+fn is_drawable(p: &Point) -> bool {
+    !p.jammed && p.inv_eta.is_some_and(|v| v.is_finite() && v > 0.0)
 }
 
 /// Same value up to rounding in the table.
