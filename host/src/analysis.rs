@@ -27,7 +27,7 @@
 //! A weighted (`1/dY^2`) least-squares polynomial in `X - X_i` through the
 //! neighbours gives `Y_fit = Y(X_i)` and its variance `dY_fit^2` from the
 //! normal equations: a quadratic when two or more other densities overlap
-//! (the default [`LocalFit::Quadratic`]; a straight line's interpolation error
+//! (the default [`LocalFit::Cubic`]; a straight line's interpolation error
 //! across a half-decade of sigma is larger than a 3% noise), a straight line
 //! when only one does or the quadratic is degenerate. Then
 //!
@@ -92,7 +92,7 @@
 //! 0.1%, both with a note.
 
 use crate::error::RunError;
-use crate::table::{self, CollapseFit, Estimate, Point};
+use crate::table::{self, CollapseFit, Estimate, Point, WindowFit};
 use anyhow::{Context, Result};
 use argmin::core::{CostFunction, Executor, State};
 use argmin::solver::neldermead::NelderMead;
@@ -125,13 +125,17 @@ const REL_ERR_FLOOR: f64 = 1e-3;
 /// Relative error assumed when no point of a table has one.
 const REL_ERR_DEFAULT: f64 = 0.05;
 
-/// How the master curve is approximated around each point.
+/// How another density's curve is interpolated at a point's scaled stress.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, ValueEnum, Serialize, Deserialize)]
 pub enum LocalFit {
-    /// A straight line through the bracketing neighbours.
+    /// Piecewise linear between the bracketing points.
     Linear,
-    /// A quadratic where two or more other densities overlap, else a line.
-    Quadratic,
+    /// Monotone piecewise cubic (PCHIP, Fritsch–Carlson) through the curve's
+    /// points: smooth, no overshoot; a straight line's interpolation error
+    /// across half a decade of sigma is comparable to a 3% noise.
+    #[value(alias = "quadratic")]
+    #[serde(alias = "quadratic")]
+    Cubic,
 }
 
 /// The side of `rho_c` a point lies on.
@@ -161,10 +165,13 @@ pub struct FitOptions {
     /// Fewest fraction of the points in play that must have neighbours
     /// (default 0.6).
     pub min_overlap: f64,
-    /// The local master-curve approximation (default quadratic).
+    /// The interpolation of the other densities' curves (default cubic).
     pub local: LocalFit,
     /// Starting values of `rho_c` (default 5), each with two `(beta, Delta)`.
     pub starts: usize,
+    /// Refit with the window changed (the densities nearest rho_c, the
+    /// largest stress left out) for the window error (default true).
+    pub window_refits: bool,
 }
 
 impl Default for FitOptions {
@@ -176,8 +183,9 @@ impl Default for FitOptions {
             sigma_max: None,
             rho_window: None,
             min_overlap: 0.6,
-            local: LocalFit::Quadratic,
+            local: LocalFit::Cubic,
             starts: 5,
+            window_refits: true,
         }
     }
 }
@@ -201,11 +209,8 @@ pub struct CollapseAnalysis {
     pub delta_xi: Option<Estimate>,
     /// Bootstrap replicates whose fit ended in a rejected region (left out).
     pub bootstrap_failed: usize,
-    /// The bootstrap replicates barely moved from the best fit (a spread
-    /// below 1e-3 of the searched rho_c range, or of Delta): the measure is
-    /// flat around it (the points that overlap change in jumps), so the
-    /// spread says nothing and rho_c, beta and Delta are not determined by
-    /// these data.
+    /// The data do not determine rho_c, beta and Delta (the reasons are in
+    /// `notes`, each starting `UNDETERMINED`): see [`judge`].
     pub undetermined: bool,
     /// Remarks for the report (assumed errors, why nu is missing, ...).
     pub notes: Vec<String>,
@@ -441,7 +446,8 @@ pub fn select(points: &[Point], opts: &FitOptions) -> Selection {
 // ---------------------------------------------------------------------------
 // The data in log variables and the measure
 
-/// One density: its points sorted by sigma.
+/// One density: its points sorted by sigma, in its own frame (`ln sigma`,
+/// `ln y`), with the slopes of its monotone cubic interpolant.
 #[derive(Clone, Debug)]
 struct Curve {
     rho: f64,
@@ -449,6 +455,68 @@ struct Curve {
     ln_sigma: Vec<f64>,
     ln_y: Vec<f64>,
     dy: Vec<f64>,
+    /// `d ln y / d ln sigma` at the points (Fritsch–Carlson).
+    slope: Vec<f64>,
+}
+
+impl Curve {
+    /// Recomputes the interpolant's slopes after `ln_y` changed.
+    fn refresh(&mut self) {
+        self.slope = pchip_slopes(&self.ln_sigma, &self.ln_y);
+    }
+
+    /// The curve at `u = ln sigma` inside its range: the interpolated
+    /// `ln y` and the variance of linear interpolation between the two
+    /// bracketing points' errors.
+    fn at(&self, u: f64, local: LocalFit) -> (f64, f64) {
+        let x = &self.ln_sigma;
+        let m = x.len();
+        let k = x.partition_point(|v| *v <= u).clamp(1, m - 1);
+        let j = k - 1;
+        let h = x[k] - x[j];
+        let t = if h > 0.0 {
+            ((u - x[j]) / h).clamp(0.0, 1.0)
+        } else {
+            0.0
+        };
+        let var = (1.0 - t).powi(2) * self.dy[j].powi(2) + t * t * self.dy[k].powi(2);
+        let (y0, y1) = (self.ln_y[j], self.ln_y[k]);
+        let v = match local {
+            LocalFit::Linear => y0 + t * (y1 - y0),
+            LocalFit::Cubic => {
+                let (t2, t3) = (t * t, t * t * t);
+                (2.0 * t3 - 3.0 * t2 + 1.0) * y0
+                    + (t3 - 2.0 * t2 + t) * h * self.slope[j]
+                    + (-2.0 * t3 + 3.0 * t2) * y1
+                    + (t3 - t2) * h * self.slope[k]
+            }
+        };
+        (v, var)
+    }
+}
+
+/// Fritsch–Carlson slopes of the monotone piecewise-cubic (PCHIP)
+/// interpolant through `(x, y)`, `x` increasing: zero at a local extremum,
+/// the weighted harmonic mean of the neighbouring secants elsewhere, and the
+/// end secants at the ends. No overshoot between points.
+fn pchip_slopes(x: &[f64], y: &[f64]) -> Vec<f64> {
+    let m = x.len();
+    if m < 2 {
+        return vec![0.0; m];
+    }
+    let h: Vec<f64> = x.windows(2).map(|w| (w[1] - w[0]).max(1e-300)).collect();
+    let d: Vec<f64> = (0..m - 1).map(|i| (y[i + 1] - y[i]) / h[i]).collect();
+    let mut s = vec![0.0; m];
+    s[0] = d[0];
+    s[m - 1] = d[m - 2];
+    for i in 1..m - 1 {
+        if d[i - 1] * d[i] > 0.0 {
+            let w1 = 2.0 * h[i] + h[i - 1];
+            let w2 = h[i] + 2.0 * h[i - 1];
+            s[i] = (w1 + w2) / (w1 / d[i - 1] + w2 / d[i]);
+        }
+    }
+    s
 }
 
 #[derive(Clone, Debug)]
@@ -475,6 +543,7 @@ fn build_data(items: &[(&Point, f64, f64)]) -> Data {
                     ln_sigma: Vec::new(),
                     ln_y: Vec::new(),
                     dy: Vec::new(),
+                    slope: Vec::new(),
                 });
                 curves.last_mut().expect("just pushed")
             }
@@ -484,7 +553,41 @@ fn build_data(items: &[(&Point, f64, f64)]) -> Data {
         c.ln_y.push(v.ln());
         c.dy.push(*dy);
     }
+    for c in &mut curves {
+        c.refresh();
+    }
     Data { curves }
+}
+
+impl Data {
+    /// The data without the points `drop` names (by density and sigma);
+    /// curves left with no point go.
+    fn without(&self, drop: impl Fn(f64, f64) -> bool) -> Data {
+        let mut curves = Vec::new();
+        for c in &self.curves {
+            let keep: Vec<usize> = (0..c.index.len())
+                .filter(|&i| !drop(c.rho, c.ln_sigma[i]))
+                .collect();
+            if keep.is_empty() {
+                continue;
+            }
+            let mut n = Curve {
+                rho: c.rho,
+                index: keep.iter().map(|&i| c.index[i]).collect(),
+                ln_sigma: keep.iter().map(|&i| c.ln_sigma[i]).collect(),
+                ln_y: keep.iter().map(|&i| c.ln_y[i]).collect(),
+                dy: keep.iter().map(|&i| c.dy[i]).collect(),
+                slope: Vec::new(),
+            };
+            n.refresh();
+            curves.push(n);
+        }
+        Data { curves }
+    }
+
+    fn points(&self) -> usize {
+        self.curves.iter().map(|c| c.index.len()).sum()
+    }
 }
 
 /// Relative errors for `values` (`(value, err)`), filling gaps with the
@@ -523,85 +626,83 @@ fn relative_errors(values: &[(f64, Option<f64>)], what: &str) -> (Vec<f64>, Vec<
     (errs, notes)
 }
 
+/// `0` for `u <= 0`, `1` for `u >= 1`, `3u^2 - 2u^3` between: the smooth
+/// ramp of every weight in the measure.
+fn ramp(u: f64) -> f64 {
+    let u = u.clamp(0.0, 1.0);
+    u * u * (3.0 - 2.0 * u)
+}
+
+/// Densities closer than this to `rho_c` fade out of the measure (their
+/// scaled stress runs off to infinity there, and at `rho_c` they change
+/// branch).
+pub const RHO_C_FADE: f64 = 5e-4;
+/// Width of the `--rho-window` taper, as a fraction of the window.
+const WINDOW_TAPER: f64 = 0.1;
+/// Cost of falling short of the overlap requirement, per unit of relative
+/// shortfall.
+const OVERLAP_PENALTY: f64 = 1e3;
+
 /// The measure at one parameter set.
 #[derive(Clone, Debug, Default)]
 struct Eval {
-    /// S (mean normalised squared residual); 0 when nothing takes part.
+    /// S (weighted mean normalised squared residual); 0 when nothing
+    /// overlaps.
     s: f64,
-    /// Points in play (in the window, `rho != rho_c`) per branch.
-    eligible: [usize; 2],
-    /// Of those, points with neighbours, per branch.
-    taking_part: [usize; 2],
-    /// Table indices taking part (only when asked).
+    /// Weight of the points in play per branch (a point counts its
+    /// density's weight: 1, tapered at the window's edge and at `rho_c`).
+    in_play: [f64; 2],
+    /// Of that, the weight covered by other densities' ranges (a point's
+    /// cover is the sum of its overlap weights, capped at 1).
+    covered: [f64; 2],
+    /// Table indices with some cover (only when asked).
     used: Vec<usize>,
-    /// Table indices in play without neighbours (only when asked).
+    /// Table indices in play without cover (only when asked).
     lonely: Vec<usize>,
-    /// Table indices outside the window (only when asked).
+    /// Table indices outside the window or at rho_c (only when asked).
     outside: Vec<usize>,
 }
 
 impl Eval {
     fn fraction(&self) -> f64 {
-        let e = self.eligible[0] + self.eligible[1];
-        if e == 0 {
+        let e = self.in_play[0] + self.in_play[1];
+        if e <= 0.0 {
             0.0
         } else {
-            (self.taking_part[0] + self.taking_part[1]) as f64 / e as f64
+            (self.covered[0] + self.covered[1]) / e
         }
     }
 
-    /// 0 when the parameter set is acceptable, else how far it is from that.
+    /// 0 when the overlap requirement holds, else the relative shortfall:
+    /// of the whole (below `min_overlap`) and of each branch (below half of
+    /// it). Continuous in the parameters.
     fn deficit(&self, min_overlap: f64) -> f64 {
-        let mut d = (min_overlap - self.fraction()).max(0.0);
+        let mut d = (min_overlap - self.fraction()).max(0.0) / min_overlap;
+        let half = 0.5 * min_overlap;
         for b in 0..2 {
-            if self.taking_part[b] < 2 {
-                d += 0.5 * (2 - self.taking_part[b]) as f64;
-            }
+            let f = if self.in_play[b] > 0.0 {
+                self.covered[b] / self.in_play[b]
+            } else {
+                0.0
+            };
+            d += (half - f).max(0.0) / half;
         }
         d
     }
 }
 
-/// A scaled curve during an evaluation.
+/// A density curve scaled at trial parameters.
 struct Scaled<'a> {
     curve: &'a Curve,
-    x: Vec<f64>,
-    y: Vec<f64>,
-}
-
-/// Weighted least squares of `y` against `dx` (the abscissa relative to the
-/// point): the value at `dx = 0` and its variance.
-fn local_value(nb: &[(f64, f64, f64)], quadratic: bool) -> (f64, f64) {
-    let mut s = [0.0f64; 5];
-    let mut t = [0.0f64; 3];
-    for &(dx, y, dy) in nb {
-        let w = 1.0 / (dy * dy);
-        let mut p = w;
-        for (k, sk) in s.iter_mut().enumerate() {
-            *sk += p;
-            if k < 3 {
-                t[k] += p * y;
-            }
-            p *= dx;
-        }
-    }
-    if quadratic {
-        let c00 = s[2] * s[4] - s[3] * s[3];
-        let c01 = s[2] * s[3] - s[1] * s[4];
-        let c02 = s[1] * s[3] - s[2] * s[2];
-        let det = s[0] * c00 + s[1] * c01 + s[2] * c02;
-        if det > 1e-9 * s[0] * s[2] * s[4] && det > 0.0 {
-            let a0 = (c00 * t[0] + c01 * t[1] + c02 * t[2]) / det;
-            return (a0, c00 / det);
-        }
-    }
-    let det = s[0] * s[2] - s[1] * s[1];
-    if det > 1e-9 * s[0] * s[2] && det > 0.0 {
-        ((s[2] * t[0] - s[1] * t[1]) / det, s[2] / det)
-    } else {
-        // All neighbours at the same X (then at X_i itself: they bracket it).
-        (t[0] / s[0], 1.0 / s[0])
-    }
+    /// `ln |rho - rho_c|`.
+    lt: f64,
+    /// Its weight (window taper, fade at rho_c).
+    v: f64,
+    branch: usize,
+    /// Its X range and the width of the ramp at its ends.
+    lo: f64,
+    hi: f64,
+    h: f64,
 }
 
 /// The measure S of the module docs at `(rho_c, y_exp, delta)`.
@@ -615,62 +716,74 @@ fn evaluate(
     record: bool,
 ) -> Eval {
     let mut ev = Eval::default();
-    let mut branches: [Vec<Scaled>; 2] = [Vec::new(), Vec::new()];
+    let mut scaled: Vec<Scaled> = Vec::new();
     for c in &data.curves {
         let t = (c.rho - rho_c).abs();
-        if t == 0.0 || window.is_some_and(|w| t > w) {
+        let mut v = ramp(t / RHO_C_FADE);
+        if let Some(w) = window {
+            v *= ramp((w - t) / (WINDOW_TAPER * w));
+        }
+        if v <= 0.0 {
             if record {
                 ev.outside.extend(&c.index);
             }
             continue;
         }
         let lt = t.ln();
-        let b = usize::from(c.rho > rho_c);
-        ev.eligible[b] += c.index.len();
-        branches[b].push(Scaled {
+        let m = c.ln_sigma.len();
+        let branch = usize::from(c.rho > rho_c);
+        ev.in_play[branch] += v * m as f64;
+        let (lo, hi) = (c.ln_sigma[0] - delta * lt, c.ln_sigma[m - 1] - delta * lt);
+        let h = if m >= 2 {
+            0.5 * (hi - lo) / (m - 1) as f64
+        } else {
+            0.0
+        };
+        scaled.push(Scaled {
             curve: c,
-            x: c.ln_sigma.iter().map(|l| l - delta * lt).collect(),
-            y: c.ln_y.iter().map(|l| l - y_exp * lt).collect(),
+            lt,
+            v,
+            branch,
+            lo,
+            hi,
+            h,
         });
     }
-    let mut sum = 0.0;
-    let mut nb: Vec<(f64, f64, f64)> = Vec::new();
-    for (b, curves) in branches.iter().enumerate() {
-        for (ci, c) in curves.iter().enumerate() {
-            for i in 0..c.x.len() {
-                let xi = c.x[i];
-                nb.clear();
-                let mut overlapping = 0;
-                for (cj, o) in curves.iter().enumerate() {
-                    let m = o.x.len();
-                    if cj == ci || m < 2 || xi < o.x[0] || xi > o.x[m - 1] {
-                        continue;
-                    }
-                    let k = o.x.partition_point(|v| *v <= xi).clamp(1, m - 1);
-                    for j in [k - 1, k] {
-                        nb.push((o.x[j] - xi, o.y[j], o.curve.dy[j]));
-                    }
-                    overlapping += 1;
-                }
-                if overlapping == 0 {
-                    if record {
-                        ev.lonely.push(c.curve.index[i]);
-                    }
+    let (mut sum, mut wsum) = (0.0, 0.0);
+    for (ai, a) in scaled.iter().enumerate() {
+        let c = a.curve;
+        for i in 0..c.index.len() {
+            let xi = c.ln_sigma[i] - delta * a.lt;
+            let yi = c.ln_y[i] - y_exp * a.lt;
+            let dyi2 = c.dy[i] * c.dy[i];
+            let mut cover = 0.0;
+            for (oi, o) in scaled.iter().enumerate() {
+                if oi == ai || o.branch != a.branch || o.h <= 0.0 {
                     continue;
                 }
-                let quadratic = local == LocalFit::Quadratic && overlapping >= 2;
-                let (yf, var) = local_value(&nb, quadratic);
-                let dy = c.curve.dy[i];
-                sum += (c.y[i] - yf).powi(2) / (dy * dy + var);
-                ev.taking_part[b] += 1;
-                if record {
-                    ev.used.push(c.curve.index[i]);
+                let e = ramp((xi - o.lo) / o.h) * ramp((o.hi - xi) / o.h);
+                if e <= 0.0 {
+                    continue;
+                }
+                let (val, var) = o.curve.at(xi + delta * o.lt, local);
+                let yo = val - y_exp * o.lt;
+                let w = e * a.v * o.v;
+                sum += w * (yi - yo).powi(2) / (dyi2 + var);
+                wsum += w;
+                cover += e * o.v;
+            }
+            let cover = cover.min(1.0);
+            ev.covered[a.branch] += a.v * cover;
+            if record {
+                if cover > 0.0 {
+                    ev.used.push(c.index[i]);
+                } else {
+                    ev.lonely.push(c.index[i]);
                 }
             }
         }
     }
-    let n = ev.taking_part[0] + ev.taking_part[1];
-    ev.s = if n > 0 { sum / n as f64 } else { 0.0 };
+    ev.s = if wsum > 0.0 { sum / wsum } else { 0.0 };
     ev
 }
 
@@ -701,11 +814,10 @@ impl Problem<'_> {
         }
     }
 
-    /// Cost: S, or `REJECTED (1 + deficit)` outside the allowed region.
-    fn cost_of(&self, p: &[f64]) -> f64 {
-        let (rc, ye, d) = self.unpack(p);
+    /// Outside the box of allowed parameters: `REJECTED (2 + distance)`.
+    fn out_of_box(&self, rc: f64, ye: f64, d: f64) -> Option<f64> {
         if !(rc.is_finite() && ye.is_finite() && d.is_finite()) {
-            return REJECTED * 1e3;
+            return Some(REJECTED * 1e3);
         }
         let span = (self.range.1 - self.range.0).max(1e-6);
         let mut pen = 0.0;
@@ -714,18 +826,33 @@ impl Problem<'_> {
         }
         pen += (0.0 - ye).max(0.0) + (ye - 10.0).max(0.0);
         pen += (0.05 - d).max(0.0) + (d - 10.0).max(0.0);
-        if pen > 0.0 {
-            return REJECTED * (2.0 + pen);
+        (pen > 0.0).then_some(REJECTED * (2.0 + pen))
+    }
+
+    /// Cost: `S + OVERLAP_PENALTY * deficit` inside the box (continuous
+    /// there), `REJECTED (2 + distance)` outside it.
+    fn cost_of(&self, p: &[f64]) -> f64 {
+        let (rc, ye, d) = self.unpack(p);
+        if let Some(c) = self.out_of_box(rc, ye, d) {
+            return c;
         }
         let ev = evaluate(self.data, rc, ye, d, self.window, self.local, false);
-        let def = ev.deficit(self.min_overlap);
-        if def > 0.0 {
-            REJECTED * (1.0 + def)
-        } else {
-            ev.s
-        }
+        ev.s + OVERLAP_PENALTY * ev.deficit(self.min_overlap)
+    }
+
+    /// Whether `p` is an accepted parameter set: inside the box, the overlap
+    /// requirement met to 1% of itself.
+    fn accepted(&self, p: &[f64]) -> bool {
+        let (rc, ye, d) = self.unpack(p);
+        self.out_of_box(rc, ye, d).is_none()
+            && evaluate(self.data, rc, ye, d, self.window, self.local, false)
+                .deficit(self.min_overlap)
+                < ACCEPT_DEFICIT
     }
 }
+
+/// The overlap shortfall (relative) up to which a fit is accepted.
+const ACCEPT_DEFICIT: f64 = 0.01;
 
 impl CostFunction for Problem<'_> {
     type Param = Vec<f64>;
@@ -768,6 +895,9 @@ fn minimise(problem: &Problem, start: &[f64], steps: &[f64]) -> (Vec<f64>, f64) 
 
 const STEPS3: [f64; 3] = [f64::NAN, 0.3, 0.2];
 
+/// The `(beta, Delta)` starting pairs of every `rho_c` start.
+const STARTS: [(f64, f64); 2] = [(1.0, 1.0), (2.5, 1.5)];
+
 /// The full `(rho_c, beta, Delta)` fit from the grid of starts.
 fn fit_eta(problem: &Problem, start_range: (f64, f64), starts: usize) -> (Vec<f64>, f64) {
     let n = starts.max(1);
@@ -776,7 +906,7 @@ fn fit_eta(problem: &Problem, start_range: (f64, f64), starts: usize) -> (Vec<f6
     let mut best: Option<(Vec<f64>, f64)> = None;
     for k in 0..n {
         let rc = start_range.0 + (k as f64 + 0.5) / n as f64 * (start_range.1 - start_range.0);
-        for (b0, d0) in [(1.0, 1.0), (2.5, 1.5)] {
+        for (b0, d0) in STARTS {
             let r = minimise(problem, &[rc, b0, d0], &steps);
             if best.as_ref().is_none_or(|b| r.1 < b.1) {
                 best = Some(r);
@@ -800,7 +930,6 @@ fn fit_nu(problem: &Problem) -> (f64, f64) {
     let (p, c) = minimise(problem, &[best.0], &[0.05]);
     (p[0], c)
 }
-
 // ---------------------------------------------------------------------------
 // The analysis
 
@@ -950,7 +1079,7 @@ pub fn analyze_collapse(points: &[Point], opts: &FitOptions) -> Result<CollapseA
         fixed_delta: None,
     };
     let (best, cost) = fit_eta(&problem, start_range, opts.starts);
-    if cost >= REJECTED {
+    if !problem.accepted(&best) {
         return Err(input_error(format!(
             "no parameter set makes {:.0}% of the {} usable points overlap with another density of their branch: the densities or stresses are too far apart for a collapse",
             100.0 * opts.min_overlap,
@@ -961,12 +1090,21 @@ pub fn analyze_collapse(points: &[Point], opts: &FitOptions) -> Result<CollapseA
     let ev = evaluate(&data, rho_c, beta, delta, opts.rho_window, opts.local, true);
     let mut excluded = sel.excluded.clone();
     for i in &ev.outside {
+        let at = sel
+            .usable
+            .iter()
+            .find(|p| p.index == *i)
+            .is_some_and(|p| p.rho == rho_c);
         excluded.push((
             *i,
-            format!(
-                "outside --rho-window: |rho - rho_c| > {} at the fitted rho_c",
-                opts.rho_window.unwrap_or(0.0)
-            ),
+            if at {
+                "at rho_c: its density is the fitted rho_c".to_string()
+            } else {
+                format!(
+                    "outside --rho-window: |rho - rho_c| > {} at the fitted rho_c",
+                    opts.rho_window.unwrap_or(0.0)
+                )
+            },
         ));
     }
     for i in &ev.lonely {
@@ -1014,22 +1152,22 @@ pub fn analyze_collapse(points: &[Point], opts: &FitOptions) -> Result<CollapseA
     let mut nu_used = Vec::new();
     let mut delta_xi_fit = None;
     if let Some(xd) = &xi_data {
-        let (nu, c) = fit_nu(&xi_problem(problem, xd, rho_c, delta));
-        if c >= REJECTED {
-            notes.push(
+        match nu_of(problem, xd, rho_c, delta) {
+            None => notes.push(
                 "the xi points do not overlap enough at the fitted rho_c and Delta: nu not fitted"
                     .to_string(),
-            );
-        } else {
-            let e = evaluate(xd, rho_c, nu, delta, opts.rho_window, opts.local, true);
-            nu_used = e.used.clone();
-            nu_used.sort_unstable();
-            nu_fit = Some((nu, c));
-            let mut pd = xi_problem(problem, xd, rho_c, delta);
-            pd.fixed_delta = None;
-            let (p, c2) = minimise(&pd, &[nu, delta], &[0.1, 0.2]);
-            if c2 < REJECTED {
-                delta_xi_fit = Some(p[1]);
+            ),
+            Some((nu, c)) => {
+                let e = evaluate(xd, rho_c, nu, delta, opts.rho_window, opts.local, true);
+                nu_used = e.used.clone();
+                nu_used.sort_unstable();
+                nu_fit = Some((nu, c));
+                let mut pd = xi_problem(problem, xd, rho_c, delta);
+                pd.fixed_delta = None;
+                let (p, _) = minimise(&pd, &[nu, delta], &[0.1, 0.2]);
+                if pd.accepted(&p) {
+                    delta_xi_fit = Some(p[1]);
+                }
             }
         }
     }
@@ -1041,6 +1179,7 @@ pub fn analyze_collapse(points: &[Point], opts: &FitOptions) -> Result<CollapseA
     let (mut rcs, mut bs, mut ds, mut nus, mut dxs) =
         (Vec::new(), Vec::new(), Vec::new(), Vec::new(), Vec::new());
     let mut failed = 0;
+    let mut stuck = 0;
     let mut steps = STEPS3;
     steps[0] = ((range.1 - range.0) / 10.0).max(1e-3);
     for _ in 0..opts.bootstrap {
@@ -1049,26 +1188,29 @@ pub fn analyze_collapse(points: &[Point], opts: &FitOptions) -> Result<CollapseA
             data: &d,
             ..problem
         };
-        let (p, c) = minimise(&pb, &best, &steps);
+        let (p, _) = minimise(&pb, &best, &steps);
         let xd = xi_data.as_ref().map(|x| perturbed(x, nu_scale, &mut rng));
-        if c >= REJECTED {
+        if !pb.accepted(&p) {
             failed += 1;
             continue;
+        }
+        if p.iter().zip(&best).all(|(a, b)| (a - b).abs() <= 1e-9 * b.abs()) {
+            stuck += 1;
         }
         rcs.push(p[0]);
         bs.push(p[1]);
         ds.push(p[2]);
         if let (Some(xd), Some((nu, _))) = (&xd, nu_fit) {
             let pn = xi_problem(problem, xd, p[0], p[2]);
-            let (q, cn) = minimise(&pn, &[nu], &[0.05]);
-            if cn < REJECTED {
+            let (q, _) = minimise(&pn, &[nu], &[0.05]);
+            if pn.accepted(&q) {
                 nus.push(q[0]);
             }
             if let Some(dx) = delta_xi_fit {
                 let mut pd = xi_problem(problem, xd, p[0], p[2]);
                 pd.fixed_delta = None;
-                let (q2, c2) = minimise(&pd, &[nu, dx], &[0.1, 0.2]);
-                if c2 < REJECTED {
+                let (q2, _) = minimise(&pd, &[nu, dx], &[0.1, 0.2]);
+                if pd.accepted(&q2) {
                     dxs.push(q2[1]);
                 }
             }
@@ -1085,16 +1227,33 @@ pub fn analyze_collapse(points: &[Point], opts: &FitOptions) -> Result<CollapseA
             "S = {cost:.2} > 1: the bootstrap noise was widened by sqrt(S) = {scale:.2}"
         ));
     }
-    // Replicates that all land on the best fit: a measure flat around it
-    // (which points overlap changes in jumps), not a sharp minimum.
-    let (sd_rc, sd_d) = (std_dev(&rcs), std_dev(&ds));
-    let undetermined =
-        rcs.len() >= 2 && (sd_rc < 1e-3 * (range.1 - range.0) || sd_d < 1e-3 * delta.abs());
-    if undetermined {
-        notes.push(format!(
-            "UNDETERMINED: the bootstrap replicates barely move from the best fit (spread {sd_rc:.1e} in rho_c, below 1e-3 of the searched range, or {sd_d:.1e} in Delta, below 1e-3 of it): the measure is flat there (which points overlap changes in jumps), so the quoted errors mean nothing and these data do not determine rho_c, beta and Delta; add stresses or run longer"
-        ));
-    }
+
+    // The window: refits without the densities nearest rho_c, without the
+    // largest stress.
+    let window = if opts.window_refits {
+        window_refits(
+            problem,
+            &data,
+            xi_data.as_ref(),
+            &best,
+            &steps,
+            &mut notes,
+        )
+    } else {
+        Vec::new()
+    };
+
+    let verdict = judge(&Judged {
+        best: &best,
+        range,
+        starts: (start_range, opts.starts.max(1)),
+        densities: &dens,
+        replicates: [&rcs, &bs, &ds],
+        requested: opts.bootstrap,
+        stuck,
+    });
+    let undetermined = verdict.iter().any(|n| n.starts_with("UNDETERMINED"));
+    notes.extend(verdict);
     let est = |v: f64, s: &[f64]| Estimate {
         value: v,
         err: std_dev(s),
@@ -1108,6 +1267,8 @@ pub fn analyze_collapse(points: &[Point], opts: &FitOptions) -> Result<CollapseA
         used,
         excluded,
         n_bootstrap: opts.bootstrap,
+        window,
+        undetermined,
     };
     Ok(CollapseAnalysis {
         fit,
@@ -1122,6 +1283,203 @@ pub fn analyze_collapse(points: &[Point], opts: &FitOptions) -> Result<CollapseA
         notes,
         elapsed: t0.elapsed(),
     })
+}
+
+/// The `nu` fit on the 1/xi data `xd` at fixed `rho_c`, `Delta`; `None`
+/// when no accepted `nu` exists.
+fn nu_of(base: Problem, xd: &Data, rho_c: f64, delta: f64) -> Option<(f64, f64)> {
+    let p = xi_problem(base, xd, rho_c, delta);
+    let (nu, c) = fit_nu(&p);
+    p.accepted(&[nu]).then_some((nu, c))
+}
+
+/// The refits of the window error (see the module docs): each from the
+/// central fit and from `rho_c` moved by a twentieth of the range either
+/// way, the best accepted one kept. A refit that is not possible (too few
+/// points or densities left) or finds no accepted fit is a note.
+fn window_refits(
+    problem: Problem,
+    data: &Data,
+    xi: Option<&Data>,
+    best: &[f64],
+    steps: &[f64],
+    notes: &mut Vec<String>,
+) -> Vec<WindowFit> {
+    let rc = best[0];
+    let below = data
+        .curves
+        .iter()
+        .filter(|c| c.rho < rc)
+        .map(|c| c.rho)
+        .fold(f64::NAN, f64::max);
+    let above = data
+        .curves
+        .iter()
+        .filter(|c| c.rho > rc)
+        .map(|c| c.rho)
+        .fold(f64::NAN, f64::min);
+    let top = data
+        .curves
+        .iter()
+        .flat_map(|c| c.ln_sigma.iter().copied())
+        .fold(f64::NEG_INFINITY, f64::max);
+    type Drop = Box<dyn Fn(f64, f64) -> bool>;
+    let variants: Vec<(String, Drop)> = vec![
+        (
+            format!("the density nearest rho_c below it (rho = {below})"),
+            Box::new(move |r, _| same(r, below)),
+        ),
+        (
+            format!("the density nearest rho_c above it (rho = {above})"),
+            Box::new(move |r, _| same(r, above)),
+        ),
+        (
+            format!("the largest stress (sigma = {:e})", top.exp()),
+            Box::new(move |_, ls| (ls - top).abs() < 1e-9),
+        ),
+    ];
+    let span = problem.range.1 - problem.range.0;
+    let mut out = Vec::new();
+    for (label, drop) in variants {
+        let d = data.without(&drop);
+        let side = |b: bool| d.curves.iter().filter(|c| (c.rho > rc) == b).count();
+        if d.points() < MIN_POINTS || side(false) < 2 || side(true) < 2 {
+            notes.push(format!(
+                "window: no refit without {label} (too few points or densities left)"
+            ));
+            continue;
+        }
+        let p = Problem { data: &d, ..problem };
+        let mut found: Option<(Vec<f64>, f64)> = None;
+        for shift in [0.0, -0.05, 0.05] {
+            let mut start = best.to_vec();
+            start[0] = (rc + shift * span).clamp(problem.range.0, problem.range.1);
+            let r = minimise(&p, &start, steps);
+            if p.accepted(&r.0) && found.as_ref().is_none_or(|f| r.1 < f.1) {
+                found = Some(r);
+            }
+        }
+        let Some((q, c)) = found else {
+            notes.push(format!(
+                "window: the refit without {label} found no accepted parameter set"
+            ));
+            continue;
+        };
+        let nu = xi.and_then(|x| {
+            let xd = x.without(&drop);
+            (xd.points() >= MIN_XI_POINTS)
+                .then(|| nu_of(problem, &xd, q[0], q[2]).map(|v| v.0))
+                .flatten()
+        });
+        out.push(WindowFit {
+            left_out: label,
+            points: d.points(),
+            rho_c: q[0],
+            beta: q[1],
+            delta: q[2],
+            nu,
+            quality: c,
+        });
+    }
+    out
+}
+
+/// Largest bootstrap errors with which rho_c, beta and Delta still count as
+/// determined: absolute, so that the judgement does not depend on the
+/// search range.
+pub const DETERMINED_MAX_ERR: [f64; 3] = [0.005, 0.5, 0.5];
+
+/// What [`judge`] looks at.
+struct Judged<'a> {
+    best: &'a [f64],
+    range: (f64, f64),
+    /// The range of the starting rho_c and their number.
+    starts: ((f64, f64), usize),
+    densities: &'a [f64],
+    /// The accepted replicates' rho_c, beta, Delta.
+    replicates: [&'a [f64]; 3],
+    requested: usize,
+    /// Replicates that ended exactly at the best fit.
+    stuck: usize,
+}
+
+/// Whether the data determine `(rho_c, beta, Delta)`; returns notes, those
+/// that make the fit undetermined starting `UNDETERMINED`. Undetermined
+/// when fewer than half of the bootstrap replicates found an accepted fit;
+/// when more than half of them ended exactly on the best fit, or a
+/// parameter has no spread (the measure is flat there); when a bootstrap
+/// error exceeds [`DETERMINED_MAX_ERR`]; or when the best fit lies on the
+/// edge of the search range or of the allowed exponents. None of these
+/// depends on the width of the search range as long as the minimum lies
+/// inside it. Said, not judged: a parameter within 1e-6 of its starting
+/// value, `rho_c` within 1e-5 of a density of the grid.
+fn judge(j: &Judged) -> Vec<String> {
+    let mut out = Vec::new();
+    let names = ["rho_c", "beta", "Delta"];
+    let n_ok = j.replicates[0].len();
+    if n_ok * 2 < j.requested {
+        out.push(format!(
+            "UNDETERMINED: only {n_ok} of {} bootstrap replicates found an accepted fit",
+            j.requested
+        ));
+    }
+    if n_ok >= 2 && j.stuck * 2 > n_ok {
+        out.push(format!(
+            "UNDETERMINED: {} of {n_ok} bootstrap replicates ended exactly on the best fit: the measure is flat there, the spread means nothing",
+            j.stuck
+        ));
+    }
+    if n_ok >= 2 {
+        for k in 0..3 {
+            let sd = std_dev(j.replicates[k]);
+            let floor = if k == 0 { 1e-6 } else { 1e-5 };
+            if !(sd > floor) {
+                out.push(format!(
+                    "UNDETERMINED: {} has no bootstrap spread ({sd:.1e}): the measure does not change with it there",
+                    names[k]
+                ));
+            } else if sd > DETERMINED_MAX_ERR[k] {
+                out.push(format!(
+                    "UNDETERMINED: the bootstrap error of {} is {sd:.3}, above {}: these data do not pin it down",
+                    names[k], DETERMINED_MAX_ERR[k]
+                ));
+            }
+        }
+    }
+    let (rc, b, d) = (j.best[0], j.best[1], j.best[2]);
+    let edge = 1e-3 * (j.range.1 - j.range.0);
+    if rc - j.range.0 < edge || j.range.1 - rc < edge {
+        out.push(format!(
+            "UNDETERMINED: rho_c = {rc:.5} is on the edge of the search range [{}, {}]: the minimum may lie outside it",
+            j.range.0, j.range.1
+        ));
+    }
+    if !(0.01..=9.99).contains(&b) || !(0.06..=9.99).contains(&d) {
+        out.push(format!(
+            "UNDETERMINED: beta = {b:.3} or Delta = {d:.3} is on the edge of the allowed exponents"
+        ));
+    }
+    let ((s0, s1), n) = j.starts;
+    let rc_starts: Vec<f64> = (0..n)
+        .map(|k| s0 + (k as f64 + 0.5) / n as f64 * (s1 - s0))
+        .collect();
+    if rc_starts.iter().any(|s| (s - rc).abs() < 1e-6) {
+        out.push(format!("rho_c = {rc} equals one of its starting values"));
+    }
+    for (k, v) in [(1usize, b), (2, d)] {
+        if STARTS
+            .iter()
+            .any(|s| (if k == 1 { s.0 } else { s.1 } - v).abs() < 1e-6)
+        {
+            out.push(format!("{} = {v} equals one of its starting values", names[k]));
+        }
+    }
+    if let Some(g) = j.densities.iter().find(|g| (**g - rc).abs() < 1e-5) {
+        out.push(format!(
+            "rho_c = {rc:.6} lies within 1e-5 of the grid density {g} (a coincidence unless the bootstrap spread is tiny)"
+        ));
+    }
+    out
 }
 
 /// `base` on the 1/xi data `d` with `rho_c` and `Delta` fixed.
@@ -1213,6 +1571,39 @@ pub fn report(a: &CollapseAnalysis, points: &[Point]) -> String {
         a.rho_c_range.0,
         a.rho_c_range.1
     );
+    if let Some(w) = f.window_error() {
+        let _ = writeln!(s, "window: the fit without part of the data");
+        for v in &f.window {
+            let _ = writeln!(
+                s,
+                "  without {}: rho_c {:.5}, beta {:.3}, Delta {:.3}, nu {}, S = {:.3} ({} points)",
+                v.left_out,
+                v.rho_c,
+                v.beta,
+                v.delta,
+                v.nu.map_or("-".to_string(), |n| format!("{n:.3}")),
+                v.quality,
+                v.points
+            );
+        }
+        let _ = writeln!(
+            s,
+            "  window error (largest shift): rho_c {:.5}, beta {:.3}, Delta {:.3}, nu {}",
+            w.rho_c,
+            w.beta,
+            w.delta,
+            w.nu.map_or("-".to_string(), |n| format!("{n:.3}"))
+        );
+    }
+    let _ = writeln!(
+        s,
+        "determined: {}",
+        if a.undetermined {
+            "NO (see the UNDETERMINED notes)"
+        } else {
+            "yes (bootstrap errors below 0.005 in rho_c and 0.5 in beta and Delta, the minimum inside the search range, the replicates spread)"
+        }
+    );
     for n in &a.notes {
         let _ = writeln!(s, "note: {n}");
     }
@@ -1294,8 +1685,8 @@ struct CollapseArgs {
     /// Fewest fraction of points that must overlap another density.
     #[arg(long, default_value_t = 0.6, value_name = "F")]
     min_overlap: f64,
-    /// Local approximation of the master curve.
-    #[arg(long, value_enum, default_value_t = LocalFit::Quadratic)]
+    /// Interpolation of the other densities' curves.
+    #[arg(long, value_enum, default_value_t = LocalFit::Cubic)]
     local: LocalFit,
 }
 
@@ -1519,32 +1910,40 @@ mod tests {
     }
 
     #[test]
-    fn local_fits_are_exact_on_their_own_polynomials() {
-        // y = 2 - 0.5 dx + 0.3 dx^2 at dx = -1.2, -0.4, 0.3, 0.9 (two "curves").
-        let q = |dx: f64| 2.0 - 0.5 * dx + 0.3 * dx * dx;
-        let nb: Vec<(f64, f64, f64)> = [-1.2, -0.4, 0.3, 0.9]
-            .iter()
-            .map(|&dx| (dx, q(dx), 0.03))
-            .collect();
-        let (a, var) = local_value(&nb, true);
-        assert!((a - 2.0).abs() < 1e-12, "{a}");
-        assert!(var > 0.0 && var.is_finite());
-        let l = |dx: f64| 1.0 + 0.7 * dx;
-        let nb: Vec<(f64, f64, f64)> = [-0.6, 0.5].iter().map(|&dx| (dx, l(dx), 0.1)).collect();
-        let (a, var) = local_value(&nb, false);
-        assert!((a - 1.0).abs() < 1e-12);
-        // Two bracketing points: the interpolation's variance is at most
-        // the larger point's.
-        assert!(var > 0.0 && var <= 0.01 + 1e-15);
-        // Degenerate abscissae fall back to a line, then to the mean.
-        let nb = [
-            (0.0, 1.0, 0.1),
-            (0.0, 1.2, 0.1),
-            (0.0, 1.1, 0.1),
-            (0.0, 0.9, 0.1),
-        ];
-        let (a, var) = local_value(&nb, true);
-        assert!((a - 1.05).abs() < 1e-12 && (var - 0.0025).abs() < 1e-12);
+    fn the_interpolants_are_exact_where_they_should_be_and_do_not_overshoot() {
+        let x: Vec<f64> = vec![-2.0, -1.2, -0.5, 0.3, 1.0];
+        let line: Vec<f64> = x.iter().map(|v| 1.0 + 0.7 * v).collect();
+        let c = Curve {
+            rho: 0.8,
+            index: (0..5).collect(),
+            ln_sigma: x.clone(),
+            ln_y: line.clone(),
+            dy: vec![0.03; 5],
+            slope: pchip_slopes(&x, &line),
+        };
+        for u in [-2.0, -1.7, -0.5, 0.0, 0.99] {
+            for local in [LocalFit::Linear, LocalFit::Cubic] {
+                let (v, var) = c.at(u, local);
+                assert!((v - (1.0 + 0.7 * u)).abs() < 1e-12, "{local:?} at {u}");
+                assert!(var > 0.0 && var <= 0.03f64.powi(2) + 1e-15);
+            }
+        }
+        // A step: monotone data give a monotone interpolant, within the data.
+        let step = vec![0.0, 0.0, 0.1, 1.0, 1.0];
+        let s = pchip_slopes(&x, &step);
+        let c = Curve {
+            ln_y: step,
+            slope: s,
+            ..c
+        };
+        let mut last = -1.0;
+        for k in 0..=300 {
+            let u = -2.0 + 3.0 * k as f64 / 300.0;
+            let (v, _) = c.at(u, LocalFit::Cubic);
+            assert!((-1e-12..=1.0 + 1e-12).contains(&v), "{u}: {v}");
+            assert!(v >= last - 1e-12);
+            last = v;
+        }
     }
 
     #[test]
@@ -1560,9 +1959,9 @@ mod tests {
             p.inv_eta_err = Some(0.03 * p.inv_eta.unwrap());
         }
         let data = data_of(&pts);
-        let at = |rc, b, d| evaluate(&data, rc, b, d, None, LocalFit::Quadratic, false);
+        let at = |rc, b, d| evaluate(&data, rc, b, d, None, LocalFit::Cubic, false);
         let good = at(PAPER_RHO_C, PAPER_BETA, PAPER_DELTA);
-        assert!(good.s < 0.05, "S at the truth = {}", good.s);
+        assert!(good.s < 0.1, "S at the truth = {}", good.s);
         assert!(good.fraction() > 0.9);
         assert!(at(PAPER_RHO_C, 1.4, PAPER_DELTA).s > 10.0);
         assert!(at(PAPER_RHO_C, PAPER_BETA, 1.0).s > 10.0);
@@ -1588,42 +1987,107 @@ mod tests {
             data: &data,
             range: (0.80, 0.88),
             window: None,
-            local: LocalFit::Quadratic,
+            local: LocalFit::Cubic,
             min_overlap: 0.9,
             fixed_rho_c: None,
             fixed_delta: None,
         };
         // A large Delta separates the densities in X: fewer points overlap.
-        let at_truth = evaluate(
-            &data,
-            PAPER_RHO_C,
-            PAPER_BETA,
-            PAPER_DELTA,
-            None,
-            LocalFit::Quadratic,
-            false,
-        );
-        let ev = evaluate(
-            &data,
-            PAPER_RHO_C,
-            PAPER_BETA,
-            8.0,
-            None,
-            LocalFit::Quadratic,
-            false,
-        );
-        assert!(at_truth.fraction() > 0.9, "{}", at_truth.fraction());
-        assert!(ev.fraction() < 0.9, "{}", ev.fraction());
-        assert!(problem.cost_of(&[PAPER_RHO_C, PAPER_BETA, 8.0]) >= REJECTED);
+        let ev = |d| evaluate(&data, PAPER_RHO_C, PAPER_BETA, d, None, LocalFit::Cubic, false);
+        assert!(ev(PAPER_DELTA).fraction() > 0.9, "{}", ev(PAPER_DELTA).fraction());
+        assert!(ev(8.0).fraction() < 0.9, "{}", ev(8.0).fraction());
+        assert!(!problem.accepted(&[PAPER_RHO_C, PAPER_BETA, 8.0]));
+        assert!(problem.cost_of(&[PAPER_RHO_C, PAPER_BETA, 8.0]) > 100.0);
+        assert!(problem.accepted(&[PAPER_RHO_C, PAPER_BETA, PAPER_DELTA]));
         assert!(problem.cost_of(&[PAPER_RHO_C, PAPER_BETA, PAPER_DELTA]) < 10.0);
         // rho_c outside the range, or a branch with a single density.
         assert!(problem.cost_of(&[0.9, PAPER_BETA, PAPER_DELTA]) >= REJECTED);
-        assert!(problem.cost_of(&[0.805, PAPER_BETA, PAPER_DELTA]) >= REJECTED);
+        assert!(!problem.accepted(&[0.805, PAPER_BETA, PAPER_DELTA]));
+        assert!(problem.cost_of(&[0.805, PAPER_BETA, PAPER_DELTA]) > 100.0);
         // The rejection points back: further out costs more.
         assert!(
             problem.cost_of(&[0.95, PAPER_BETA, PAPER_DELTA])
                 > problem.cost_of(&[0.9, PAPER_BETA, PAPER_DELTA])
         );
+    }
+
+    /// The measure is continuous in rho_c: sampled every 1e-6 across the
+    /// whole range (crossing every density, where a curve changes branch),
+    /// no step between neighbours exceeds a small bound, while the old
+    /// measure (points entering and leaving the overlap) jumped by O(1).
+    #[test]
+    fn the_cost_is_continuous_in_rho_c() {
+        let pts = synthetic::points(&Truth::default(), 5);
+        let data = data_of(&pts);
+        let problem = Problem {
+            data: &data,
+            range: (0.80, 0.88),
+            window: Some(0.04),
+            local: LocalFit::Cubic,
+            min_overlap: 0.6,
+            fixed_rho_c: None,
+            fixed_delta: None,
+        };
+        for (beta, delta) in [(PAPER_BETA, PAPER_DELTA), (1.0, 1.0), (2.5, 1.5)] {
+            let (a, b) = (0.81, 0.87);
+            let n = 60_000;
+            let mut prev = problem.cost_of(&[a, beta, delta]);
+            // Largest relative step away from the densities, and within
+            // 2 RHO_C_FADE of one (where ln|rho - rho_c| changes fast).
+            let mut worst = [(0.0f64, a); 2];
+            for k in 1..=n {
+                let rc = a + (b - a) * k as f64 / n as f64;
+                let c = problem.cost_of(&[rc, beta, delta]);
+                assert!(c.is_finite());
+                let jump = (c - prev).abs() / (1.0 + prev.abs().min(c.abs()));
+                let near = usize::from(
+                    Truth::default()
+                        .rhos
+                        .iter()
+                        .any(|r| (r - rc).abs() < 2.0 * RHO_C_FADE),
+                );
+                if jump > worst[near].0 {
+                    worst[near] = (jump, rc);
+                }
+                prev = c;
+            }
+            eprintln!(
+                "beta {beta}, Delta {delta}: largest relative step {:.2e} at rho_c = {:.6}, near a density {:.2e} at {:.6}",
+                worst[0].0, worst[0].1, worst[1].0, worst[1].1
+            );
+            // One point of ~60 entering or leaving the old measure moved it
+            // by about 1/60 = 1.7e-2.
+            assert!(worst[0].0 < 2e-3, "beta {beta}, Delta {delta}: step {:?}", worst[0]);
+            assert!(worst[1].0 < 3e-2, "beta {beta}, Delta {delta}: step {:?}", worst[1]);
+        }
+    }
+
+    /// Widening or moving the search range around a minimum inside it does
+    /// not change the fit or its judgement; a range that cuts the minimum
+    /// off says so.
+    #[test]
+    fn the_judgement_does_not_depend_on_the_search_range() {
+        let pts = synthetic::points(&Truth::default(), 8);
+        let fit = |range| {
+            analyze_collapse(
+                &pts,
+                &FitOptions {
+                    rho_c_range: Some(range),
+                    bootstrap: 12,
+                    window_refits: false,
+                    ..FitOptions::default()
+                },
+            )
+            .unwrap()
+        };
+        let wide = fit((0.81, 0.87));
+        let narrow = fit((0.835, 0.85));
+        assert!(!wide.undetermined, "{:?}", wide.notes);
+        assert!(!narrow.undetermined, "{:?}", narrow.notes);
+        assert!((wide.fit.rho_c.value - narrow.fit.rho_c.value).abs() < 1e-4);
+        let cut = fit((0.843, 0.85));
+        assert!(cut.undetermined, "{:?} {:?}", cut.fit.rho_c, cut.notes);
+        assert!(cut.notes.iter().any(|n| n.contains("edge of the search range")));
     }
 
     #[test]

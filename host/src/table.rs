@@ -26,7 +26,7 @@ pub struct Point {
     pub dir: Option<PathBuf>,
     /// Particles.
     pub n: usize,
-    /// Packing fraction.
+    /// The requested packing fraction (the table's `rho`).
     pub rho: f64,
     /// Applied shear stress (stress ensemble).
     pub sigma: f64,
@@ -77,6 +77,73 @@ pub struct CollapseFit {
     pub excluded: Vec<(usize, String)>,
     /// Bootstrap resamples behind the uncertainties.
     pub n_bootstrap: usize,
+    /// The fits with the window changed (a density nearest rho_c or the
+    /// largest stress left out): how far the parameters move is the window
+    /// error, [`CollapseFit::window_error`]. Empty in fits written before it.
+    #[serde(default)]
+    pub window: Vec<WindowFit>,
+    /// The data do not determine the parameters (the analysis says why).
+    #[serde(default)]
+    pub undetermined: bool,
+}
+
+/// A refit with part of the data left out.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct WindowFit {
+    /// What was left out, in words.
+    pub left_out: String,
+    /// Points in the refit.
+    pub points: usize,
+    /// The refit's `rho_c`, `beta`, `Delta`.
+    pub rho_c: f64,
+    /// See `rho_c`.
+    pub beta: f64,
+    /// See `rho_c`.
+    pub delta: f64,
+    /// The refit's `nu` (with its own `rho_c` and `Delta`), if fitted.
+    pub nu: Option<f64>,
+    /// Its collapse measure S.
+    pub quality: f64,
+}
+
+/// The largest shifts of the parameters over the window refits.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Serialize, Deserialize)]
+pub struct WindowError {
+    /// Largest `|rho_c' - rho_c|`.
+    pub rho_c: f64,
+    /// Largest `|beta' - beta|`.
+    pub beta: f64,
+    /// Largest `|Delta' - Delta|`.
+    pub delta: f64,
+    /// Largest `|nu' - nu|` over the refits with a `nu`.
+    pub nu: Option<f64>,
+}
+
+impl CollapseFit {
+    /// The window error: the largest shift of each parameter over the
+    /// window refits; `None` without refits.
+    pub fn window_error(&self) -> Option<WindowError> {
+        if self.window.is_empty() {
+            return None;
+        }
+        let max = |f: &dyn Fn(&WindowFit) -> f64| {
+            self.window.iter().map(f).fold(0.0f64, |a, b| a.max(b))
+        };
+        let nu = self.nu.and_then(|nu| {
+            let d: Vec<f64> = self
+                .window
+                .iter()
+                .filter_map(|w| w.nu.map(|v| (v - nu.value).abs()))
+                .collect();
+            (!d.is_empty()).then(|| d.iter().fold(0.0f64, |a, b| a.max(*b)))
+        });
+        Some(WindowError {
+            rho_c: max(&|w| (w.rho_c - self.rho_c.value).abs()),
+            beta: max(&|w| (w.beta - self.beta.value).abs()),
+            delta: max(&|w| (w.delta - self.delta.value).abs()),
+            nu,
+        })
+    }
 }
 
 /// A writer of the tables' dialect (see the module docs). Fields are written

@@ -1035,6 +1035,8 @@ mod tests {
             used: Vec::new(),
             excluded: Vec::new(),
             n_bootstrap: 10,
+            window: Vec::new(),
+            undetermined: false,
         };
         let data = Data::new(&pts, Some(&fit));
         let f1b = fig1b(&data).unwrap();
