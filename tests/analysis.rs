@@ -316,32 +316,47 @@ fn the_command_refuses_bad_tables_with_one_line() {
     }
 }
 
-/// Two real tables of the quick preset (N = 256, strain 3): one whose fit
-/// has a sharp minimum, one (the same points, other trajectories near
-/// jamming) whose bootstrap replicates all land on the best fit. The second
-/// is flagged undetermined, the first is not, and the synthetic fits above
-/// never are.
+/// Two real tables of the old quick preset (N = 256, strain 3, three
+/// stresses a factor of two apart): one whose old fit looked sharp, one
+/// (the same points, other trajectories near jamming) whose bootstrap
+/// replicates all landed on the best fit, at a grid density and with Delta
+/// at its starting value. Neither determines the exponents (sigma spans a
+/// factor of four), and neither is called determined, with the default
+/// search range or with `--rho-c-range 0.835,0.85` (with which the old fit
+/// gave the same artifacts with error bars and no warning): the judgement
+/// does not depend on the range. Synthetic data are determined with both.
 #[test]
-fn a_flat_minimum_is_reported_as_undetermined() {
+fn a_flat_minimum_is_reported_as_undetermined_whatever_the_range() {
     let dir = Path::new(env!("CARGO_MANIFEST_DIR")).join("fixtures/tables");
-    let fit = |name: &str| {
+    for name in ["quick-determined.csv", "quick-undetermined.csv"] {
         let points = shearjam::table::read_table(&dir.join(name)).unwrap();
-        analyze_collapse(&points, &FitOptions::default()).expect("the fit runs")
-    };
-    let good = fit("quick-determined.csv");
-    assert!(!good.undetermined, "{:?}", good.notes);
-    assert!(good.fit.rho_c.err > 1e-4);
-    let flat = fit("quick-undetermined.csv");
-    assert!(
-        flat.undetermined,
-        "{:?} {:?}",
-        flat.fit.rho_c, flat.fit.delta
-    );
-    assert!(flat.notes.iter().any(|n| n.starts_with("UNDETERMINED")));
+        for range in [None, Some((0.835, 0.85))] {
+            let opts = FitOptions {
+                rho_c_range: range,
+                ..FitOptions::default()
+            };
+            match analyze_collapse(&points, &opts) {
+                Err(e) => eprintln!("{name}, {range:?}: no fit: {e}"),
+                Ok(a) => {
+                    eprintln!(
+                        "{name}, {range:?}: rho_c {:?} beta {:?} Delta {:?}: {:?}",
+                        a.fit.rho_c, a.fit.beta, a.fit.delta, a.notes
+                    );
+                    assert!(a.undetermined, "{name}, {range:?}");
+                    assert!(a.fit.undetermined);
+                    assert!(a.notes.iter().any(|n| n.starts_with("UNDETERMINED")));
+                }
+            }
+        }
+    }
     let synthetic = synthetic::points(&Truth::default(), 1);
-    assert!(
-        !analyze_collapse(&synthetic, &FitOptions::default())
-            .unwrap()
-            .undetermined
-    );
+    for range in [None, Some((0.835, 0.85))] {
+        let opts = FitOptions {
+            rho_c_range: range,
+            bootstrap: 20,
+            ..FitOptions::default()
+        };
+        let a = analyze_collapse(&synthetic, &opts).unwrap();
+        assert!(!a.undetermined, "{range:?}: {:?}", a.notes);
+    }
 }

@@ -226,6 +226,36 @@ fn summary_rho_is_the_requested_density_and_phi_the_realised_one() {
     }
 }
 
+/// A run too short for its own checks says so at the end (even with
+/// --quiet), instead of printing `inv_eta = ... ± ...` alone.
+#[test]
+fn a_run_that_fails_its_own_checks_says_so() {
+    let tmp = tempfile::tempdir().unwrap();
+    let out = tmp.path().join("short");
+    let o = run(&[
+        "run",
+        "--quiet",
+        "--out",
+        out.to_str().unwrap(),
+        "--set",
+        "n=32",
+        "--set",
+        "rho=0.80",
+        "--set",
+        "strain=0.05",
+        "--set",
+        "transient=0.01",
+    ]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let s = summary(&out);
+    assert_eq!(s["error_converged"], Value::Bool(false), "{s}");
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(
+        err.contains("warning: this run's own checks failed: the error bar did not converge"),
+        "{err}"
+    );
+}
+
 fn frames(path: &Path) -> Vec<Snapshot> {
     let mut r = GsdReader::open(path).unwrap();
     (0..r.frames())

@@ -167,7 +167,7 @@ pub struct FitOptions {
     pub min_overlap: f64,
     /// The interpolation of the other densities' curves (default cubic).
     pub local: LocalFit,
-    /// Starting values of `rho_c` (default 5), each with two `(beta, Delta)`.
+    /// Starting values of `rho_c` (default 8), each with two `(beta, Delta)`.
     pub starts: usize,
     /// Refit with the window changed (the densities nearest rho_c, the
     /// largest stress left out) for the window error (default true).
@@ -184,7 +184,7 @@ impl Default for FitOptions {
             rho_window: None,
             min_overlap: 0.6,
             local: LocalFit::Cubic,
-            starts: 5,
+            starts: 8,
             window_refits: true,
         }
     }
@@ -1243,7 +1243,17 @@ pub fn analyze_collapse(points: &[Point], opts: &FitOptions) -> Result<CollapseA
         Vec::new()
     };
 
+    let branch_fraction = |b: usize| {
+        if ev.in_play[b] > 0.0 {
+            ev.covered[b] / ev.in_play[b]
+        } else {
+            0.0
+        }
+    };
     let verdict = judge(&Judged {
+        overlap: (ev.fraction(), [branch_fraction(0), branch_fraction(1)]),
+        min_overlap: opts.min_overlap,
+        window: opts.window_refits.then_some(window.len()),
         best: &best,
         range,
         starts: (start_range, opts.starts.max(1)),
@@ -1391,6 +1401,12 @@ pub const DETERMINED_MAX_ERR: [f64; 3] = [0.005, 0.5, 0.5];
 
 /// What [`judge`] looks at.
 struct Judged<'a> {
+    /// The covered fraction of the points in play at the best fit, and per
+    /// branch.
+    overlap: (f64, [f64; 2]),
+    min_overlap: f64,
+    /// Window refits that succeeded (`None`: none tried).
+    window: Option<usize>,
     best: &'a [f64],
     range: (f64, f64),
     /// The range of the starting rho_c and their number.
@@ -1407,7 +1423,9 @@ struct Judged<'a> {
 /// that make the fit undetermined starting `UNDETERMINED`. Undetermined
 /// when fewer than half of the bootstrap replicates found an accepted fit;
 /// when more than half of them ended exactly on the best fit, or a
-/// parameter has no spread (the measure is flat there); when a bootstrap
+/// parameter has no spread (the measure is flat there); when the best fit
+/// sits on the overlap requirement (within 2% of it); when no window refit
+/// finds an accepted fit; when a bootstrap
 /// error exceeds [`DETERMINED_MAX_ERR`]; or when the best fit lies on the
 /// edge of the search range or of the allowed exponents. None of these
 /// depends on the width of the search range as long as the minimum lies
@@ -1445,6 +1463,25 @@ fn judge(j: &Judged) -> Vec<String> {
                 ));
             }
         }
+    }
+    // A minimum held by the overlap requirement: the measure would go on
+    // falling if the curves could be pushed further apart.
+    let (f, fb) = j.overlap;
+    if f < 1.02 * j.min_overlap || fb.iter().any(|x| *x < 1.02 * 0.5 * j.min_overlap) {
+        out.push(format!(
+            "UNDETERMINED: the best fit sits on the overlap requirement ({:.0}% of the points covered, {:.0}% and {:.0}% per branch, against {:.0}% and {:.0}%): the measure falls as the densities are pushed apart, it is the requirement that stops it",
+            100.0 * f,
+            100.0 * fb[0],
+            100.0 * fb[1],
+            100.0 * j.min_overlap,
+            50.0 * j.min_overlap
+        ));
+    }
+    if j.window == Some(0) {
+        out.push(
+            "UNDETERMINED: no window refit (without the density nearest rho_c on either side, or without the largest stress) finds an accepted fit: the fit rests on every one of its points"
+                .to_string(),
+        );
     }
     let (rc, b, d) = (j.best[0], j.best[1], j.best[2]);
     let edge = 1e-3 * (j.range.1 - j.range.0);

@@ -8,8 +8,8 @@
 //!   O(log n) memory whose plateau is chosen by the criterion of Wolff (2004)
 //!   and Lee et al. (2011) as implemented in pyblock's `find_optimal_block`,
 //!   and the slice helper [`blocking_error`];
-//! - [`stationarity`], a first-quarter-versus-last-quarter drift test that
-//!   warns when a time series is not stationary;
+//! - [`stationarity`], a trend test on batch means (Student t) that warns
+//!   when a time series is not stationary;
 //! - [`Gx`], the accumulator of g(x) = <v_y(r_i) v_y(r_i + x xhat)> under
 //!   Lees–Edwards boundaries, with jackknife error bars and the position of
 //!   its minimum, xi.
@@ -266,85 +266,91 @@ pub fn blocking_error(series: &[f64]) -> Option<BlockingEstimate> {
 // Stationarity
 // ---------------------------------------------------------------------------
 
-/// Drift, in combined standard errors, above which [`stationarity`] calls a
-/// series not stationary.
-pub const DRIFT_THRESHOLD: f64 = 3.0;
+/// Batches of the drift test [`stationarity`].
+pub const DRIFT_BATCHES: usize = 16;
+
+/// The drift (a t statistic with `DRIFT_BATCHES - 2 = 14` degrees of
+/// freedom) above which [`stationarity`] calls a series not stationary: the
+/// two-sided 0.5% point of Student's t with 14 degrees of freedom. Batch
+/// means correlated over a few batches raise the false-alarm rate above
+/// 0.5%; the calibration tests keep it below 5% down to batches of about
+/// three correlation times.
+pub const DRIFT_THRESHOLD: f64 = 3.326;
 
 /// The result of the drift test [`stationarity`].
 #[derive(Debug, Clone, Copy, PartialEq, Serialize)]
 pub struct Stationarity {
-    /// `(mean_4 - mean_1) / sqrt(err_1^2 + err_4^2)`: the difference of the last
-    /// and first quarter means in units of their combined blocking error
-    /// (0 when the two means are equal, infinite when they differ with zero
-    /// errors, NaN for a series shorter than 8 samples).
+    /// The fitted linear trend of the batch means over its standard error
+    /// (a t statistic; 0 for a constant series, NaN for one shorter than
+    /// `2 DRIFT_BATCHES` samples).
     pub drift_sigma: f64,
     /// `|drift_sigma| < DRIFT_THRESHOLD`; false for a series too short to tell.
     pub stationary: bool,
-    /// Means of the four quarters, in order.
-    pub quarter_means: [f64; 4],
-    /// Blocking errors of the four quarter means.
-    pub quarter_errors: [f64; 4],
-    /// Whether the blocking errors of the first and last quarters both
-    /// converged; when false they are lower bounds and the drift is overstated.
+    /// The total change of the fitted trend over the series, in the series'
+    /// units.
+    pub drift: f64,
+    /// Whether the batches are long enough for the test to hold: the
+    /// blocking estimate of the whole series converged and its correlation
+    /// time is below a tenth of a batch. When false, batch means correlated
+    /// with each other make false alarms more frequent.
     pub converged: bool,
 }
 
 /// Tests a time series for drift, to warn that it is not stationary.
 ///
-/// The caller passes the series *after* discarding its transient. It is cut
-/// into four equal quarters of `floor(n / 4)` samples (the first and the last
-/// quarter are aligned with the ends of the series; any remainder of up to
-/// three samples falls between the middle quarters' ends and is dropped), each
-/// quarter is blocked on its own with [`blocking_error`], and the drift is the
-/// difference of the last and the first quarter means over their combined
-/// error. The first and last quarters are half a series apart, so for a series
-/// much longer than its correlation time their errors are independent and, for
-/// a stationary Gaussian series, `drift_sigma` is standard normal: the
-/// threshold 3 gives a false alarm rate of about 0.3% (more when the quarter
-/// errors are not converged). A linear trend of total size `D` gives
-/// `drift ~ 0.75 D / (sqrt(2) err_quarter)`.
+/// The caller passes the series *after* discarding its transient. The
+/// series is cut into [`DRIFT_BATCHES`] equal batches (the remainder, fewer
+/// than 16 samples, dropped at the start), and a straight line is fitted to
+/// the batch means against the batch number by least squares. `drift_sigma`
+/// is its slope over the slope's standard error from the residuals: for a
+/// stationary series whose correlation time is short against a batch, the
+/// batch means are independent and Gaussian and `drift_sigma` is Student-t
+/// with 14 degrees of freedom, so [`DRIFT_THRESHOLD`] gives false alarms
+/// 0.5% of the time. The residuals are taken about the line, so a drift does
+/// not inflate its own error (a first-against-last-quarter comparison with
+/// errors from the blocks would).
 pub fn stationarity(series: &[f64]) -> Stationarity {
+    let k = DRIFT_BATCHES;
     let n = series.len();
-    let q = n / 4;
-    if q < 2 {
+    let l = n / k;
+    if l < 2 {
         return Stationarity {
             drift_sigma: f64::NAN,
             stationary: false,
-            quarter_means: [f64::NAN; 4],
-            quarter_errors: [f64::NAN; 4],
+            drift: f64::NAN,
             converged: false,
         };
     }
-    let starts = [0, q, n - 2 * q, n - q];
-    let mut means = [0.0; 4];
-    let mut errors = [0.0; 4];
-    let mut conv = [false; 4];
-    for (i, &s) in starts.iter().enumerate() {
-        // q >= 2, so the estimate exists.
-        let e = blocking_error(&series[s..s + q]).unwrap_or(BlockingEstimate {
-            mean: f64::NAN,
-            error: f64::NAN,
-            error_of_error: f64::NAN,
-            tau_int: f64::NAN,
-            n_eff: f64::NAN,
-            level: 0,
-            block_size: 1,
-            n_blocks: 0,
-            converged: false,
-        });
-        means[i] = e.mean;
-        errors[i] = e.error;
-        conv[i] = e.converged;
-    }
-    let diff = means[3] - means[0];
-    let comb = errors[0].hypot(errors[3]);
-    let drift_sigma = if diff == 0.0 { 0.0 } else { diff / comb };
+    let start = n - k * l;
+    let means: Vec<f64> = series[start..]
+        .chunks_exact(l)
+        .map(|c| c.iter().sum::<f64>() / l as f64)
+        .collect();
+    let kf = k as f64;
+    let xbar = (kf - 1.0) / 2.0;
+    let ybar = means.iter().sum::<f64>() / kf;
+    let sxx: f64 = (0..k).map(|i| (i as f64 - xbar).powi(2)).sum();
+    let sxy: f64 = means
+        .iter()
+        .enumerate()
+        .map(|(i, m)| (i as f64 - xbar) * (m - ybar))
+        .sum();
+    let slope = sxy / sxx;
+    let rss: f64 = means
+        .iter()
+        .enumerate()
+        .map(|(i, m)| (m - ybar - slope * (i as f64 - xbar)).powi(2))
+        .sum();
+    let se = (rss / (kf - 2.0) / sxx).sqrt();
+    let drift_sigma = if slope == 0.0 { 0.0 } else { slope / se };
+    let whole = blocking_error(series);
+    let converged =
+        whole.is_some_and(|e| e.converged && e.tau_int <= 0.1 * l as f64);
     Stationarity {
         drift_sigma,
         stationary: drift_sigma.abs() < DRIFT_THRESHOLD,
-        quarter_means: means,
-        quarter_errors: errors,
-        converged: conv[0] && conv[3],
+        drift: slope * kf,
+        converged,
     }
 }
 
@@ -893,44 +899,90 @@ mod tests {
         assert_eq!(a, b);
     }
 
+    /// The drift test is calibrated: over 400 stationary AR(1) series with
+    /// a long correlation (tau_int = 100 samples, batches of 10 tau) it
+    /// passes at least 95% of the time (0.5% expected, bound for 400 draws
+    /// at 95%: 20 failures), at least 93% with batches of only 2.5 tau, and
+    /// 98% of white-noise series pass.
     #[test]
-    fn stationarity_ar1() {
-        let n = 1usize << 16;
-        let mut pass = 0;
-        for seed in 0..20 {
-            let s = stationarity(&ar1(0.9, n, 1000 + seed));
-            println!(
-                "stationary AR(1) seed {seed}: drift {:.2} sigma",
-                s.drift_sigma
-            );
-            if s.stationary {
-                pass += 1;
+    fn stationarity_passes_stationary_series_95_percent_of_the_time() {
+        for (a, n, min_pass, label) in [
+            (0.0, 1usize << 12, 0.98, "white noise"),
+            (0.99, 1 << 14, 0.95, "AR(1), tau_int 100, batches of 10 tau"),
+            (0.99, 1 << 12, 0.93, "AR(1), tau_int 100, batches of 2.5 tau"),
+        ] {
+            let runs = 400;
+            let mut pass = 0;
+            let mut conv = 0;
+            for seed in 0..runs {
+                let s = stationarity(&ar1(a, n, 50_000 + seed));
+                pass += usize::from(s.stationary);
+                conv += usize::from(s.converged);
             }
+            let rate = pass as f64 / runs as f64;
+            println!("{label}: {pass}/{runs} stationary, {conv} converged");
+            assert!(rate >= min_pass, "{label}: {pass}/{runs} pass");
         }
-        println!("{pass}/20 stationary");
-        assert!(pass >= 17);
     }
 
+    /// A drift fails the test every time: half the series' spread with a
+    /// short correlation (tau_int 10, 65536 samples), three spreads rising
+    /// or falling with a long one (tau_int 100, 16384 samples: a batch mean
+    /// is uncertain by half a spread there).
     #[test]
-    fn stationarity_trend() {
-        let n = 1usize << 16;
-        for seed in 0..5 {
-            let mut s = ar1(0.9, n, 2000 + seed);
-            // Total rise 1.0, half the stationary spread of the AR(1) (2.29).
-            for (t, v) in s.iter_mut().enumerate() {
-                *v += t as f64 / n as f64;
+    fn stationarity_fails_drifting_series() {
+        for (a, n, rise) in [(0.9, 1usize << 16, 1.0), (0.99, 1 << 14, -25.0)] {
+            for seed in 0..50 {
+                let mut s = ar1(a, n, 2000 + seed);
+                for (t, v) in s.iter_mut().enumerate() {
+                    *v += rise * t as f64 / n as f64;
+                }
+                let r = stationarity(&s);
+                assert!(
+                    !r.stationary,
+                    "a = {a}, rise {rise}, seed {seed}: drift {:.2}",
+                    r.drift_sigma
+                );
+                assert!(r.drift_sigma.signum() == rise.signum());
+                assert!((r.drift / rise - 1.0).abs() < 0.6, "{} vs {rise}", r.drift);
             }
-            let r = stationarity(&s);
-            println!(
-                "trended AR(1) seed {seed}: drift {:.2} sigma",
-                r.drift_sigma
-            );
-            assert!(!r.stationary);
-            assert!(r.drift_sigma > DRIFT_THRESHOLD);
         }
         let short = stationarity(&[1.0; 5]);
         assert!(!short.stationary && short.drift_sigma.is_nan());
         assert!(stationarity(&[1.0; 40]).stationary);
+    }
+
+    /// The blocking error's `converged` is calibrated: on long AR(1) series
+    /// (n = 3300 tau_int) it is converged at least 95% of the time and then
+    /// within 25% of the true error and covering the true mean within two
+    /// error bars about 95% of the time; on series of 40 tau_int it is not
+    /// converged (the error is a lower bound) at least 95% of the time.
+    #[test]
+    fn blocking_convergence_is_calibrated() {
+        let a = 0.9;
+        let n = 1usize << 16;
+        let true_err = 1.0 / (1.0 - a) / (n as f64).sqrt();
+        let runs: u64 = 200;
+        let (mut conv, mut close, mut cover) = (0u64, 0u64, 0u64);
+        for seed in 0..runs {
+            let e = blocking_error(&ar1(a, n, 70_000 + seed)).unwrap();
+            if e.converged {
+                conv += 1;
+                close += u64::from((e.error / true_err - 1.0).abs() < 0.25);
+                cover += u64::from(e.mean.abs() < 2.0 * e.error);
+            }
+        }
+        println!("long: {conv}/{runs} converged, {close} within 25%, {cover} cover");
+        assert!(conv * 100 >= 95 * runs);
+        assert!(close * 100 >= 95 * conv);
+        assert!(cover * 100 >= 90 * conv);
+        let mut not = 0u64;
+        for seed in 0..runs {
+            let e = blocking_error(&ar1(0.99, 1 << 12, 80_000 + seed)).unwrap();
+            not += u64::from(!e.converged);
+        }
+        println!("short: {not}/{runs} not converged");
+        assert!(not * 100 >= 95 * runs);
     }
 
     // ---- g(x) ----

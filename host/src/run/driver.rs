@@ -292,6 +292,9 @@ fn finish<S: Scalar, N: Neighbours<S>>(
     st.cursor.done = true;
     checkpoint::save(out, &kind(st.scalar_name()), &st)?;
     log_session(out, started.elapsed().as_secs_f64(), &st, status);
+    let checks = serde_json::to_value(&summary)
+        .map(|v| super::failed_checks(&v))
+        .unwrap_or_default();
     if let Some(p) = progress.as_mut() {
         p.finish(&match status {
             Status::Jammed => format!(
@@ -306,6 +309,14 @@ fn finish<S: Scalar, N: Neighbours<S>>(
                 out.display()
             ),
         });
+    }
+    // Said even with --quiet: the numbers above are not to be trusted as
+    // they stand.
+    if !checks.is_empty() {
+        eprintln!(
+            "warning: this run's own checks failed: {}",
+            checks.join("; ")
+        );
     }
     Ok(status)
 }

@@ -14,7 +14,7 @@ mod summary;
 mod timestep;
 
 pub use state::RunState;
-pub use summary::Summary;
+pub use summary::{failed_checks, Summary};
 pub use timestep::RECHECK_STEPS;
 
 use crate::checkpoint;

@@ -5,7 +5,7 @@
 use super::state::RunState;
 use super::Status;
 use crate::config::{EnsembleKind, IntegratorKind, ScalarKind};
-use crate::stats::stationarity;
+use crate::stats::{stationarity, DRIFT_BATCHES};
 use serde::Serialize;
 
 /// The results of a run: `summary.json`.
@@ -76,10 +76,12 @@ pub struct Summary {
     pub power_dissipated: Option<f64>,
     /// `(in - dissipated) / in`.
     pub power_balance_rel: Option<f64>,
-    /// Drift of gamma-dot between the first and last quarter of the window,
-    /// in units of their combined error.
+    /// Linear trend of gamma-dot over the window, in units of its standard
+    /// error from 16 batch means (a Student t with 14 degrees of freedom;
+    /// `stats::stationarity`).
     pub drift_sigma: Option<f64>,
-    /// False when the gamma-dot series drifts (|drift| >= 3 sigma).
+    /// False when the gamma-dot series drifts (|drift_sigma| >= 3.326, the
+    /// two-sided 0.5% point).
     pub stationary: Option<bool>,
     /// The run found a mechanically balanced state.
     pub jammed: bool,
@@ -111,6 +113,37 @@ pub struct Summary {
     pub status: Status,
     /// shearjam version.
     pub version: &'static str,
+}
+
+/// The run's own checks that failed, one phrase each, from its summary
+/// (`summary.json` as JSON): the error bar not converged, the series not
+/// stationary, an unstable time step. Empty for a jammed run (no averages)
+/// and when every check passed.
+pub fn failed_checks(summary: &serde_json::Value) -> Vec<String> {
+    let mut out = Vec::new();
+    if summary["jammed"].as_bool() == Some(true) {
+        return out;
+    }
+    if summary["error_converged"].as_bool() == Some(false) {
+        out.push(match summary["tau_int_steps"].as_f64() {
+            Some(tau) => format!(
+                "the error bar did not converge (blocking found no plateau; tau_int = {tau:.0} steps): it is a lower bound, run longer"
+            ),
+            None => "the error bar did not converge (too few samples): run longer".to_string(),
+        });
+    }
+    match (summary["stationary"].as_bool(), summary["drift_sigma"].as_f64()) {
+        (Some(false), Some(d)) => out.push(format!(
+            "gamma-dot drifts ({d:+.1} standard errors over the window): not stationary, lengthen the transient"
+        )),
+        (Some(false), None) => out.push("the stationarity test failed".to_string()),
+        (None, _) => out.push("too short to test stationarity".to_string()),
+        _ => {}
+    }
+    if summary["unstable_dt"].as_bool() == Some(true) {
+        out.push("dt is above the stability limit (--allow-unstable)".to_string());
+    }
+    out
 }
 
 fn finite(v: f64) -> Option<f64> {
@@ -161,7 +194,8 @@ pub(super) fn summarize(st: &RunState, status: Status, final_energy: f64) -> Sum
         (None, None, None)
     };
     let stat =
-        (avg && st.avg.coarse.blocks.len() >= 8).then(|| stationarity(&st.avg.coarse.blocks));
+        (avg && st.avg.coarse.blocks.len() >= 2 * DRIFT_BATCHES)
+        .then(|| stationarity(&st.avg.coarse.blocks));
     let xi = st.avg.gx.xi();
     let n = st.kin.x.len();
     Summary {

@@ -176,6 +176,9 @@ pub struct RunReport {
     pub already: usize,
     /// Finished by this run.
     pub finished: usize,
+    /// Of those, points whose own checks failed (error bar not converged,
+    /// not stationary, unstable dt; `run::failed_checks`).
+    pub failed_checks: usize,
     /// Failed (recorded in their `failed` files).
     pub failed: usize,
     /// Checkpointed on the stop signal.
@@ -287,10 +290,9 @@ fn run_point(pdir: &Path, stop: &StopFlag, resume_line: &dyn Fn(bool)) -> Outcom
     }
 }
 
-fn summary_number(pdir: &Path, key: &str) -> Option<f64> {
+fn summary_json(pdir: &Path) -> Option<serde_json::Value> {
     let text = fs::read_to_string(pdir.join(files::SUMMARY)).ok()?;
-    let v: serde_json::Value = serde_json::from_str(&text).ok()?;
-    v.get(key)?.as_f64()
+    serde_json::from_str(&text).ok()
 }
 
 /// Runs the selected points of the plan in `dir` that are not complete, on
@@ -378,14 +380,27 @@ pub fn run(dir: &Path, selection: Selection, jobs: usize, stop: &StopFlag) -> Re
                 match outcome {
                     Outcome::Finished(status) => {
                         r.finished += 1;
-                        let inv = summary_number(&pdir, "inv_eta")
+                        let summary = summary_json(&pdir);
+                        let inv = summary
+                            .as_ref()
+                            .and_then(|v| v["inv_eta"].as_f64())
                             .map_or("n/a".into(), |v| format!("{v:.4e}"));
+                        let checks = summary
+                            .as_ref()
+                            .map(crate::run::failed_checks)
+                            .unwrap_or_default();
                         let word = if status == Status::Jammed {
                             "jammed "
                         } else {
                             "done   "
                         };
-                        println!("[sweep] {word} {tag} inv_eta={inv} ({secs:.1} s)");
+                        let warn = if checks.is_empty() {
+                            String::new()
+                        } else {
+                            r.failed_checks += 1;
+                            format!("; CHECKS FAILED: {}", checks.join("; "))
+                        };
+                        println!("[sweep] {word} {tag} inv_eta={inv} ({secs:.1} s){warn}");
                     }
                     Outcome::Interrupted => {
                         r.interrupted += 1;
@@ -414,8 +429,9 @@ pub fn run(dir: &Path, selection: Selection, jobs: usize, stop: &StopFlag) -> Re
     let taken = next.load(Ordering::SeqCst).min(queue.len());
     report.not_started = queue.len() - taken;
     println!(
-        "[sweep] finished {}, failed {}, checkpointed on stop {}, not started {}, already complete {}, busy elsewhere {}",
+        "[sweep] finished {} ({} of them failed their own checks: see the lines above), failed {}, checkpointed on stop {}, not started {}, already complete {}, busy elsewhere {}",
         report.finished,
+        report.failed_checks,
         report.failed,
         report.interrupted,
         report.not_started,
