@@ -32,6 +32,12 @@ fn reproduce_tiny_writes_the_report_and_resumes_without_redoing() {
         "## What differs from the paper",
         "wall time",
         "0.8415",
+        // The later literature beside the paper's values and ours.
+        "later work (2020)",
+        "rho_J ≈ 0.8434",
+        "nu ≈ 1",
+        "2004.09311",
+        "window error",
     ] {
         assert!(
             report.contains(needle),

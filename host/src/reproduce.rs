@@ -89,12 +89,19 @@ sigma = [2e-3, 4e-3, 8e-3]
 seed = 1
 "#;
 
-/// The paper's values (Olsson & Teitel 2007).
-const PAPER: [(&str, f64, &str); 4] = [
-    ("rho_c", 0.8415, "0.8415"),
-    ("beta", 1.65, "1.65 (1.7 ± 0.2)"),
-    ("Delta", 1.2, "1.2 ± 0.2"),
-    ("nu", 0.6, "0.6 ± 0.1"),
+/// The paper's values (Olsson & Teitel 2007): name, value, as quoted, and
+/// the same authors' later work on this model (larger systems, corrections
+/// to scaling: arXiv:2004.09311 and the papers it builds on), as quoted.
+const PAPER: [(&str, f64, &str, &str); 4] = [
+    ("rho_c", 0.8415, "0.8415", "rho_J ≈ 0.8434"),
+    (
+        "beta",
+        1.65,
+        "1.65 (1.7 ± 0.2)",
+        "larger (≈ 2.6 with corrections to scaling)",
+    ),
+    ("Delta", 1.2, "1.2 ± 0.2", "(from beta and the stress exponent)"),
+    ("nu", 0.6, "0.6 ± 0.1", "≈ 1 (correlation length)"),
 ];
 
 fn preset(args: &ReproduceArgs) -> Result<(&'static str, &'static str)> {
@@ -269,34 +276,54 @@ fn render_report(r: &ReportInput) -> String {
         Some(f) => [Some(f.rho_c), Some(f.beta), Some(f.delta), f.nu],
         None => [None; 4],
     };
+    let werr = fit.and_then(|f| f.window_error());
+    let wins = werr.map(|w| [Some(w.rho_c), Some(w.beta), Some(w.delta), w.nu]);
     let _ = writeln!(
         s,
-        "| quantity | shearjam | paper | (shearjam - paper) / error |"
+        "| quantity | paper (2007) | shearjam ± bootstrap ± window | (shearjam - paper) / error | later work (2020) |"
     );
-    let _ = writeln!(s, "|---|---|---|---|");
-    for ((label, paper, paper_text), est) in PAPER.iter().zip(ours) {
+    let _ = writeln!(s, "|---|---|---|---|---|");
+    for (k, ((label, paper, paper_text, later), est)) in PAPER.iter().zip(ours).enumerate() {
+        let w = wins.and_then(|w| w[k]);
         match est {
             Some(e) if undetermined && *label != "nu" => {
                 let _ = writeln!(
                     s,
-                    "| {label} | {:.4} (undetermined) | {paper_text} | n/a |",
+                    "| {label} | {paper_text} | {:.4} (undetermined) | n/a | {later} |",
                     e.value
                 );
             }
             Some(e) => {
-                let z = if e.err > 0.0 {
-                    format!("{:+.1}", (e.value - paper) / e.err)
+                // Bootstrap and window errors combined in quadrature.
+                let tot = e.err.hypot(w.unwrap_or(0.0));
+                let z = if tot > 0.0 {
+                    format!("{:+.1}", (e.value - paper) / tot)
                 } else {
                     "n/a".into()
                 };
-                let _ = writeln!(s, "| {label} | {} | {paper_text} | {z} |", fmt_est(&e));
+                let ours = match w {
+                    Some(w) => format!("{} ± {w:.4}", fmt_est(&e)),
+                    None => fmt_est(&e),
+                };
+                let _ = writeln!(s, "| {label} | {paper_text} | {ours} | {z} | {later} |");
             }
             None => {
-                let _ = writeln!(s, "| {label} | not fitted | {paper_text} | |");
+                let _ = writeln!(s, "| {label} | {paper_text} | not fitted | | {later} |");
             }
         }
     }
     s.push('\n');
+    let _ = writeln!(
+        s,
+        "The bootstrap error is the spread of refits of the data with noise of their error bars \
+         added; the window error is the largest shift of the parameter when the density nearest \
+         rho_c on either side, or the largest stress, is left out (the paper judged the window \
+         \"by comparing the goodness of the collapse\"). The last column is the same authors' later \
+         work on this model (Olsson & Teitel, arXiv:2004.09311, and the papers it builds on): \
+         larger systems, smaller stresses and corrections to scaling move rho_J up to about 0.8434 \
+         and give a larger beta and nu ≈ 1; the 2007 values are effective exponents of the \
+         window they fitted.\n"
+    );
     match r.analysis {
         Ok(a) => {
             let f = &a.fit;
@@ -346,6 +373,33 @@ fn render_report(r: &ReportInput) -> String {
     }
 
     let _ = writeln!(s, "## What differs from the paper, and why\n");
+    if let Some(f) = fit {
+        let _ = writeln!(
+            s,
+            "- Our fit against the 2007 values: rho_c {:+.4}, beta {:+.3}, Delta {:+.3}{}. \
+             Against the later work: rho_c {:+.4} from 0.8434.{}",
+            f.rho_c.value - PAPER[0].1,
+            f.beta.value - PAPER[1].1,
+            f.delta.value - PAPER[2].1,
+            f.nu.map_or(String::new(), |n| format!(", nu {:+.3}", n.value - PAPER[3].1)),
+            f.rho_c.value - 0.8434,
+            if undetermined {
+                " The fit is undetermined (see its notes): these differences are not results."
+            } else {
+                ""
+            }
+        );
+        let _ = writeln!(
+            s,
+            "- Why the 2007 values and the later ones differ: a collapse without corrections to \
+             scaling, over a window of densities and stresses a finite distance from the \
+             transition, fits effective exponents; the later work, with larger N, smaller sigma \
+             and a correction-to-scaling term, found rho_J higher by 0.002, beta larger and \
+             nu ≈ 1. Our collapse has no correction term either, so with a window like the \
+             paper's it should land near the 2007 values, and move towards the later ones as the \
+             window shrinks towards rho_c (the window refits above show in which direction)."
+        );
+    }
     let nmax = r.points.iter().map(|p| p.n).max().unwrap_or(0);
     let smin = r
         .points
