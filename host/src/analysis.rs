@@ -380,7 +380,10 @@ fn mean_with_spread(
     let propagated = (errs.len() == k).then(|| errs.iter().map(|e| e * e).sum::<f64>().sqrt() / kf);
     let spread = (vals.iter().map(|v| (v.0 - mean).powi(2)).sum::<f64>() / (kf - 1.0)).sqrt();
     let between = spread / kf.sqrt();
-    (Some(mean), Some(propagated.map_or(between, |p| p.max(between))))
+    (
+        Some(mean),
+        Some(propagated.map_or(between, |p| p.max(between))),
+    )
 }
 
 /// Applies the selection rules of the module docs that do not depend on the
@@ -1194,7 +1197,10 @@ pub fn analyze_collapse(points: &[Point], opts: &FitOptions) -> Result<CollapseA
             failed += 1;
             continue;
         }
-        if p.iter().zip(&best).all(|(a, b)| (a - b).abs() <= 1e-9 * b.abs()) {
+        if p.iter()
+            .zip(&best)
+            .all(|(a, b)| (a - b).abs() <= 1e-9 * b.abs())
+        {
             stuck += 1;
         }
         rcs.push(p[0]);
@@ -1231,14 +1237,7 @@ pub fn analyze_collapse(points: &[Point], opts: &FitOptions) -> Result<CollapseA
     // The window: refits without the densities nearest rho_c, without the
     // largest stress.
     let window = if opts.window_refits {
-        window_refits(
-            problem,
-            &data,
-            xi_data.as_ref(),
-            &best,
-            &steps,
-            &mut notes,
-        )
+        window_refits(problem, &data, xi_data.as_ref(), &best, &steps, &mut notes)
     } else {
         Vec::new()
     };
@@ -1359,7 +1358,10 @@ fn window_refits(
             ));
             continue;
         }
-        let p = Problem { data: &d, ..problem };
+        let p = Problem {
+            data: &d,
+            ..problem
+        };
         let mut found: Option<(Vec<f64>, f64)> = None;
         for shift in [0.0, -0.05, 0.05] {
             let mut start = best.to_vec();
@@ -1451,7 +1453,7 @@ fn judge(j: &Judged) -> Vec<String> {
         for k in 0..3 {
             let sd = std_dev(j.replicates[k]);
             let floor = if k == 0 { 1e-6 } else { 1e-5 };
-            if !(sd > floor) {
+            if sd.is_nan() || sd <= floor {
                 out.push(format!(
                     "UNDETERMINED: {} has no bootstrap spread ({sd:.1e}): the measure does not change with it there",
                     names[k]
@@ -1508,7 +1510,10 @@ fn judge(j: &Judged) -> Vec<String> {
             .iter()
             .any(|s| (if k == 1 { s.0 } else { s.1 } - v).abs() < 1e-6)
         {
-            out.push(format!("{} = {v} equals one of its starting values", names[k]));
+            out.push(format!(
+                "{} = {v} equals one of its starting values",
+                names[k]
+            ));
         }
     }
     if let Some(g) = j.densities.iter().find(|g| (**g - rc).abs() < 1e-5) {
@@ -2030,8 +2035,22 @@ mod tests {
             fixed_delta: None,
         };
         // A large Delta separates the densities in X: fewer points overlap.
-        let ev = |d| evaluate(&data, PAPER_RHO_C, PAPER_BETA, d, None, LocalFit::Cubic, false);
-        assert!(ev(PAPER_DELTA).fraction() > 0.9, "{}", ev(PAPER_DELTA).fraction());
+        let ev = |d| {
+            evaluate(
+                &data,
+                PAPER_RHO_C,
+                PAPER_BETA,
+                d,
+                None,
+                LocalFit::Cubic,
+                false,
+            )
+        };
+        assert!(
+            ev(PAPER_DELTA).fraction() > 0.9,
+            "{}",
+            ev(PAPER_DELTA).fraction()
+        );
         assert!(ev(8.0).fraction() < 0.9, "{}", ev(8.0).fraction());
         assert!(!problem.accepted(&[PAPER_RHO_C, PAPER_BETA, 8.0]));
         assert!(problem.cost_of(&[PAPER_RHO_C, PAPER_BETA, 8.0]) > 100.0);
@@ -2094,8 +2113,16 @@ mod tests {
             );
             // One point of ~60 entering or leaving the old measure moved it
             // by about 1/60 = 1.7e-2.
-            assert!(worst[0].0 < 2e-3, "beta {beta}, Delta {delta}: step {:?}", worst[0]);
-            assert!(worst[1].0 < 3e-2, "beta {beta}, Delta {delta}: step {:?}", worst[1]);
+            assert!(
+                worst[0].0 < 2e-3,
+                "beta {beta}, Delta {delta}: step {:?}",
+                worst[0]
+            );
+            assert!(
+                worst[1].0 < 3e-2,
+                "beta {beta}, Delta {delta}: step {:?}",
+                worst[1]
+            );
         }
     }
 
@@ -2124,7 +2151,10 @@ mod tests {
         assert!((wide.fit.rho_c.value - narrow.fit.rho_c.value).abs() < 1e-4);
         let cut = fit((0.843, 0.85));
         assert!(cut.undetermined, "{:?} {:?}", cut.fit.rho_c, cut.notes);
-        assert!(cut.notes.iter().any(|n| n.contains("edge of the search range")));
+        assert!(cut
+            .notes
+            .iter()
+            .any(|n| n.contains("edge of the search range")));
     }
 
     #[test]
@@ -2189,7 +2219,9 @@ mod tests {
         assert_eq!(pts.len(), 3);
         assert_eq!(merged.len(), 1);
         assert_eq!(merged[0].0, 1);
-        assert!(merged[0].1.starts_with("averaged with other seeds: into #0"));
+        assert!(merged[0]
+            .1
+            .starts_with("averaged with other seeds: into #0"));
         let m = &pts[0];
         assert_eq!(m.index, 0);
         assert!((m.inv_eta.unwrap() - 1.1).abs() < 1e-12);

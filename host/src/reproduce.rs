@@ -100,7 +100,12 @@ const PAPER: [(&str, f64, &str, &str); 4] = [
         "1.65 (1.7 ± 0.2)",
         "larger (≈ 2.6 with corrections to scaling)",
     ),
-    ("Delta", 1.2, "1.2 ± 0.2", "(from beta and the stress exponent)"),
+    (
+        "Delta",
+        1.2,
+        "1.2 ± 0.2",
+        "(from beta and the stress exponent)",
+    ),
     ("nu", 0.6, "0.6 ± 0.1", "≈ 1 (correlation length)"),
 ];
 
@@ -381,7 +386,10 @@ fn render_report(r: &ReportInput) -> String {
             f.rho_c.value - PAPER[0].1,
             f.beta.value - PAPER[1].1,
             f.delta.value - PAPER[2].1,
-            f.nu.map_or(String::new(), |n| format!(", nu {:+.3}", n.value - PAPER[3].1)),
+            f.nu.map_or(String::new(), |n| format!(
+                ", nu {:+.3}",
+                n.value - PAPER[3].1
+            )),
             f.rho_c.value - 0.8434,
             if undetermined {
                 " The fit is undetermined (see its notes): these differences are not results."

@@ -344,8 +344,7 @@ pub fn stationarity(series: &[f64]) -> Stationarity {
     let se = (rss / (kf - 2.0) / sxx).sqrt();
     let drift_sigma = if slope == 0.0 { 0.0 } else { slope / se };
     let whole = blocking_error(series);
-    let converged =
-        whole.is_some_and(|e| e.converged && e.tau_int <= 0.1 * l as f64);
+    let converged = whole.is_some_and(|e| e.converged && e.tau_int <= 0.1 * l as f64);
     Stationarity {
         drift_sigma,
         stationary: drift_sigma.abs() < DRIFT_THRESHOLD,
@@ -909,7 +908,12 @@ mod tests {
         for (a, n, min_pass, label) in [
             (0.0, 1usize << 12, 0.98, "white noise"),
             (0.99, 1 << 14, 0.95, "AR(1), tau_int 100, batches of 10 tau"),
-            (0.99, 1 << 12, 0.93, "AR(1), tau_int 100, batches of 2.5 tau"),
+            (
+                0.99,
+                1 << 12,
+                0.93,
+                "AR(1), tau_int 100, batches of 2.5 tau",
+            ),
         ] {
             let runs = 400;
             let mut pass = 0;

@@ -126,9 +126,8 @@ impl CollapseFit {
         if self.window.is_empty() {
             return None;
         }
-        let max = |f: &dyn Fn(&WindowFit) -> f64| {
-            self.window.iter().map(f).fold(0.0f64, |a, b| a.max(b))
-        };
+        let max =
+            |f: &dyn Fn(&WindowFit) -> f64| self.window.iter().map(f).fold(0.0f64, |a, b| a.max(b));
         let nu = self.nu.and_then(|nu| {
             let d: Vec<f64> = self
                 .window

@@ -1046,8 +1046,13 @@ mod tests {
         let f3 = fig3(&data).unwrap();
         let rows = panel_rows(&f3.panels[0].0);
         assert_eq!(rows.len(), 10);
-        assert!(rows.iter().all(|r| r.x < 1e6 && (r.rho - 0.83).abs() > 1e-3));
-        assert!(f3.notes.iter().any(|n| n.contains("2 at rho = rho_c left out")));
+        assert!(rows
+            .iter()
+            .all(|r| r.x < 1e6 && (r.rho - 0.83).abs() > 1e-3));
+        assert!(f3
+            .notes
+            .iter()
+            .any(|n| n.contains("2 at rho = rho_c left out")));
     }
 
     #[test]

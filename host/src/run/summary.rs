@@ -193,14 +193,17 @@ pub(super) fn summarize(st: &RunState, status: Status, final_energy: f64) -> Sum
     } else {
         (None, None, None)
     };
-    let stat =
-        (avg && st.avg.coarse.blocks.len() >= 2 * DRIFT_BATCHES)
+    let stat = (avg && st.avg.coarse.blocks.len() >= 2 * DRIFT_BATCHES)
         .then(|| stationarity(&st.avg.coarse.blocks));
     let xi = st.avg.gx.xi();
     let n = st.kin.x.len();
     Summary {
         n,
-        rho: if cfg.init.is_some() { st.rho() } else { cfg.rho },
+        rho: if cfg.init.is_some() {
+            st.rho()
+        } else {
+            cfg.rho
+        },
         phi: st.rho(),
         ensemble: cfg.ensemble,
         sigma: stress.then_some(cfg.sigma),
