@@ -81,8 +81,8 @@ def dt_study(a):
                 # "cont": Heun again at its automatic dt, from its own final
                 # state, the protocol of the fixed-dt ROS2 runs (which start
                 # there too): it separates the start from the integrator.
-                cases = ([("heun", None), ("heun", "cont")] + [("ros2", dt) for dt in a.dts]
-                         + [("ros2", None)])
+                cases = ([("heun", None)] + [("heun", "cont")] * a.continued
+                         + [("ros2", dt) for dt in a.dts] + [("ros2", None)])
                 cases = [c for c in cases if c[0] in a.integrators]
                 for integ, dt in cases:
                     results = []
@@ -272,11 +272,13 @@ def main():
     p.add_argument("--seeds", type=int, default=4)
     p.add_argument("--integrators", nargs="+", default=["heun", "ros2"],
                    help="which integrators' runs to make (heun first: the fixed-dt ROS2 runs start from its final states)")
+    p.add_argument("--continued", action="store_true",
+                   help="dt: also Heun continued from its own final state (the fixed-dt ROS2 runs' start)")
     p.add_argument("--strain", type=float, default=4.0)
     p.add_argument("--transient", type=float, default=1.0)
     p.add_argument("--heun-strain", type=float, default=1.0,
                    help="timing: Heun's strain at N = 256 (scaled as 256/N)")
-    a = p.parse_args()
+    a = p.parse_intermixed_args()
     if a.study == "merge":
         merge(a)
     elif a.study == "dt":

@@ -39,19 +39,23 @@ pub struct ReproduceArgs {
 }
 
 /// The quick preset: N = 256 (a size whose flow stays disordered at these
-/// stresses, docs/model.md section 7), densities on both sides of rho_c, three
-/// stresses a factor two apart, short runs.
+/// stresses, docs/model.md section 7), ten densities on both sides of
+/// rho_c, stresses over 1.6 decades (the fit needs each density's points to
+/// overlap its neighbours' in the scaling variable) and below the stress at
+/// which a finite system's strain runs away (about 1e-2 at N = 256: the
+/// particles cannot carry it and gamma-dot grows to D_gamma A sigma), strain
+/// 8 with the default integrator (ROS2, whose step does not shrink with N).
 pub const QUICK: &str = r#"# shearjam reproduce --quick: the paper's model at N = 256
 [run]
-strain = 3
+strain = 8
 transient = 1
 jam_tol = 1e-4
 checkpoint_every = 30
 
 [grid]
 n = 256
-rho = [0.78, 0.80, 0.82, 0.83, 0.84, 0.85, 0.86, 0.87, 0.88]
-sigma = [1e-3, 2e-3, 4e-3]
+rho = [0.80, 0.81, 0.82, 0.83, 0.835, 0.84, 0.845, 0.85, 0.86, 0.87]
+sigma = { geomspace = [1.26e-4, 5e-3, 6] }
 seed = 1
 "#;
 
