@@ -93,7 +93,12 @@ fn inputs<S: Scalar>(s: &Setup) -> Inputs {
     let (lx, ly) = box_for_density(bidisperse_disk_area(s.n), s.rho, 1.0);
     let geom = LeesEdwards::new(lx, ly, 0.0).unwrap();
     let (mut x, mut y) = (vec![0.0; s.n], vec![0.0; s.n]);
-    random_positions(&mut rand_pcg::Pcg64::seed_from_u64(s.seed), &geom, &mut x, &mut y);
+    random_positions(
+        &mut rand_pcg::Pcg64::seed_from_u64(s.seed),
+        &geom,
+        &mut x,
+        &mut y,
+    );
     let round = |v: f64| S::from_f64(v).to_f64();
     let gs = LeesEdwards::new(S::from_f64(lx), S::from_f64(ly), S::zero()).unwrap();
     let mut r = vec![S::zero(); s.n];
@@ -103,8 +108,12 @@ fn inputs<S: Scalar>(s: &Setup) -> Inputs {
         ly: round(ly),
         sigma: round(s.sigma),
         dt: round(s.dt),
-        x: x.iter().map(|&v| gs.wrap_x(S::from_f64(v)).to_f64()).collect(),
-        y: y.iter().map(|&v| gs.wrap_y(S::from_f64(v)).to_f64()).collect(),
+        x: x.iter()
+            .map(|&v| gs.wrap_x(S::from_f64(v)).to_f64())
+            .collect(),
+        y: y.iter()
+            .map(|&v| gs.wrap_y(S::from_f64(v)).to_f64())
+            .collect(),
         r: r.iter().map(|v| v.to_f64()).collect(),
     }
 }
@@ -138,8 +147,15 @@ fn run(inp: &Inputs, steps: usize, perturb: Option<(u64, f64)>) -> (Vec<[f64; 3]
     let geom = LeesEdwards::new(inp.lx, inp.ly, gamma).unwrap();
     let mut work = vec![0.0; WORK_PER_PARTICLE * n];
     let params = Params::stress(inp.sigma);
-    let mut sys = System::new(geom, params, &mut x[..], &mut y[..], &mut r[..], &mut work[..])
-        .unwrap();
+    let mut sys = System::new(
+        geom,
+        params,
+        &mut x[..],
+        &mut y[..],
+        &mut r[..],
+        &mut work[..],
+    )
+    .unwrap();
     let mut cells: CellList<256, 16> = CellList::new();
     let mut out = Vec::with_capacity(steps + 1);
     let mut last = (0, 0.0);
@@ -235,13 +251,13 @@ fn firmware_under_qemu_matches_the_host_f64_run() {
     };
     // The boards and the types each must have run.
     let mut rows = Vec::new();
-    for (board, types) in [
-        ("lm3s6965evb", &["f32", "I32F32"][..]),
-        ("microbit", &["I32F32"][..]),
+    for (board, ram, types) in [
+        ("lm3s6965evb", 64 * 1024, &["f32", "I32F32"][..]),
+        ("microbit", 16 * 1024, &["I32F32"][..]),
     ] {
         let path = dir.join(format!("{board}.txt"));
-        let text = std::fs::read_to_string(&path)
-            .unwrap_or_else(|e| panic!("{}: {e}", path.display()));
+        let text =
+            std::fs::read_to_string(&path).unwrap_or_else(|e| panic!("{}: {e}", path.display()));
         let header = text
             .lines()
             .find(|l| l.starts_with("shearjam-firmware "))
@@ -252,6 +268,13 @@ fn firmware_under_qemu_matches_the_host_f64_run() {
                 .lines()
                 .find(|l| l.starts_with("result ") && fields(l).get("type") == Some(ty))
                 .unwrap_or_else(|| panic!("no {ty} result in {}:\n{text}", path.display()));
+            // The stack peak the firmware measured fits the board's RAM.
+            let used: usize = fields(line)["ram_bytes"].parse().unwrap();
+            assert!(
+                used <= ram,
+                "{board} {ty}: {used} bytes of RAM used, the board has {ram}"
+            );
+            rows.push(format!("{board} {ty}: RAM {used} of {ram} bytes"));
             rows.extend(match *ty {
                 "f32" => compare::<f32>(&s, board, line),
                 _ => compare::<Fix>(&s, board, line),

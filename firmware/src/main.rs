@@ -47,6 +47,31 @@ const DT: f64 = 0.02;
 /// Steps: 200, or `SHEARJAM_FIRMWARE_STEPS` at build time.
 const K: usize = env_usize(option_env!("SHEARJAM_FIRMWARE_STEPS"), 200);
 
+/// Which types run: `SHEARJAM_FIRMWARE_TYPES` at build time, `f32`, `fix`
+/// or (the default) both; one type alone gives its flash size. The
+/// Cortex-M0 build runs `fix` only.
+const TYPES: &str = match option_env!("SHEARJAM_FIRMWARE_TYPES") {
+    Some(t) => t,
+    None => "both",
+};
+
+const fn same(a: &str, b: &str) -> bool {
+    let (a, b) = (a.as_bytes(), b.as_bytes());
+    if a.len() != b.len() {
+        return false;
+    }
+    let mut i = 0;
+    while i < a.len() {
+        if a[i] != b[i] {
+            return false;
+        }
+        i += 1;
+    }
+    true
+}
+const RUN_F32: bool = !cfg!(armv6m) && (same(TYPES, "f32") || same(TYPES, "both"));
+const RUN_FIX: bool = same(TYPES, "fix") || same(TYPES, "both");
+
 /// A decimal build-time setting, or `default`.
 const fn env_usize(v: Option<&str>, default: usize) -> usize {
     let Some(v) = v else {
@@ -55,7 +80,10 @@ const fn env_usize(v: Option<&str>, default: usize) -> usize {
     let b = v.as_bytes();
     let (mut i, mut n) = (0, 0);
     while i < b.len() {
-        assert!(b[i].is_ascii_digit(), "a build-time setting must be a decimal number");
+        assert!(
+            b[i].is_ascii_digit(),
+            "a build-time setting must be a decimal number"
+        );
         n = n * 10 + (b[i] - b'0') as usize;
         i += 1;
     }
@@ -125,14 +153,27 @@ fn run<S: Scalar>(x0: &[f64; N], y0: &[f64; N], lx: f64, ly: f64) {
     bidisperse_radii(&mut r);
     let mut work = [S::zero(); WORK_PER_PARTICLE * N];
     let params = Params::stress(S::from_f64(SIGMA));
-    let mut sys = System::new(geom, params, &mut x[..], &mut y[..], &mut r[..], &mut work[..])
-        .unwrap();
+    let mut sys = System::new(
+        geom,
+        params,
+        &mut x[..],
+        &mut y[..],
+        &mut r[..],
+        &mut work[..],
+    )
+    .unwrap();
     let mut cells: CellList<CELLS, 16> = CellList::new();
     let dt = S::from_f64(DT);
     let t0 = centiseconds();
     for k in 0..K {
         if let Err(e) = sys.step(&mut cells, dt) {
-            hprintln!("error type={} step={} {} ram_bytes={}", S::NAME, k, e, stack::peak());
+            hprintln!(
+                "error type={} step={} {} ram_bytes={}",
+                S::NAME,
+                k,
+                e,
+                stack::peak()
+            );
             debug::exit(debug::EXIT_FAILURE);
         }
     }
@@ -175,13 +216,18 @@ fn main() -> ! {
     compile_error!("the firmware builds for the thumb targets only");
     // Cortex-M3 and up: both types; the Cortex-M0 board has 16 KiB of RAM
     // and no FPU, and runs the fixed-point type.
-    #[cfg(not(armv6m))]
-    {
+    if RUN_F32 {
         stack::paint();
         run::<f32>(&x0, &y0, lx, ly);
     }
-    stack::paint();
-    run::<Fix>(&x0, &y0, lx, ly);
+    if RUN_FIX {
+        stack::paint();
+        run::<Fix>(&x0, &y0, lx, ly);
+    }
     debug::exit(debug::EXIT_SUCCESS);
-    loop {}
+    // Not reached under QEMU (the exit ends the emulation); on a board
+    // without a debugger, sleep.
+    loop {
+        cortex_m::asm::wfi();
+    }
 }

@@ -232,7 +232,12 @@ fn start(n: usize, rho: f64, gamma: f64, seed: u64) -> (LeesEdwards<f64>, Vec<f6
     let (lx, ly) = box_for_density(bidisperse_disk_area(n), rho, 1.0);
     let geom = LeesEdwards::new(lx, ly, gamma).expect("a valid box");
     let (mut x, mut y) = (vec![0.0; n], vec![0.0; n]);
-    random_positions(&mut rand_pcg::Pcg64::seed_from_u64(seed), &geom, &mut x, &mut y);
+    random_positions(
+        &mut rand_pcg::Pcg64::seed_from_u64(seed),
+        &geom,
+        &mut x,
+        &mut y,
+    );
     (geom, x, y)
 }
 
@@ -282,7 +287,14 @@ pub fn compare(steps: usize) -> Result<Comparison, KernelError> {
     let (mut x, mut y) = (x0.clone(), y0.clone());
     let mut r: Vec<f64> = grains.iter().map(|g| g.radius).collect();
     let mut work = vec![0.0; WORK_PER_PARTICLE * N];
-    let mut sys = System::new(geom0, params, &mut x[..], &mut y[..], &mut r[..], &mut work[..])?;
+    let mut sys = System::new(
+        geom0,
+        params,
+        &mut x[..],
+        &mut y[..],
+        &mut r[..],
+        &mut work[..],
+    )?;
     let mut brute = BruteForce;
 
     let differ = |a: f64, b: f64| usize::from(a.to_bits() != b.to_bits());

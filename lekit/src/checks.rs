@@ -61,7 +61,15 @@ struct Scales {
     max_force: f64,
 }
 
-fn scales(res: Resolution, lx: f64, ly: f64, gamma: f64, pos: &[[f64; 2]], radius: &[f64], e: &Evaluation) -> Scales {
+fn scales(
+    res: Resolution,
+    lx: f64,
+    ly: f64,
+    gamma: f64,
+    pos: &[[f64; 2]],
+    radius: &[f64],
+    e: &Evaluation,
+) -> Scales {
     let u = res.unit();
     let l = lx.max(ly);
     let sep = 32.0 * u * l * (1.0 + gamma.abs() + lx / ly);
@@ -364,7 +372,9 @@ pub fn pressure<T: ShearedSim>(config: &Config) -> Check {
     let e = evaluate(&mut sim, inv)?;
     let (lx, ly) = sim.sides();
     let minus_virial = -2.0 * lx * ly * e.pressure;
-    derivative::<T>(inv, "-2 A P", config, minus_virial, |h| config.dilated(1.0 + h))
+    derivative::<T>(inv, "-2 A P", config, minus_virial, |h| {
+        config.dilated(1.0 + h)
+    })
 }
 
 /// The state checks in one call: forces sum to zero, brute-force pairs,
@@ -395,8 +405,14 @@ pub fn affine_flow<T: ShearedSim>(config: &Config, dt: f64, steps: usize) -> Che
         panic!("affine_flow needs a rate-driven configuration");
     };
     assert!(
-        reference::contacts(config.lx, config.ly, config.gamma, &config.lab_positions(), &config.radius)
-            .is_empty(),
+        reference::contacts(
+            config.lx,
+            config.ly,
+            config.gamma,
+            &config.lab_positions(),
+            &config.radius
+        )
+        .is_empty(),
         "affine_flow needs a configuration without contacts"
     );
     let mut sim: T = build(config, inv)?;
@@ -408,10 +424,18 @@ pub fn affine_flow<T: ShearedSim>(config: &Config, dt: f64, steps: usize) -> Che
     };
     for k in 0..steps {
         let e = evaluate(&mut sim, inv)?;
-        if let Some((i, f)) = e.forces.iter().enumerate().find(|(_, f)| f[0] != 0.0 || f[1] != 0.0) {
+        if let Some((i, f)) = e
+            .forces
+            .iter()
+            .enumerate()
+            .find(|(_, f)| f[0] != 0.0 || f[1] != 0.0)
+        {
             return Err(Violation::new(
                 inv,
-                format!("step {k}: force ({:e}, {:e}) on particle {i} without contacts", f[0], f[1]),
+                format!(
+                    "step {k}: force ({:e}, {:e}) on particle {i} without contacts",
+                    f[0], f[1]
+                ),
             ));
         }
         let (t0, p0) = (sim.total_strain(), sim.lab_positions());
@@ -428,7 +452,10 @@ pub fn affine_flow<T: ShearedSim>(config: &Config, dt: f64, steps: usize) -> Che
         if !((dg - rate * dt).abs() <= strain_tol) {
             return Err(Violation::new(
                 inv,
-                format!("step {k}: the strain advanced by {dg:e}, not rate dt = {:e}", rate * dt),
+                format!(
+                    "step {k}: the strain advanced by {dg:e}, not rate dt = {:e}",
+                    rate * dt
+                ),
             ));
         }
         let sep_tol = 32.0 * u * lx.max(ly) * (1.0 + g1.abs() + t1.abs() + lx / ly);
@@ -469,7 +496,11 @@ pub fn power_balance<T: ShearedSim>(config: &Config, dt: f64, steps: usize, rel_
     let inv = Invariant::PowerBalance;
     let mut sim: T = build(config, inv)?;
     let power = |e: &Evaluation| -> f64 {
-        config.mobility * e.forces.iter().map(|f| f[0] * f[0] + f[1] * f[1]).sum::<f64>()
+        config.mobility
+            * e.forces
+                .iter()
+                .map(|f| f[0] * f[0] + f[1] * f[1])
+                .sum::<f64>()
     };
     let mut e = evaluate(&mut sim, inv)?;
     let u0 = e.energy;

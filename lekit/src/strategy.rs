@@ -72,12 +72,7 @@ enum Strain {
     Boundary(f64, f64),
 }
 
-fn assemble(
-    radius: Vec<f64>,
-    sides: (f64, f64),
-    fr: Vec<(f64, f64)>,
-    strain: Strain,
-) -> Config {
+fn assemble(radius: Vec<f64>, sides: (f64, f64), fr: Vec<(f64, f64)>, strain: Strain) -> Config {
     let (lx, ly) = sides;
     let clamp = |v: f64, l: f64| if v < l { v } else { 0.0 };
     let gamma = match strain {
@@ -106,7 +101,11 @@ pub const FAMILY_MARGIN: f64 = 2e-2;
 /// grown (the density lowered) until the shorter exceeds [`min_side`] by
 /// [`FAMILY_MARGIN`].
 fn box_for(radius: &[f64], rho: f64, aspect: f64) -> (f64, f64) {
-    let area: f64 = radius.iter().map(|r| std::f64::consts::PI * r * r).sum::<f64>() / rho;
+    let area: f64 = radius
+        .iter()
+        .map(|r| std::f64::consts::PI * r * r)
+        .sum::<f64>()
+        / rho;
     let (mut lx, mut ly) = ((area * aspect).sqrt(), (area / aspect).sqrt());
     let rmax = radius.iter().copied().fold(0.0, f64::max);
     let short = lx.min(ly);
@@ -120,14 +119,18 @@ fn box_for(radius: &[f64], rho: f64, aspect: f64) -> (f64, f64) {
 }
 
 fn configs_with(space: Space, strain: BoxedStrategy<Strain>) -> impl Strategy<Value = Config> {
-    (space.n.clone(), space.density.clone(), space.aspect.clone(), strain).prop_flat_map(
-        |(n, rho, aspect, strain)| {
+    (
+        space.n.clone(),
+        space.density.clone(),
+        space.aspect.clone(),
+        strain,
+    )
+        .prop_flat_map(|(n, rho, aspect, strain)| {
             (radii(n), fractions(n)).prop_map(move |(radius, fr)| {
                 let sides = box_for(&radius, rho, aspect);
                 assemble(radius, sides, fr, strain)
             })
-        },
-    )
+        })
 }
 
 fn periods() -> BoxedStrategy<Strain> {

@@ -117,7 +117,11 @@ impl<S: Scalar, N: Make<S>> ShearedSim for Kernel<S, N> {
         let mut sys = self.system()?;
         let m = sys.measure(&mut nb).map_err(|e| e.to_string())?;
         let (fx, fy) = sys.buffers();
-        let forces = fx.iter().zip(fy).map(|(a, b)| [a.to_f64(), b.to_f64()]).collect();
+        let forces = fx
+            .iter()
+            .zip(fy)
+            .map(|(a, b)| [a.to_f64(), b.to_f64()])
+            .collect();
         let mut contacts = Vec::new();
         let (x, y, r) = (sys.x(), sys.y(), sys.radius());
         nb.for_each_pair(&geom, geom.gamma(), x, y, sys.cutoff(), |i, j, _, _, r2| {
@@ -140,14 +144,20 @@ impl<S: Scalar, N: Make<S>> ShearedSim for Kernel<S, N> {
         let mut nb = N::make(0);
         std::mem::swap(&mut nb, &mut self.nb);
         let mut sys = self.system()?;
-        let done = sys.step(&mut nb, S::from_f64(dt)).map_err(|e| e.to_string());
+        let done = sys
+            .step(&mut nb, S::from_f64(dt))
+            .map_err(|e| e.to_string());
         let geom = *sys.geometry();
         self.geom = geom;
         self.nb = nb;
         done.map(|_| ())
     }
     fn remap(&mut self) -> Result<(), String> {
-        let k = if self.geom.gamma() >= S::zero() { 1 } else { -1 };
+        let k = if self.geom.gamma() >= S::zero() {
+            1
+        } else {
+            -1
+        };
         self.geom.shift_image(k, &mut self.x, &self.y);
         Ok(())
     }
@@ -287,8 +297,11 @@ impl ShearedSim for ForgetfulRemap {
         let g = self.0.geom;
         let k = if g.gamma() >= 0.0 { 1 } else { -1 };
         let mut sys = self.0.system()?;
-        sys.set_strain(g.gamma() - k as f64 * g.lx() / g.ly(), g.remaps() + k as i64)
-            .map_err(|e| e.to_string())?;
+        sys.set_strain(
+            g.gamma() - k as f64 * g.lx() / g.ly(),
+            g.remaps() + k as i64,
+        )
+        .map_err(|e| e.to_string())?;
         self.0.geom = *sys.geometry();
         Ok(())
     }
@@ -310,14 +323,20 @@ fn failure(
     strategy: impl Strategy<Value = Config>,
     check: impl Fn(&Config) -> Result<(), lekit::Violation>,
 ) -> Option<String> {
-    match runner(cases).run(&strategy, |c| check(&c).map_err(|v| TestCaseError::fail(v.to_string()))) {
+    match runner(cases).run(&strategy, |c| {
+        check(&c).map_err(|v| TestCaseError::fail(v.to_string()))
+    }) {
         Ok(()) => None,
         Err(TestError::Fail(msg, c)) => Some(format!("{msg}\nminimal case: {c:?}")),
         Err(e) => Some(e.to_string()),
     }
 }
 
-fn pass(cases: u32, strategy: impl Strategy<Value = Config>, check: impl Fn(&Config) -> Result<(), lekit::Violation>) {
+fn pass(
+    cases: u32,
+    strategy: impl Strategy<Value = Config>,
+    check: impl Fn(&Config) -> Result<(), lekit::Violation>,
+) {
     if let Some(msg) = failure(cases, strategy, check) {
         panic!("{msg}");
     }
@@ -325,20 +344,40 @@ fn pass(cases: u32, strategy: impl Strategy<Value = Config>, check: impl Fn(&Con
 
 #[test]
 fn kernel_f64_with_cells_passes_the_state_checks() {
-    pass(160, strategy::sheared(), checks::state::<Kernel<f64, Cells>>);
+    pass(
+        160,
+        strategy::sheared(),
+        checks::state::<Kernel<f64, Cells>>,
+    );
 }
 
 #[test]
 fn kernel_f64_with_the_verlet_list_and_brute_force_passes_the_state_checks() {
-    pass(64, strategy::sheared(), checks::state::<Kernel<f64, List<f64>>>);
-    pass(32, strategy::sheared(), checks::state::<Kernel<f64, BruteForce>>);
+    pass(
+        64,
+        strategy::sheared(),
+        checks::state::<Kernel<f64, List<f64>>>,
+    );
+    pass(
+        32,
+        strategy::sheared(),
+        checks::state::<Kernel<f64, BruteForce>>,
+    );
 }
 
 #[test]
 fn kernel_f32_and_fixed_point_pass_the_state_checks() {
     let (f32s, fixes) = (Resolution::F32, Resolution::fixed(Fix::DELTA.to_f64()));
-    pass(64, strategy::sheared_for(f32s), checks::state::<Kernel<f32, Cells>>);
-    pass(64, strategy::sheared_for(fixes), checks::state::<Kernel<Fix, Cells>>);
+    pass(
+        64,
+        strategy::sheared_for(f32s),
+        checks::state::<Kernel<f32, Cells>>,
+    );
+    pass(
+        64,
+        strategy::sheared_for(fixes),
+        checks::state::<Kernel<Fix, Cells>>,
+    );
 }
 
 #[test]
@@ -382,28 +421,51 @@ fn fails_naming(msg: Option<String>, invariant: Invariant) {
 
 #[test]
 fn a_missed_pair_across_the_sheared_boundary_fails_brute_force_pairs() {
-    let msg = failure(64, strategy::dense(), checks::brute_force_pairs::<Kernel<f64, MissesAcross>>);
+    let msg = failure(
+        64,
+        strategy::dense(),
+        checks::brute_force_pairs::<Kernel<f64, MissesAcross>>,
+    );
     fails_naming(msg.clone(), Invariant::BruteForcePairs);
     assert!(msg.unwrap().contains("across the sheared boundary"));
 }
 
 #[test]
 fn a_sign_error_in_the_image_shift_fails_brute_force_pairs_and_the_shear_stress() {
-    let msg = failure(64, strategy::dense(), checks::brute_force_pairs::<Kernel<f64, FlippedShift>>);
+    let msg = failure(
+        64,
+        strategy::dense(),
+        checks::brute_force_pairs::<Kernel<f64, FlippedShift>>,
+    );
     fails_naming(msg, Invariant::BruteForcePairs);
     // Its forces are still pairwise, so they balance...
-    pass(32, strategy::dense(), checks::force_balance::<Kernel<f64, FlippedShift>>);
+    pass(
+        32,
+        strategy::dense(),
+        checks::force_balance::<Kernel<f64, FlippedShift>>,
+    );
     // ...but a separation that turns the wrong way under shear is not the
     // derivative of the energy.
-    let msg = failure(64, strategy::dense(), checks::shear_stress::<Kernel<f64, FlippedShift>>);
+    let msg = failure(
+        64,
+        strategy::dense(),
+        checks::shear_stress::<Kernel<f64, FlippedShift>>,
+    );
     fails_naming(msg, Invariant::ShearStress);
 }
 
 #[test]
 fn a_remap_that_forgets_the_shift_fails_remap_invariance() {
-    let msg = failure(64, strategy::sheared(), checks::remap_invariance::<ForgetfulRemap>);
+    let msg = failure(
+        64,
+        strategy::sheared(),
+        checks::remap_invariance::<ForgetfulRemap>,
+    );
     fails_naming(msg, Invariant::RemapInvariance);
     // It is right everywhere else.
-    pass(32, strategy::sheared(), checks::brute_force_pairs::<ForgetfulRemap>);
+    pass(
+        32,
+        strategy::sheared(),
+        checks::brute_force_pairs::<ForgetfulRemap>,
+    );
 }
-
