@@ -39,6 +39,9 @@
 //! Without `SHEARJAM_FIRMWARE_OUTPUT` (the folder `firmware/run.sh` writes)
 //! the test skips, or fails under CI, which sets it.
 
+// `!(dev <= tol)` on purpose: NaN must fail it.
+#![allow(clippy::neg_cmp_op_on_partial_ord)]
+
 use rand_core::SeedableRng;
 use shearjam_kernel::{
     bidisperse_disk_area, bidisperse_radii, box_for_density, random_positions, CellList, Fix,

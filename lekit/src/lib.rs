@@ -36,6 +36,9 @@
 //! simulator in another precision states its [`Resolution`], from which each
 //! check's tolerance follows.
 
+// Checks are written `!(err <= tol)` on purpose: NaN must fail them.
+#![allow(clippy::neg_cmp_op_on_partial_ord)]
+
 pub mod checks;
 pub mod reference;
 pub mod strategy;
