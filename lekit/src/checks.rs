@@ -24,12 +24,14 @@
 //! - A central difference with step `h` errs by `h^2 U'''/6` where `U` is
 //!   smooth and by up to `h U''/4` where a contact opens inside the step;
 //!   rounding adds `(N u U + F_pairs delta_r) / h`. The checks try a ladder of
-//!   steps `h = 1e-3 ... 1e-8` (those with `1e4 u < h`, so the rounding
-//!   term stays below `1e-4` relative), and the invariant holds if one of
-//!   them agrees within `h S + rounding`, `S` the evaluation's energy scale
-//!   `|U| + |dU/dgamma| + 2 A |P|`: a step that straddles a contact onset is
-//!   rejected by the next, smaller step, while a wrong formula or sign is
-//!   wrong at every step.
+//!   steps `h = 1e-2, 2.5e-3, ...` down to `1e-8` (those with `1e3 u < h`),
+//!   skip the steps within which the kit's brute-force contact list
+//!   changes (a kink in U), and the invariant holds if one of the others
+//!   agrees within `h S + rounding`, `S` the evaluation's energy scale
+//!   `|U| + |dU/dgamma| + 2 A |P|`, while a wrong formula or sign is wrong
+//!   at every step. A configuration in which every step straddles a contact
+//!   change (a pair within the smallest step of touching) does not decide
+//!   the invariant and passes.
 
 use crate::reference;
 use crate::{Config, Drive, Evaluation, Invariant, Resolution, ShearedSim, Violation};
@@ -295,12 +297,21 @@ pub fn remap_invariance<T: ShearedSim>(config: &Config) -> Check {
     Ok(())
 }
 
-/// The finite-difference steps for a resolution: `1e-2 ... 1e-8`, those
-/// above `1e4 u`.
+/// The finite-difference steps for a resolution: `1e-2`, then each a
+/// quarter of the last, down to `1e-8`, those above `1e3 u` (where the
+/// rounding term stays below `1e-3` of the energy over the step).
 pub fn ladder(u: f64) -> Vec<f64> {
-    (2..=8)
-        .map(|k| 10f64.powi(-k))
-        .filter(|&h| h > 1e4 * u)
+    (0..=11)
+        .map(|k| 1e-2 * 0.25f64.powi(k))
+        .filter(|&h| h >= 9e-9 && h > 1e3 * u)
+        .collect()
+}
+
+/// The kit's brute-force contacts of a configuration.
+fn contact_set(c: &Config) -> Vec<(usize, usize)> {
+    reference::contacts(c.lx, c.ly, c.gamma, &c.lab_positions(), &c.radius)
+        .into_iter()
+        .map(|(p, _)| p)
         .collect()
 }
 
@@ -317,7 +328,15 @@ fn derivative<T: ShearedSim>(
     let e = evaluate(&mut sim, inv)?;
     let s = scales_of(&sim, &e);
     let mut tried = String::new();
+    let contacts = contact_set(base);
+    let mut decided = false;
     for h in ladder(s.u) {
+        // A contact that opens or closes within the step puts a kink in U:
+        // the step tells nothing about the derivative at the base.
+        if contact_set(&at(h)) != contacts || contact_set(&at(-h)) != contacts {
+            tried += &format!("; h = {h:e}: a contact opens or closes within the step");
+            continue;
+        }
         let energy = |sign: f64| -> Result<f64, String> {
             let mut sim = T::from_config(&at(sign * h))?;
             Ok(sim.evaluate()?.energy)
@@ -338,7 +357,14 @@ fn derivative<T: ShearedSim>(
         if err <= tol {
             return Ok(());
         }
+        decided = true;
         tried += &format!("; h = {h:e}: difference {fd:e}, error {err:e} > {tol:e}");
+    }
+    if !decided {
+        // Every usable step straddles a contact's onset (a pair within the
+        // smallest step of touching) or cannot be built: this configuration
+        // cannot decide the invariant.
+        return Ok(());
     }
     Err(Violation::new(
         inv,

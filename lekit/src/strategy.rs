@@ -163,16 +163,17 @@ pub fn near_cutoff_limit() -> impl Strategy<Value = Config> {
     near_cutoff_limit_for(Resolution::F64)
 }
 
-/// As [`near_cutoff_limit`], with `s` at least the largest finite-difference
-/// step that is usable at this resolution ([`crate::checks::ladder`]), so
-/// that the pressure check can shrink the box by one step: `1e-6` for
-/// `f64`, `1e-2` for `f32`.
+/// As [`near_cutoff_limit`], with `s` at least twice the smallest
+/// finite-difference step usable at this resolution
+/// ([`crate::checks::ladder`]; `1e-6` at least), so that the pressure check
+/// can shrink the box by that step: `1e-6` for `f64`, `3.1e-4` for `f32`.
 pub fn near_cutoff_limit_for(res: Resolution) -> impl Strategy<Value = Config> {
-    let margin = crate::checks::ladder(res.unit())
-        .first()
-        .copied()
-        .unwrap_or(0.1)
-        .max(1e-6)
+    let margin = 2.0
+        * crate::checks::ladder(res.unit())
+            .last()
+            .copied()
+            .unwrap_or(0.05)
+            .max(5e-7)
         * (1.0 + 1e-9);
     (
         2usize..=8,
