@@ -11,7 +11,7 @@ pub const SKIN: f64 = 0.3;
 
 /// Pairs per particle a new list makes room for: a sheared state at
 /// rho = 0.84 holds about 2.5 with skin 0.3, a random start up to about 4.
-const PAIRS_PER_PARTICLE: f64 = 3.0;
+pub const PAIRS_PER_PARTICLE: f64 = 3.0;
 
 /// A [`VerletList`] on `Vec`s that grows its storage on demand.
 #[derive(Clone, Debug)]

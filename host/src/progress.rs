@@ -367,7 +367,7 @@ impl Progress {
     }
 
     fn status_line(&self, s: Sample, msg: &str) -> String {
-        let elapsed = Duration::from_secs_f64(s.wall.max(0.0));
+        let elapsed = secs(s.wall);
         match self.unit(&s) {
             Some((unit, target)) => format_plain_line(
                 &self.label,
@@ -575,10 +575,9 @@ pub fn format_plain_line(
     let _ = write!(s, " {quantity}={}", fmt_value(value, target));
     match target {
         Some(t) => {
-            let eta = rate.and_then(|r| eta_seconds(value, t, r)).map_or_else(
-                || "?".to_owned(),
-                |e| fmt_duration(Duration::from_secs_f64(e)),
-            );
+            let eta = rate
+                .and_then(|r| eta_seconds(value, t, r))
+                .map_or_else(|| "?".to_owned(), |e| fmt_duration(secs(e)));
             let _ = write!(
                 s,
                 "/{} ({:.1}%) elapsed={} eta={eta}",
@@ -629,6 +628,16 @@ fn fmt_target(t: f64) -> String {
     } else {
         format!("{t:e}")
     }
+}
+
+/// Seconds as a [`Duration`], saturating: negative or NaN is zero, beyond
+/// `Duration::MAX` (an ETA of a run that will never end) is `Duration::MAX`.
+fn secs(s: f64) -> Duration {
+    Duration::try_from_secs_f64(s.max(0.0)).unwrap_or(if s > 0.0 {
+        Duration::MAX
+    } else {
+        Duration::ZERO
+    })
 }
 
 /// `42s`, `1m12s`, `2h13m`, `3d4h`; above 999 days `>999d`.
@@ -727,6 +736,26 @@ mod tests {
             format_plain_line("", "strain", 1.0, Some(2.0), Duration::ZERO, None, ""),
             "[progress] strain=1/2 (50.0%) elapsed=0s eta=?"
         );
+    }
+
+    /// A run that will never end has an ETA beyond `Duration::MAX`: the
+    /// plain line says `>999d` instead of panicking (it did, and a SIGTERM
+    /// then exited 1, not 3).
+    #[test]
+    fn an_endless_eta_does_not_panic() {
+        let line = format_plain_line(
+            "",
+            "strain",
+            0.0,
+            Some(5.0),
+            Duration::ZERO,
+            Some(1e-300),
+            "",
+        );
+        assert!(line.ends_with("eta=>999d"), "{line}");
+        assert_eq!(secs(f64::NAN), Duration::ZERO);
+        assert_eq!(secs(-1.0), Duration::ZERO);
+        assert_eq!(secs(f64::INFINITY), Duration::MAX);
     }
 
     #[test]

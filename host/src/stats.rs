@@ -562,7 +562,10 @@ impl Gx {
             }
         };
 
-        let n_strips = (ly / self.slab).floor() as usize;
+        // More strips than particles only cost memory (a thin slab in a
+        // tall box asked for 10^300 of them): at most n, each still at
+        // least `slab` high.
+        let n_strips = (ly / self.slab).floor().min(n as f64) as usize;
         if n_strips < 3 {
             for i in 0..n {
                 for j in i + 1..n {

@@ -64,7 +64,8 @@ pub use keys::{EnsembleKind, InitFile, IntegratorKind, RunConfig, ScalarKind};
 pub use shearjam_kernel::Potential;
 
 use keys::Given;
-use text::{line_column, num, toml_string};
+pub(crate) use text::num;
+use text::{line_column, toml_string};
 
 /// Total strain run when neither `strain` nor `time` is given.
 pub const DEFAULT_STRAIN: f64 = 5.0;

@@ -9,7 +9,7 @@ use std::fmt::Write as _;
 /// A number in an error message: Rust's `{}` (shortest round-trip, no
 /// exponent), `nan`/`inf`/`-inf` as TOML spells them, and `{:e}` only where
 /// `{}` would be longer than 24 characters (beyond about 1e24 or below 1e-22).
-pub(super) fn num(x: f64) -> String {
+pub(crate) fn num(x: f64) -> String {
     if x.is_nan() {
         return "nan".to_owned();
     }

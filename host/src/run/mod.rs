@@ -8,6 +8,7 @@
 //! its future is in the checkpointed [`RunState`].
 
 mod driver;
+mod limits;
 mod outputs;
 mod state;
 mod summary;
@@ -154,6 +155,13 @@ fn dispatch(
     }
     let cutoff = 2.0 * state.kin.radius.iter().fold(0.0f64, |m, &r| m.max(r));
     let (lx, ly) = (state.kin.lx, state.kin.ly);
+    check_memory(
+        state.config.scalar,
+        &state.kin.radius,
+        lx,
+        ly,
+        state.avg.gx.n_bins(),
+    )?;
     macro_rules! go {
         ($s:ty) => {{
             let mut l = HostList::<$s>::new(n, lx, ly, cutoff);
@@ -164,6 +172,36 @@ fn dispatch(
         ScalarKind::F64 => go!(f64),
         ScalarKind::F32 => go!(f32),
     }
+}
+
+/// Refuses a run of these particles (`radius`) in an `lx` x `ly` box with
+/// `gx_bins` g(x) bins when it needs more memory than the machine has
+/// (see [`limits`]), before anything of that size is allocated.
+fn check_memory(
+    scalar: ScalarKind,
+    radius: &[f64],
+    lx: f64,
+    ly: f64,
+    gx_bins: usize,
+) -> Result<()> {
+    let n = radius.len();
+    let cutoff = 2.0 * radius.iter().fold(0.0f64, |m, &r| m.max(r));
+    let scalar_bytes = match scalar {
+        ScalarKind::F64 => 8,
+        ScalarKind::F32 => 4,
+    };
+    let footprint = limits::Footprint::of(n, lx, ly, cutoff, gx_bins, scalar_bytes);
+    let area: f64 = radius.iter().map(|r| std::f64::consts::PI * r * r).sum();
+    limits::check(
+        &footprint,
+        &format!(
+            "n = {n} in a {} x {} box (rho = {})",
+            crate::config::num(lx),
+            crate::config::num(ly),
+            crate::config::num(area / (lx * ly))
+        ),
+    )?;
+    Ok(())
 }
 
 /// Model parameters of a config.

@@ -4,7 +4,7 @@
 //! and how a run's first state is made (a random start or a file).
 
 use super::RunError;
-use crate::config::{RunConfig, ScalarKind};
+use crate::config::{num, RunConfig, ScalarKind};
 use crate::io::gsd::{GsdReader, Snapshot};
 use crate::io::xyz;
 use crate::stats::{Blocking, Gx};
@@ -19,6 +19,10 @@ use std::path::Path;
 
 /// Largest number of coarse gamma-dot blocks kept for the stationarity test.
 const MAX_COARSE_BLOCKS: usize = 4096;
+
+/// Most g(x) bins a run keeps (each costs 16 bytes in up to 65 sample
+/// blocks, in memory and in every checkpoint).
+pub(super) const MAX_GX_BINS: usize = 1 << 16;
 
 /// Everything that determines the rest of a run: what a checkpoint holds.
 #[derive(Clone, Debug, Serialize, Deserialize, PartialEq)]
@@ -220,6 +224,19 @@ pub(super) fn initial_state(cfg: &RunConfig) -> Result<RunState> {
             }
         }
     };
+    // The memory first (a huge box also needs many g(x) bins: the figure
+    // says more than the bin range), with the bins the range allows at most.
+    let bins_wanted = (0.5 * snap.lx / cfg.gx_bin)
+        .ceil()
+        .clamp(3.0, MAX_GX_BINS as f64);
+    super::check_memory(
+        cfg.scalar,
+        &snap.radius,
+        snap.lx,
+        snap.ly,
+        bins_wanted as usize,
+    )?;
+    let gx_bins = gx_bins(cfg.gx_bin, snap.lx)?;
     let ratio = snap.lx / snap.ly;
     let remaps = ((snap.strain - snap.gamma) / ratio).round();
     let remaps = if remaps.is_finite() { remaps as i64 } else { 0 };
@@ -249,11 +266,7 @@ pub(super) fn initial_state(cfg: &RunConfig) -> Result<RunState> {
             gamma_dot: Blocking::new(),
             p_xy: Blocking::new(),
             coarse: Coarse::new(),
-            gx: Gx::new(
-                lx,
-                ((lx / 2.0) / cfg.gx_bin).ceil().max(2.0) as usize,
-                cfg.gx_slab,
-            ),
+            gx: Gx::new(lx, gx_bins, cfg.gx_slab),
             jam_count: 0,
             jammed_at_strain: None,
             last_energy: 0.0,
@@ -266,6 +279,25 @@ pub(super) fn initial_state(cfg: &RunConfig) -> Result<RunState> {
             done: false,
         },
     })
+}
+
+/// The number of g(x) bins of width `gx_bin` over half the box width
+/// `lx / 2`: from 3 (a minimum needs two neighbours) to [`MAX_GX_BINS`];
+/// outside that, an input error naming the range of `gx_bin` for this box.
+fn gx_bins(gx_bin: f64, lx: f64) -> Result<usize> {
+    let bins = (0.5 * lx / gx_bin).ceil();
+    if (3.0..=MAX_GX_BINS as f64).contains(&bins) {
+        return Ok(bins as usize);
+    }
+    Err(RunError::Input(format!(
+        "gx_bin = {} gives {} bins over half the box width (Lx/2 = {}): accepted for this box [{}, {}) (3 to {MAX_GX_BINS} bins)",
+        num(gx_bin),
+        num(bins),
+        num(0.5 * lx),
+        num(0.5 * lx / MAX_GX_BINS as f64),
+        num(0.25 * lx)
+    ))
+    .into())
 }
 
 /// Reads a start configuration from extended XYZ or GSD (the last frame).

@@ -1,0 +1,138 @@
+//! Issue 15, "nothing lost, nothing mixed, nothing panics": values the
+//! configuration accepts that used to panic or abort, bad input that used to
+//! leave files behind, output folders that were not ours, and resumes of a
+//! checkpoint that did not belong to its folder. Each test inflicts the
+//! fault through the command line and checks the exit code, the one-line
+//! message and what is (not) on disk.
+
+use shearjam::io::gsd::Snapshot;
+use shearjam::io::xyz;
+use std::path::{Path, PathBuf};
+use std::process::{Command, Output, Stdio};
+
+fn cli() -> Command {
+    let mut c = Command::new(env!("CARGO_BIN_EXE_shearjam-test-cli"));
+    c.stdin(Stdio::null());
+    c
+}
+
+fn run(args: &[&str]) -> Output {
+    cli().args(args).output().expect("the binary runs")
+}
+
+/// `shearjam run --quiet --out OUT --set ...`.
+fn run_sets(out: &Path, sets: &[&str]) -> Output {
+    let mut args = vec!["run", "--quiet", "--out", out.to_str().unwrap()];
+    for s in sets {
+        args.extend(["--set", s]);
+    }
+    run(&args)
+}
+
+fn stderr(o: &Output) -> String {
+    String::from_utf8_lossy(&o.stderr).into_owned()
+}
+
+/// Exit code 2 with one line on stderr that contains every one of `words`,
+/// and no panic.
+fn assert_refused(o: &Output, what: &str, words: &[&str]) {
+    let err = stderr(o);
+    assert!(!err.contains("panicked"), "{what}: panicked: {err}");
+    assert_eq!(
+        o.status.code(),
+        Some(2),
+        "{what}: exit {:?}: {err}",
+        o.status
+    );
+    assert_eq!(err.trim().lines().count(), 1, "{what}: not one line: {err}");
+    for w in words {
+        assert!(err.contains(w), "{what}: expected {w:?} in {err:?}");
+    }
+}
+
+/// A start file of `n` disks on a grid in an `l` x `l` box.
+fn grid_file(dir: &Path, name: &str, n: usize, l: f64) -> PathBuf {
+    let k = (n as f64).sqrt().ceil() as usize;
+    let a = l / k as f64;
+    let (mut x, mut y, mut radius) = (Vec::new(), Vec::new(), Vec::new());
+    for i in 0..n {
+        x.push((i % k) as f64 * a + 0.5 * a);
+        y.push((i / k) as f64 * a + 0.5 * a);
+        radius.push(if i % 2 == 0 { 0.5 } else { 0.7 });
+    }
+    let snap = Snapshot {
+        lx: l,
+        ly: l,
+        gamma: 0.0,
+        strain: 0.0,
+        time: 0.0,
+        step: 0,
+        x,
+        y,
+        radius,
+        log: Vec::new(),
+    };
+    let path = dir.join(name);
+    xyz::save_xyz(&path, &snap).unwrap();
+    path
+}
+
+// ---------------------------------------------------------------------------
+// Panics and aborts on accepted values
+// ---------------------------------------------------------------------------
+
+/// `gx_bin = 5` gave 2 bins, and g(x) needs 3: a panic in stats.rs. Now the
+/// accepted range of gx_bin for the box is in the message.
+#[test]
+fn a_gx_bin_too_wide_for_the_box_is_refused_with_its_range() {
+    let tmp = tempfile::tempdir().unwrap();
+    let o = run_sets(&tmp.path().join("o"), &["gx_bin=5"]);
+    assert_refused(&o, "gx_bin=5", &["gx_bin = 5", "accepted for this box"]);
+}
+
+/// `gx_bin = 1e-300` asked for 10^301 bins: `capacity overflow`.
+#[test]
+fn a_tiny_gx_bin_is_refused() {
+    let tmp = tempfile::tempdir().unwrap();
+    let o = run_sets(&tmp.path().join("o"), &["gx_bin=1e-300"]);
+    assert_refused(&o, "gx_bin=1e-300", &["gx_bin = 1e-300", "65536 bins"]);
+}
+
+/// `gx_slab = 1e-300` asked for 10^301 height strips at the first g(x)
+/// sample: `capacity overflow`. It runs now (strips are capped at N).
+#[test]
+fn a_tiny_gx_slab_runs() {
+    let tmp = tempfile::tempdir().unwrap();
+    let o = run_sets(
+        &tmp.path().join("o"),
+        &[
+            "n=16",
+            "rho=0.5",
+            "gx_slab=1e-300",
+            "gx_every=1",
+            "strain=0.002",
+            "transient=0",
+        ],
+    );
+    assert!(o.status.success(), "{}", stderr(&o));
+}
+
+/// `rho = 1e-9` needed a 400 GB cell list: the allocation aborted the
+/// process. Now it is refused with the figure before anything is allocated.
+#[test]
+fn a_tiny_density_is_refused_with_the_memory_it_needs() {
+    let tmp = tempfile::tempdir().unwrap();
+    let out = tmp.path().join("o");
+    let o = run_sets(&out, &["rho=1e-9", "gx_bin=10"]);
+    assert_refused(&o, "rho=1e-9", &["needs about", "GiB", "cell list"]);
+}
+
+/// A start file with a box of 10^10: the same abort, from a file.
+#[test]
+fn a_huge_box_in_an_init_file_is_refused_with_the_memory_it_needs() {
+    let tmp = tempfile::tempdir().unwrap();
+    let init = grid_file(tmp.path(), "huge.xyz", 16, 1e10);
+    let set = format!("init={}", init.display());
+    let o = run_sets(&tmp.path().join("o"), &[&set, "gx_bin=10"]);
+    assert_refused(&o, "huge box", &["needs about", "cell list"]);
+}
