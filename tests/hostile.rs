@@ -136,3 +136,140 @@ fn a_huge_box_in_an_init_file_is_refused_with_the_memory_it_needs() {
     let o = run_sets(&tmp.path().join("o"), &[&set, "gx_bin=10"]);
     assert_refused(&o, "huge box", &["needs about", "cell list"]);
 }
+
+// ---------------------------------------------------------------------------
+// Bad input writes nothing; never overwrite what is not ours
+// ---------------------------------------------------------------------------
+
+/// A `dt` above the stability limit left a config, a time-series header and
+/// a GSD frame behind: the check now comes before the folder is made.
+#[test]
+fn an_unstable_dt_writes_nothing() {
+    let tmp = tempfile::tempdir().unwrap();
+    let out = tmp.path().join("u");
+    let o = run_sets(&out, &["n=256", "rho=0.84", "dt=0.05"]);
+    assert_refused(&o, "dt=0.05", &["dt = 0.05", "stability limit"]);
+    assert!(!out.exists(), "the refused run made {}", out.display());
+}
+
+/// Every bad start file is refused before the folder is made.
+#[test]
+fn bad_init_files_write_nothing() {
+    let tmp = tempfile::tempdir().unwrap();
+    let d = tmp.path();
+    let write = |name: &str, bytes: &[u8]| {
+        let p = d.join(name);
+        std::fs::write(&p, bytes).unwrap();
+        p
+    };
+    let cases = [
+        (write("garbage.xyz", b"hello world\n"), "init ="),
+        (write("empty.xyz", b""), "init ="),
+        (write("garbage.gsd", b"not a gsd file at all"), "init ="),
+        (
+            write(
+                "nan.xyz",
+                b"2\nLattice=\"10 0 0 0 10 0 0 0 1\" Properties=species:S:1:pos:R:3:radius:R:1\nH nan 1 0 0.5\nHe 2 2 0 0.7\n",
+            ),
+            "init =",
+        ),
+        (grid_file(d, "small.xyz", 16, 2.0), "box side"),
+    ];
+    for (i, (file, word)) in cases.iter().enumerate() {
+        let out = d.join(format!("out-{i}"));
+        let set = format!("init={}", file.display());
+        let o = run_sets(&out, &[&set]);
+        assert_refused(&o, &file.display().to_string(), &[word]);
+        assert!(
+            !out.exists(),
+            "{}: the refused run made its folder",
+            file.display()
+        );
+    }
+}
+
+/// `--out` into a folder that holds the user's own files replaced them,
+/// exit 0. Refused now, with the rule of `sweep plan`; the files are as
+/// they were.
+#[test]
+fn out_into_a_folder_of_someone_elses_files_is_refused() {
+    let tmp = tempfile::tempdir().unwrap();
+    let dir = tmp.path().join("mine");
+    std::fs::create_dir(&dir).unwrap();
+    let files = [
+        ("config.toml", "my notes, not a shearjam config\n"),
+        ("timeseries.csv", "a,b\n1,2\n"),
+        ("final.xyz", "my own final.xyz\n"),
+    ];
+    for (f, text) in files {
+        std::fs::write(dir.join(f), text).unwrap();
+    }
+    let o = run_sets(&dir, &["n=16", "rho=0.5", "strain=0.01", "transient=0"]);
+    assert_refused(&o, "--out mine", &["did not write", "new or empty folder"]);
+    for (f, text) in files {
+        assert_eq!(
+            std::fs::read_to_string(dir.join(f)).unwrap(),
+            text,
+            "{f} changed"
+        );
+    }
+    assert_eq!(std::fs::read_dir(&dir).unwrap().count(), files.len());
+    // sweep plan says the same of the same folder.
+    let sweep = tmp.path().join("sweep.toml");
+    std::fs::write(
+        &sweep,
+        "[run]\nstrain = 0.01\ntransient = 0\n[grid]\nseed = [1, 2]\n",
+    )
+    .unwrap();
+    let o = run(&[
+        "sweep",
+        "plan",
+        sweep.to_str().unwrap(),
+        "--out",
+        dir.to_str().unwrap(),
+    ]);
+    assert_refused(
+        &o,
+        "sweep plan --out mine",
+        &["did not write", "new or empty folder"],
+    );
+}
+
+#[test]
+fn out_slash_is_refused() {
+    let o = run(&["run", "--quiet", "--out", "/", "--set", "n=16"]);
+    assert_refused(&o, "--out /", &["--out /", "root folder"]);
+}
+
+/// `--set init=D/final.xyz --out D` overwrote its own start file.
+#[test]
+fn a_run_never_overwrites_its_own_start_file() {
+    let tmp = tempfile::tempdir().unwrap();
+    let d = tmp.path().join("D");
+    let o = run_sets(&d, &["n=16", "rho=0.5", "strain=0.01", "transient=0"]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let before = std::fs::read(d.join("final.xyz")).unwrap();
+    let set = format!("init={}", d.join("final.xyz").display());
+    let o = run_sets(&d, &[&set, "strain=0.01", "transient=0"]);
+    assert_refused(
+        &o,
+        "init=D/final.xyz --out D",
+        &["already holds a run", "--resume"],
+    );
+    assert_eq!(std::fs::read(d.join("final.xyz")).unwrap(), before);
+    // D holding only the start file (the rest moved away) was overwritten.
+    for e in std::fs::read_dir(&d).unwrap() {
+        let p = e.unwrap().path();
+        if p.file_name().unwrap() != "final.xyz" {
+            std::fs::remove_file(p).unwrap();
+        }
+    }
+    let o = run_sets(&d, &[&set, "strain=0.01", "transient=0"]);
+    assert_refused(
+        &o,
+        "init=D/final.xyz --out D",
+        &["did not write", "final.xyz"],
+    );
+    assert_eq!(std::fs::read(d.join("final.xyz")).unwrap(), before);
+    assert_eq!(std::fs::read_dir(&d).unwrap().count(), 1);
+}

@@ -11,6 +11,7 @@ pub mod cli;
 pub mod config;
 pub mod dispatch;
 pub mod error;
+pub mod folder;
 pub mod io;
 pub mod neighbours;
 pub mod plot;

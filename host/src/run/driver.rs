@@ -9,7 +9,7 @@ use super::outputs::{log_session, Outputs};
 use super::state::{RunState, Window};
 use super::summary::summarize;
 use super::timestep::{self, RECHECK_STEPS};
-use super::{kernel_input, kind, params, RunOptions, Status};
+use super::{create_run_dir, kernel_input, kind, params, RunOptions, Status};
 use crate::checkpoint;
 use crate::config::EnsembleKind;
 use crate::progress::Progress;
@@ -34,16 +34,22 @@ pub(super) fn run_loop<S: Scalar, N: Neighbours<S>>(
     cells: &mut N,
 ) -> Result<Status> {
     let mut sys = build_system::<S>(&st)?;
-    let mut outputs = Outputs::open(out, &st, resumed)?;
-    if !resumed {
+    let mut outputs = if resumed {
+        Outputs::open(out, &st, true)?
+    } else {
+        // The last check of the input (the time step's stability) comes
+        // before the folder is made: bad input writes nothing.
         let m = timestep::choose(&mut st, &mut sys, cells, opts)?;
+        create_run_dir(out, &st.config)?;
+        let mut outputs = Outputs::open(out, &st, false)?;
         st.kin.strain_start = sys.geometry().total_strain();
         st.kin.time_start = st.kin.time;
         st.avg.last_energy = m.energy.to_f64();
         // The first frame is the starting configuration.
         outputs.frame(&mut st)?;
         st.cursor.next_frame_strain = st.kin.strain_start + st.config.frame_every;
-    }
+        outputs
+    };
     let mut progress = (!opts.quiet).then(|| progress_bar(&st));
     let (mut last_checkpoint, started) = (Instant::now(), Instant::now());
     let mut dt = S::from_f64(st.kin.dt);

@@ -82,34 +82,30 @@ fn kind(name: &str) -> String {
     format!("run/{name}")
 }
 
-/// Starts a new run of `cfg` in `out` (which must not hold a run already).
+/// Starts a new run of `cfg` in `out`, which must be a new or empty folder
+/// (see [`crate::folder`]). Everything the input decides is checked first
+/// (the start file, the memory, the box, the time step's stability): bad
+/// input writes nothing, not even the folder.
 pub fn start(cfg: &RunConfig, out: &Path, opts: &RunOptions, stop: &StopFlag) -> Result<Status> {
-    if out.join(files::SUMMARY).exists() || checkpoint::exists(out) {
-        return Err(RunError::Input(format!(
-            "--out {}: the directory already holds a run (use `shearjam run --resume {}` to continue it, or another --out)",
-            out.display(),
-            out.display()
-        ))
-        .into());
-    }
-    std::fs::create_dir_all(out)
-        .with_context(|| format!("cannot create the output directory {}", out.display()))?;
+    crate::folder::require_new_or_empty(out, "--out")?;
     let state = state::initial_state(cfg)?;
-    checkpoint::write_atomic(&out.join(files::CONFIG), cfg.to_toml().as_bytes())?;
     dispatch(state, out, opts, stop, false)
 }
 
-/// Continues the run in `dir` from its checkpoint.
+/// Continues the run in `dir` from its checkpoint; a run without one (killed
+/// before its first checkpoint, or a planned sweep point) starts over from
+/// its `config.toml`.
 pub fn resume(dir: &Path, opts: &RunOptions, stop: &StopFlag) -> Result<Status> {
+    if !dir.is_dir() {
+        return Err(RunError::Input(format!("--resume {}: no such folder", dir.display())).into());
+    }
     if !checkpoint::exists(dir) {
-        if dir.join(files::SUMMARY).exists() {
-            return Ok(Status::Done);
+        if let Some(status) = summary::status_in(dir) {
+            return Ok(status);
         }
-        return Err(RunError::Input(format!(
-            "--resume {}: no checkpoint there (a run writes one after its first checkpoint interval)",
-            dir.display()
-        ))
-        .into());
+        let cfg = own_config(dir)?;
+        let state = state::initial_state(&cfg)?;
+        return dispatch(state, dir, opts, stop, false);
     }
     // The scalar type is in the checkpoint's header ("run/f64", "run/f32"),
     // and must agree with the configuration inside it.
@@ -136,6 +132,53 @@ pub fn resume(dir: &Path, opts: &RunOptions, stop: &StopFlag) -> Result<Status> 
         });
     }
     dispatch(state, dir, opts, stop, true)
+}
+
+/// The configuration in `dir/config.toml`, which must be as shearjam wrote
+/// it (`shearjam run` or `sweep plan`): it loads, and writing it back gives
+/// the same bytes. Anything else is not a run of ours to start over.
+fn own_config(dir: &Path) -> Result<RunConfig> {
+    let path = dir.join(files::CONFIG);
+    let shown = dir.display();
+    let text = match std::fs::read_to_string(&path) {
+        Ok(t) => t,
+        Err(e) if e.kind() == std::io::ErrorKind::NotFound => {
+            return Err(RunError::Input(format!(
+                "--resume {shown}: no checkpoint and no {} there: not a run folder",
+                files::CONFIG
+            ))
+            .into())
+        }
+        Err(e) => {
+            return Err(RunError::Input(format!(
+                "--resume {shown}: cannot read {}: {e}",
+                path.display()
+            ))
+            .into())
+        }
+    };
+    let cfg = crate::config::load_str(&text, &path.display().to_string(), &[])
+        .map_err(|e| RunError::Input(format!("--resume {shown}: {e}")))?
+        .config;
+    if cfg.to_toml() != text {
+        return Err(RunError::Input(format!(
+            "--resume {shown}: {} is not as shearjam wrote it (edited?) and there is no checkpoint: start a new run with it (`shearjam run {} --out NEW`)",
+            path.display(),
+            path.display()
+        ))
+        .into());
+    }
+    Ok(cfg)
+}
+
+/// Creates the folder of a new run and writes its `config.toml`: called
+/// once everything the input decides has been checked.
+fn create_run_dir(out: &Path, cfg: &RunConfig) -> Result<()> {
+    std::fs::create_dir_all(out)
+        .with_context(|| format!("cannot create the output directory {}", out.display()))?;
+    checkpoint::write_atomic(&out.join(files::CONFIG), cfg.to_toml().as_bytes())
+        .with_context(|| format!("cannot write {}", out.join(files::CONFIG).display()))?;
+    Ok(())
 }
 
 /// Picks the scalar type and the cell-list capacity and runs.

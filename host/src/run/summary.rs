@@ -216,3 +216,19 @@ pub(super) fn summarize(st: &RunState, status: Status, final_energy: f64) -> Sum
         version: env!("CARGO_PKG_VERSION"),
     }
 }
+
+/// How the finished run in `dir` ended, from its `summary.json`: `None`
+/// when the file is missing or is not a summary (garbage, cut short, no
+/// `status`), so that the run is not taken for finished.
+pub fn status_in(dir: &std::path::Path) -> Option<Status> {
+    let text = std::fs::read_to_string(dir.join(super::files::SUMMARY)).ok()?;
+    let v: serde_json::Value = serde_json::from_str(&text).ok()?;
+    let complete = ["n", "inv_eta", "seed", "version"]
+        .iter()
+        .all(|k| v.get(k).is_some());
+    match v.get("status").and_then(|s| s.as_str()) {
+        Some("done") if complete => Some(Status::Done),
+        Some("jammed") if complete => Some(Status::Jammed),
+        _ => None,
+    }
+}

@@ -11,7 +11,6 @@
 
 use super::manifest::{names, point_dir, read_manifest};
 use crate::checkpoint::{self, write_atomic};
-use crate::config;
 use crate::error::{self, input};
 use crate::run::{self, files, RunOptions, Status};
 use crate::signals::StopFlag;
@@ -255,15 +254,9 @@ fn run_point(pdir: &Path, stop: &StopFlag, resume_line: &dyn Fn(bool)) -> Outcom
     };
     let resume = checkpoint::exists(pdir);
     resume_line(resume);
+    // Without a checkpoint the resume starts the point from its config.toml.
     let attempt = std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| {
-        if resume {
-            run::resume(pdir, &opts, stop)
-        } else {
-            let cfg = config::load(Some(&pdir.join(files::CONFIG)), &[])
-                .map_err(|e| input(e.to_string()))?
-                .config;
-            run::start(&cfg, pdir, &opts, stop)
-        }
+        run::resume(pdir, &opts, stop)
     }));
     let result = match attempt {
         Ok(r) => r,

@@ -123,17 +123,8 @@ pub fn plan(file: &Path, out: &Path) -> Result<PlanReport> {
                 file.display()
             )))
         }
-        Err(_) => {
-            if let Ok(mut entries) = fs::read_dir(out) {
-                if entries.next().is_some() {
-                    return Err(input(format!(
-                        "--out {}: the folder exists and holds no sweep plan ({} missing); use a new or empty folder",
-                        out.display(),
-                        names::SWEEP
-                    )));
-                }
-            }
-        }
+        // No plan there: the rule of every --out.
+        Err(_) => crate::folder::require_new_or_empty(out, "--out")?,
     }
     fs::create_dir_all(out).with_context(|| format!("cannot create {}", out.display()))?;
     let mut written = 0;
