@@ -273,3 +273,282 @@ fn a_run_never_overwrites_its_own_start_file() {
     assert_eq!(std::fs::read(d.join("final.xyz")).unwrap(), before);
     assert_eq!(std::fs::read_dir(&d).unwrap().count(), 1);
 }
+
+// ---------------------------------------------------------------------------
+// Resume: the checkpoint and the files must belong to the run
+// ---------------------------------------------------------------------------
+
+use std::process::Child;
+use std::time::{Duration, Instant};
+
+fn size(path: &Path) -> u64 {
+    std::fs::metadata(path).map_or(0, |m| m.len())
+}
+
+/// A run of N = 256 (seed `seed`, strain `strain`, a checkpoint every
+/// `every` seconds) in `out`, started in the background.
+fn spawn_run(out: &Path, seed: u64, strain: f64, every: f64) -> Child {
+    let mut c = cli();
+    c.args(["run", "--quiet", "--out", out.to_str().unwrap()]);
+    for s in [
+        "n=256".to_owned(),
+        "rho=0.82".to_owned(),
+        "sigma=2e-3".to_owned(),
+        "transient=0.5".to_owned(),
+        format!("seed={seed}"),
+        format!("checkpoint_every={every}"),
+        format!("strain={strain}"),
+    ] {
+        c.args(["--set", &s]);
+    }
+    c.spawn().unwrap()
+}
+
+/// SIGKILLs `child` once `ready` holds: a moment the test observes in the
+/// folder, never a time (the clock only guards against a hang).
+fn kill_when(mut child: Child, moment: &str, mut ready: impl FnMut() -> bool) {
+    let start = Instant::now();
+    while !ready() {
+        if let Some(status) = child.try_wait().unwrap() {
+            panic!("the run ended ({status}) before {moment}: make it longer");
+        }
+        assert!(
+            start.elapsed() < Duration::from_secs(300),
+            "hung: no {moment}"
+        );
+        std::thread::sleep(Duration::from_millis(5));
+    }
+    child.kill().unwrap();
+    child.wait().unwrap();
+}
+
+/// A run SIGKILLed after its first checkpoint and more output after it.
+/// Strain 200 (millions of steps) is never reached.
+fn killed_run(out: &Path, seed: u64) {
+    let child = spawn_run(out, seed, 200.0, 1.0);
+    let ts = out.join("timeseries.csv");
+    let mut at = None;
+    kill_when(child, "a checkpoint and output after it", || match at {
+        None => {
+            if out.join("checkpoint").exists() {
+                at = Some(size(&ts));
+            }
+            false
+        }
+        Some(s) => size(&ts) > s,
+    });
+    assert!(!out.join("summary.json").exists());
+}
+
+fn copy_dir(from: &Path, to: &Path) {
+    std::fs::create_dir_all(to).unwrap();
+    for e in std::fs::read_dir(from).unwrap() {
+        let e = e.unwrap();
+        std::fs::copy(e.path(), to.join(e.file_name())).unwrap();
+    }
+}
+
+/// Every file of `dir` with its bytes, to see that a refused resume
+/// changed nothing.
+fn contents(dir: &Path) -> Vec<(String, Vec<u8>)> {
+    let mut v: Vec<_> = std::fs::read_dir(dir)
+        .unwrap()
+        .map(|e| {
+            let e = e.unwrap();
+            (
+                e.file_name().to_string_lossy().into_owned(),
+                std::fs::read(e.path()).unwrap(),
+            )
+        })
+        .collect();
+    v.sort();
+    v
+}
+
+fn resume(dir: &Path) -> Output {
+    run(&["run", "--quiet", "--resume", dir.to_str().unwrap()])
+}
+
+/// Another run's checkpoint copied in was resumed (exit 0, the other seed in
+/// the summary, a torn time-series row); an edited config.toml was ignored;
+/// a cut timeseries.csv was padded with NULs; another run's trajectory was
+/// appended to. Each is refused now, naming what differs, and the folder is
+/// left as it was.
+#[test]
+fn a_resume_refuses_files_of_another_run_and_changes_nothing() {
+    let tmp = tempfile::tempdir().unwrap();
+    let (a, b) = (tmp.path().join("a"), tmp.path().join("b"));
+    killed_run(&a, 1);
+    killed_run(&b, 2);
+    let case = |name: &str, change: &dyn Fn(&Path), words: &[&str]| {
+        let d = tmp.path().join(name);
+        copy_dir(&a, &d);
+        change(&d);
+        let before = contents(&d);
+        let o = resume(&d);
+        assert_refused(&o, name, words);
+        assert!(
+            contents(&d) == before,
+            "{name}: the refused resume changed the folder"
+        );
+    };
+    case(
+        "foreign-checkpoint",
+        &|d| {
+            std::fs::copy(b.join("checkpoint"), d.join("checkpoint")).unwrap();
+            let _ = std::fs::remove_file(d.join("checkpoint.prev"));
+        },
+        &[
+            "seed = 1 in config.toml, 2 in the checkpoint",
+            "not this folder's run",
+        ],
+    );
+    case(
+        "edited-config",
+        &|d| {
+            let p = d.join("config.toml");
+            let text = std::fs::read_to_string(&p).unwrap();
+            std::fs::write(&p, text.replace("sigma = 0.002", "sigma = 0.003")).unwrap();
+        },
+        &["sigma = 0.003 in config.toml, 0.002 in the checkpoint"],
+    );
+    case(
+        "cut-timeseries",
+        &|d| {
+            let f = std::fs::OpenOptions::new()
+                .write(true)
+                .open(d.join("timeseries.csv"))
+                .unwrap();
+            f.set_len(1000).unwrap();
+        },
+        &["timeseries.csv", "shorter than", "never padded"],
+    );
+    case(
+        "foreign-timeseries",
+        &|d| {
+            std::fs::copy(b.join("timeseries.csv"), d.join("timeseries.csv")).unwrap();
+        },
+        &["timeseries.csv", "belongs to another run"],
+    );
+    case(
+        "foreign-trajectory",
+        &|d| {
+            std::fs::copy(b.join("trajectory.gsd"), d.join("trajectory.gsd")).unwrap();
+        },
+        &["trajectory.gsd", "belongs to another run"],
+    );
+    case(
+        "cut-trajectory",
+        &|d| {
+            let f = std::fs::OpenOptions::new()
+                .write(true)
+                .open(d.join("trajectory.gsd"))
+                .unwrap();
+            f.set_len(300).unwrap();
+        },
+        &["trajectory.gsd", "shorter than"],
+    );
+}
+
+/// A checkpoint of the old format (version 1) gives one clear line, not a
+/// decode failure.
+#[test]
+fn an_old_format_checkpoint_says_so_in_one_line() {
+    let tmp = tempfile::tempdir().unwrap();
+    let d = tmp.path().join("old");
+    let o = run_sets(&d, &["n=16", "rho=0.5", "strain=0.01", "transient=0"]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    for name in ["checkpoint", "checkpoint.prev"] {
+        let p = d.join(name);
+        let Ok(mut b) = std::fs::read(&p) else {
+            continue;
+        };
+        b[20..24].copy_from_slice(&1u32.to_le_bytes());
+        let n = b.len();
+        // A well-formed old file: its own CRC is right.
+        let crc = crc32(&b[..n - 4]);
+        b[n - 4..].copy_from_slice(&crc.to_le_bytes());
+        std::fs::write(&p, b).unwrap();
+    }
+    let o = resume(&d);
+    assert_refused(
+        &o,
+        "old format",
+        &["format version 1", "older shearjam", "reads version 2"],
+    );
+}
+
+/// CRC-32 (IEEE), bit by bit: the checkpoint's trailer.
+fn crc32(bytes: &[u8]) -> u32 {
+    let mut c = !0u32;
+    for &b in bytes {
+        c ^= u32::from(b);
+        for _ in 0..8 {
+            c = if c & 1 != 0 {
+                (c >> 1) ^ 0xedb8_8320
+            } else {
+                c >> 1
+            };
+        }
+    }
+    !c
+}
+
+/// A deleted or garbage summary.json of a finished run was neither
+/// rewritten nor reported: the resume writes it again, the same bytes, and
+/// says so.
+#[test]
+fn a_resume_of_a_finished_run_rewrites_a_missing_or_broken_summary() {
+    let tmp = tempfile::tempdir().unwrap();
+    let d = tmp.path().join("done");
+    let o = run_sets(&d, &["n=16", "rho=0.5", "strain=0.05", "transient=0"]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let good = contents(&d);
+    std::fs::remove_file(d.join("summary.json")).unwrap();
+    std::fs::write(d.join("gx.csv"), "garbage").unwrap();
+    let o = resume(&d);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let err = stderr(&o);
+    assert!(
+        err.contains("rewrote") && err.contains("summary.json"),
+        "{err}"
+    );
+    assert!(contents(&d) == good, "the rewritten folder differs");
+    std::fs::write(d.join("summary.json"), "{\"n\": 16, \"sta").unwrap();
+    let o = resume(&d);
+    assert!(o.status.success(), "{}", stderr(&o));
+    assert!(contents(&d) == good, "the rewritten folder differs");
+}
+
+/// A run killed before its first checkpoint could not be resumed ("no
+/// checkpoint there") although its config.toml was in the folder: it starts
+/// over from it now, and ends as the uninterrupted run, byte for byte.
+#[test]
+fn a_run_killed_before_its_first_checkpoint_resumes_from_the_start() {
+    let tmp = tempfile::tempdir().unwrap();
+    let whole = tmp.path().join("whole");
+    let mut c = spawn_run(&whole, 3, 6.0, 1e6);
+    assert!(c.wait().unwrap().success());
+    let killed = tmp.path().join("killed");
+    let ts = killed.join("timeseries.csv");
+    let child = spawn_run(&killed, 3, 6.0, 1e6);
+    let header = shearjam::run::files::TIMESERIES_HEADER.len() as u64;
+    kill_when(child, "rows in timeseries.csv", || size(&ts) > header);
+    assert!(!killed.join("checkpoint").exists());
+    let o = resume(&killed);
+    assert!(o.status.success(), "{}", stderr(&o));
+    for f in [
+        "summary.json",
+        "timeseries.csv",
+        "gx.csv",
+        "final.xyz",
+        "trajectory.gsd",
+        "config.toml",
+    ] {
+        let (x, y) = (
+            std::fs::read(whole.join(f)).unwrap(),
+            std::fs::read(killed.join(f)).unwrap(),
+        );
+        assert!(x == y, "{f} differs from the uninterrupted run's");
+    }
+}

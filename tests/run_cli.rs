@@ -216,7 +216,16 @@ fn frames(path: &Path) -> Vec<Snapshot> {
 }
 
 fn assert_same_results(a: &Path, b: &Path) {
-    for f in ["summary.json", "timeseries.csv", "gx.csv", "final.xyz"] {
+    // The trajectory too, byte for byte (it was 612 kB against 219 kB:
+    // each resume appended a copy of the index and kept the dropped frames).
+    for f in [
+        "summary.json",
+        "timeseries.csv",
+        "gx.csv",
+        "final.xyz",
+        "trajectory.gsd",
+        "config.toml",
+    ] {
         let x = std::fs::read(a.join(f)).unwrap();
         let y = std::fs::read(b.join(f)).unwrap();
         assert!(

@@ -18,7 +18,7 @@
 //! bit-for-bit what was saved, or refuse; it must never resume from a torn
 //! or foreign file.
 //!
-//! # File layout (format version 1, all integers little-endian)
+//! # File layout (format version 2, all integers little-endian)
 //!
 //! | bytes | content |
 //! |---|---|
@@ -49,9 +49,12 @@ use std::path::{Path, PathBuf};
 use serde::de::DeserializeOwned;
 use serde::Serialize;
 
-/// Version of the container layout described in the module docs. Bump it
-/// whenever the layout changes; files of another version are refused.
-pub const FORMAT_VERSION: u32 = 1;
+/// Version of the container layout described in the module docs and of the
+/// run payload inside it. Bump it whenever either changes; files of another
+/// version are refused with one line that says so. Version 2: the run's
+/// identity (the SHA-256 of its configuration) and, per output file, its
+/// checkpointed length and CRC32 (and the GSD file's header mark).
+pub const FORMAT_VERSION: u32 = 2;
 
 /// First bytes of every checkpoint file.
 pub const MAGIC: &[u8; 20] = b"SHEARJAM-CHECKPOINT\n";
@@ -105,10 +108,7 @@ pub enum CheckpointError {
         path: PathBuf,
     },
     /// The file has another container format version.
-    #[error(
-        "{} has checkpoint format version {found}; this program reads version {expected}",
-        path.display()
-    )]
+    #[error("{}", version_message(path, *found, *expected))]
     Version {
         /// The file.
         path: PathBuf,
@@ -206,6 +206,19 @@ pub enum CheckpointError {
         /// Why `checkpoint.prev` was refused.
         previous: Box<CheckpointError>,
     },
+}
+
+/// The one line of a [`CheckpointError::Version`].
+fn version_message(path: &Path, found: u32, expected: u32) -> String {
+    let who = if found < expected {
+        "an older"
+    } else {
+        "a newer"
+    };
+    format!(
+        "{} has checkpoint format version {found}, written by {who} shearjam; this program reads version {expected} only: finish the run with the shearjam that started it, or start it again",
+        path.display()
+    )
 }
 
 fn io_err<'a>(op: &'static str, path: &'a Path) -> impl FnOnce(io::Error) -> CheckpointError + 'a {
@@ -589,6 +602,7 @@ pub fn load_any<T: DeserializeOwned>(
             })
         }
         Ok(None) => Err(match newest_err {
+            Some(newest @ CheckpointError::Version { .. }) => newest,
             Some(newest) => CheckpointError::Unusable {
                 dir: dir.to_path_buf(),
                 newest: Box::new(newest),
@@ -602,6 +616,11 @@ pub fn load_any<T: DeserializeOwned>(
                 dir: dir.to_path_buf(),
             },
         }),
+        Err(previous @ CheckpointError::Version { .. })
+            if matches!(newest_err, None | Some(CheckpointError::Version { .. })) =>
+        {
+            Err(newest_err.unwrap_or(previous))
+        }
         Err(previous) => Err(CheckpointError::Unusable {
             dir: dir.to_path_buf(),
             newest: Box::new(newest_err.unwrap_or_else(|| CheckpointError::Io {
@@ -674,7 +693,7 @@ mod tests {
     fn layout_is_as_documented() {
         let bytes = encode(Path::new("x"), "run/f64", &(1u8, 2.0f64)).unwrap();
         assert_eq!(&bytes[..20], b"SHEARJAM-CHECKPOINT\n");
-        assert_eq!(&bytes[20..24], &1u32.to_le_bytes());
+        assert_eq!(&bytes[20..24], &FORMAT_VERSION.to_le_bytes());
         let n = PROGRAM_VERSION.len();
         assert_eq!(&bytes[24..26], &(n as u16).to_le_bytes());
         assert_eq!(&bytes[26..26 + n], PROGRAM_VERSION.as_bytes());
@@ -752,6 +771,9 @@ mod tests {
                 fs::write(only.join(FILE_NAME), &b).unwrap();
                 match load::<State>(&only, KIND) {
                     Err(CheckpointError::Unusable { .. }) => {}
+                    // A flip in the version field reads as another version,
+                    // reported alone (as an old checkpoint is).
+                    Err(CheckpointError::Version { .. }) if (20..24).contains(&i) => {}
                     other => panic!("byte {i} ^ {x:#x}: expected Unusable, got {other:?}"),
                 }
                 let mut b = good_both.clone();
@@ -823,8 +845,8 @@ mod tests {
     #[test]
     fn wrong_version_is_refused() {
         let mut b = encode(Path::new("x"), KIND, &state(1)).unwrap();
-        b[20..24].copy_from_slice(&2u32.to_le_bytes());
-        // Even with a recomputed CRC, version 2 is refused.
+        b[20..24].copy_from_slice(&1u32.to_le_bytes());
+        // Even with a recomputed CRC, version 1 is refused.
         let n = b.len();
         let crc = crc32fast::hash(&b[..n - 4]);
         b[n - 4..].copy_from_slice(&crc.to_le_bytes());
@@ -832,14 +854,14 @@ mod tests {
         assert!(matches!(
             e,
             CheckpointError::Version {
-                found: 2,
-                expected: 1,
+                found: 1,
+                expected: 2,
                 ..
             }
         ));
         assert_eq!(
             e.to_string(),
-            "run/checkpoint has checkpoint format version 2; this program reads version 1"
+            "run/checkpoint has checkpoint format version 1, written by an older shearjam; this program reads version 2 only: finish the run with the shearjam that started it, or start it again"
         );
     }
 

@@ -171,6 +171,20 @@ impl RunConfig {
         out
     }
 
+    /// The keys whose values differ between `self` and `other`, in table
+    /// order, with both values as TOML literals (`unset` for an unset option).
+    pub fn differences(&self, other: &RunConfig) -> Vec<(&'static str, String, String)> {
+        self.literals()
+            .into_iter()
+            .zip(other.literals())
+            .filter(|((_, a), (_, b))| a != b)
+            .map(|((key, a), (_, b))| {
+                let show = |v: Option<String>| v.unwrap_or_else(|| "unset".to_owned());
+                (key, show(a), show(b))
+            })
+            .collect()
+    }
+
     /// Checks every range, the `init` file (extension, then existence) and
     /// `transient` against the strain target, in field order; returns the
     /// first problem. The rules that need to know which keys were set

@@ -535,6 +535,56 @@ fn centred_position(s: &Snapshot, x: f64, y: f64) -> [f32; 3] {
 // Writer
 // ---------------------------------------------------------------------------
 
+/// What [`GsdWriter::mark`] records of a file: enough to cut it back to
+/// exactly that state ([`GsdWriter::restore`]); a run's checkpoint holds one.
+#[derive(Clone, Debug, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
+pub struct GsdMark {
+    /// File length in bytes.
+    pub len: u64,
+    /// The 256-byte header.
+    pub header: Vec<u8>,
+    /// Index entries in use.
+    pub entries: u64,
+    /// Bytes of the name list in use.
+    pub names_used: u64,
+    /// CRC32 of the frames' chunk data, in index order: a file of another
+    /// run with the same layout is told apart by it.
+    pub data_crc: u32,
+}
+
+/// The header a mark holds, checked against the mark's own numbers (the
+/// index and name list inside its length, the counts inside them).
+fn mark_header(path: &Path, mark: &GsdMark) -> Result<Header> {
+    let mut hb = [0u8; HEADER_SIZE as usize];
+    let sane_len = mark.header.len() == hb.len();
+    if sane_len {
+        hb.copy_from_slice(&mark.header);
+    }
+    let (magic, header) = Header::from_bytes(&hb);
+    let end =
+        |count: u64, unit: u64, at: u64| count.checked_mul(unit).and_then(|b| b.checked_add(at));
+    let sane = sane_len
+        && magic == GSD_MAGIC
+        && end(header.index_allocated, ENTRY_SIZE, header.index_location)
+            .is_some_and(|e| e <= mark.len)
+        && end(
+            header.namelist_allocated,
+            NAME_UNIT,
+            header.namelist_location,
+        )
+        .is_some_and(|e| e <= mark.len)
+        && mark.entries < header.index_allocated
+        && mark.names_used < header.namelist_allocated * NAME_UNIT;
+    if sane {
+        Ok(header)
+    } else {
+        Err(GsdError::Corrupt {
+            path: path.to_path_buf(),
+            reason: "the checkpoint's record of this file is inconsistent".into(),
+        })
+    }
+}
+
 /// Appends frames to a GSD file, committing each frame before returning.
 #[derive(Debug)]
 pub struct GsdWriter {
@@ -549,6 +599,8 @@ pub struct GsdWriter {
     frames: u64,
     frame0: Option<StaticChunks>,
     poisoned: bool,
+    /// CRC32 of every committed chunk's data, in index order.
+    data_crc: u32,
 }
 
 impl GsdWriter {
@@ -600,6 +652,7 @@ impl GsdWriter {
             frames: 0,
             frame0: None,
             poisoned: false,
+            data_crc: 0,
         })
     }
 
@@ -645,9 +698,21 @@ impl GsdWriter {
             entries: layout.entries,
             frame0: None,
             poisoned: false,
+            data_crc: 0,
         };
         w.frame0 = w.load_frame0()?;
+        w.data_crc = w.crc_of_data()?;
         Ok(w)
+    }
+
+    /// CRC32 of the committed chunks' data, in index order, read from the file.
+    fn crc_of_data(&mut self) -> Result<u32> {
+        let mut crc = crc32fast::Hasher::new();
+        for e in self.entries.clone() {
+            let len = e.byte_len().unwrap_or(0);
+            crc.update(&read_at(&mut self.file, &self.path, e.location, len)?);
+        }
+        Ok(crc.finalize())
     }
 
     /// Path of the file being written.
@@ -892,6 +957,13 @@ impl GsdWriter {
             tail.extend_from_slice(&c.data);
         }
         new_entries.sort_by_key(|e| e.id);
+        let mut crc = crc32fast::Hasher::new_with_initial(self.data_crc);
+        for e in &new_entries {
+            if let Some((c, _)) = chunks.iter().zip(&ids).find(|(_, &id)| id == e.id) {
+                crc.update(&c.data);
+            }
+        }
+        let data_crc = crc.finalize();
 
         let mut header = self.header.clone();
         let mut header_dirty = false;
@@ -974,7 +1046,109 @@ impl GsdWriter {
         self.names.extend(new_names);
         self.names_used = names_used;
         self.entries.extend(new_entries);
+        self.data_crc = data_crc;
         Ok(())
+    }
+
+    /// Where the file stands now: its length and the parts of it that later
+    /// frames rewrite in place (the header, the index and name-list fill).
+    /// [`GsdWriter::restore`] makes the file exactly this again.
+    pub fn mark(&self) -> GsdMark {
+        GsdMark {
+            len: self.file_size,
+            header: self.header.to_bytes().to_vec(),
+            entries: self.entries.len() as u64,
+            names_used: self.names_used,
+            data_crc: self.data_crc,
+        }
+    }
+
+    /// Checks, without changing it, that `path` can be cut back to `mark`:
+    /// it is at least as long, and the frames the mark counts are there with
+    /// the data the mark's CRC32 says (so it is the file of the run that
+    /// took the mark, not another run's).
+    pub fn verify(path: impl AsRef<Path>, mark: &GsdMark) -> Result<()> {
+        let path = path.as_ref();
+        let corrupt = |reason: String| GsdError::Corrupt {
+            path: path.to_path_buf(),
+            reason,
+        };
+        let header = mark_header(path, mark)?;
+        let mut file = File::open(path).map_err(io_err(path))?;
+        let len = file.metadata().map_err(io_err(path))?.len();
+        if len < mark.len {
+            return Err(corrupt(format!(
+                "{len} bytes, shorter than the {} of the checkpoint (cut or replaced)",
+                mark.len
+            )));
+        }
+        let raw = read_at(
+            &mut file,
+            path,
+            header.index_location,
+            mark.entries * ENTRY_SIZE,
+        )?;
+        let mut crc = crc32fast::Hasher::new();
+        for raw in raw.chunks_exact(ENTRY_SIZE as usize) {
+            let e = Entry::from_bytes(raw);
+            let n = e
+                .byte_len()
+                .filter(|&n| e.location >= HEADER_SIZE && fits(e.location, n, mark.len));
+            let Some(n) = n else {
+                return Err(corrupt("an index entry the checkpoint counts lies outside it (the file belongs to another run)".into()));
+            };
+            crc.update(&read_at(&mut file, path, e.location, n)?);
+        }
+        let got = crc.finalize();
+        if got != mark.data_crc {
+            return Err(corrupt(format!(
+                "its frames are not the ones this run's checkpoint recorded (CRC32 {got:08x}, checkpoint {:08x}): the file belongs to another run",
+                mark.data_crc
+            )));
+        }
+        Ok(())
+    }
+
+    /// Cuts `path` back to `mark` byte for byte and opens it to append: the
+    /// file is then exactly what it was when the mark was taken, so the frames
+    /// appended after it make the same file as an uninterrupted writer's.
+    /// Refuses (and leaves alone) a file that [`GsdWriter::verify`] refuses.
+    pub fn restore(path: impl AsRef<Path>, mark: &GsdMark) -> Result<Self> {
+        let path = path.as_ref();
+        Self::verify(path, mark)?;
+        let header = mark_header(path, mark)?;
+        let mut file = OpenOptions::new()
+            .read(true)
+            .write(true)
+            .open(path)
+            .map_err(io_err(path))?;
+        file.set_len(mark.len).map_err(io_err(path))?;
+        write_at(&mut file, path, 0, &mark.header)?;
+        let index_fill = header.index_location + mark.entries * ENTRY_SIZE;
+        let zeros = vec![0u8; ((header.index_allocated - mark.entries) * ENTRY_SIZE) as usize];
+        write_at(&mut file, path, index_fill, &zeros)?;
+        let names_fill = header.namelist_location + mark.names_used;
+        let zeros = vec![0u8; (header.namelist_allocated * NAME_UNIT - mark.names_used) as usize];
+        write_at(&mut file, path, names_fill, &zeros)?;
+        file.sync_data().map_err(io_err(path))?;
+        drop(file);
+        let w = Self::open_append(path)?;
+        if w.entries.len() as u64 != mark.entries
+            || w.names_used != mark.names_used
+            || w.data_crc != mark.data_crc
+        {
+            return Err(GsdError::Corrupt {
+                path: path.to_path_buf(),
+                reason: format!(
+                    "cut back to the checkpoint it has {} index entries and {} name bytes, the checkpoint says {} and {}",
+                    w.entries.len(),
+                    w.names_used,
+                    mark.entries,
+                    mark.names_used
+                ),
+            });
+        }
+        Ok(w)
     }
 
     /// Drops every frame with index `>= keep`, so the trajectory matches a checkpoint
@@ -1012,6 +1186,7 @@ impl GsdWriter {
         self.header = header;
         self.file_size += block.len() as u64;
         self.entries.truncate(kept);
+        self.data_crc = self.crc_of_data()?;
         self.frames = keep;
         if keep == 0 {
             self.frame0 = None;

@@ -11,9 +11,14 @@ use crate::checkpoint::write_atomic;
 use crate::stats::Gx;
 use std::path::Path;
 
-/// Writes `gx.csv`: `x,g,err` with `g = g(x)/g(0)` at bin centres and its
-/// jackknife error (empty values where undefined), atomically.
+/// Writes `gx.csv` ([`gx_csv`]) atomically.
 pub fn write_gx(path: &Path, gx: &Gx) -> std::io::Result<()> {
+    write_atomic(path, gx_csv(gx).as_bytes())
+}
+
+/// `gx.csv`: `x,g,err` with `g = g(x)/g(0)` at bin centres and its
+/// jackknife error (empty values where undefined).
+pub fn gx_csv(gx: &Gx) -> String {
     let mut text = String::from("x,g,err\n");
     for p in gx.result() {
         let num = |v: f64| {
@@ -25,5 +30,5 @@ pub fn write_gx(path: &Path, gx: &Gx) -> std::io::Result<()> {
         };
         text.push_str(&format!("{:e},{},{}\n", p.x, num(p.g), num(p.err)));
     }
-    write_atomic(path, text.as_bytes())
+    text
 }

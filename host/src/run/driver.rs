@@ -295,6 +295,7 @@ fn finish<S: Scalar, N: Neighbours<S>>(
     let final_energy = crate::dispatch::measure(sys, cells)?.energy.to_f64();
     let summary = summarize(&st, status, final_energy);
     outputs.finish(out, &mut st, &summary)?;
+    st.cursor.final_energy = Some(final_energy);
     st.cursor.done = true;
     checkpoint::save(out, &kind(st.scalar_name()), &st)?;
     log_session(out, started.elapsed().as_secs_f64(), &st, status);

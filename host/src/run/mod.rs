@@ -15,7 +15,7 @@ mod summary;
 mod timestep;
 
 pub use state::RunState;
-pub use summary::Summary;
+pub use summary::{status_in, Summary};
 pub use timestep::RECHECK_STEPS;
 
 use crate::checkpoint;
@@ -124,14 +124,104 @@ pub fn resume(dir: &Path, opts: &RunOptions, stop: &StopFlag) -> Result<Status> 
         eprintln!("warning: {w}");
     }
     let state = loaded.payload;
+    check_identity(dir, &state)?;
     if state.cursor.done {
-        return Ok(if state.avg.jammed_at_strain.is_some() {
-            Status::Jammed
-        } else {
-            Status::Done
-        });
+        return refinish(dir, &state);
     }
     dispatch(state, dir, opts, stop, true)
+}
+
+/// Refuses a checkpoint that is not the run of `dir`: its configuration
+/// (by the SHA-256 recorded at the start, and key by key) must be the one
+/// in `dir/config.toml`. A missing `config.toml` is written back from the
+/// checkpoint.
+fn check_identity(dir: &Path, st: &RunState) -> Result<()> {
+    let shown = dir.display();
+    let own = state::config_hash(&st.config);
+    if own != st.identity.config_sha256 {
+        return Err(RunError::Input(format!(
+            "--resume {shown}: the checkpoint is inconsistent: its configuration's SHA-256 is {own}, its recorded identity {}",
+            st.identity.config_sha256
+        ))
+        .into());
+    }
+    let path = dir.join(files::CONFIG);
+    let text = match std::fs::read_to_string(&path) {
+        Ok(t) => t,
+        Err(e) if e.kind() == std::io::ErrorKind::NotFound => {
+            eprintln!(
+                "warning: {} was missing: written back from the checkpoint",
+                path.display()
+            );
+            return checkpoint::write_atomic(&path, st.config.to_toml().as_bytes())
+                .with_context(|| format!("cannot write {}", path.display()));
+        }
+        Err(e) => {
+            return Err(RunError::Input(format!(
+                "--resume {shown}: cannot read {}: {e}",
+                path.display()
+            ))
+            .into())
+        }
+    };
+    let cfg = crate::config::load_str(&text, &path.display().to_string(), &[])
+        .map_err(|e| {
+            RunError::Input(format!(
+                "--resume {shown}: {} no longer loads ({e}); it must be the configuration the run started with",
+                path.display()
+            ))
+        })?
+        .config;
+    if state::config_hash(&cfg) == st.identity.config_sha256 {
+        return Ok(());
+    }
+    let diffs = cfg.differences(&st.config);
+    let listed = diffs
+        .iter()
+        .take(4)
+        .map(|(key, file, ck)| format!("{key} = {file} in config.toml, {ck} in the checkpoint"))
+        .collect::<Vec<_>>()
+        .join("; ");
+    Err(RunError::Input(format!(
+        "--resume {shown}: the checkpoint is not this folder's run: {}{}{} (a checkpoint of another run, or config.toml edited since the run started); resume refused",
+        if listed.is_empty() { "the configurations differ".to_owned() } else { listed },
+        if diffs.len() > 4 { format!("; and {} more", diffs.len() - 4) } else { String::new() },
+        ""
+    ))
+    .into())
+}
+
+/// A finished run's folder made whole again: `timeseries.csv` and
+/// `trajectory.gsd` cut back to their checkpointed state (a later session
+/// cannot have added to them, but a copy or an edit can), and the final
+/// products (`final.xyz`, `gx.csv`, `summary.json`) rewritten from the
+/// checkpoint wherever they are missing or differ, with a warning each.
+fn refinish(dir: &Path, st: &RunState) -> Result<Status> {
+    let status = if st.avg.jammed_at_strain.is_some() {
+        Status::Jammed
+    } else {
+        Status::Done
+    };
+    let final_energy = st.cursor.final_energy.ok_or_else(|| {
+        RunError::Input(format!(
+            "--resume {}: the checkpoint says the run is done but holds no final energy",
+            dir.display()
+        ))
+    })?;
+    drop(outputs::Outputs::open(dir, st, true)?);
+    let summary = summary::summarize(st, status, final_energy);
+    for (name, bytes) in outputs::final_products(st, &summary)? {
+        let path = dir.join(name);
+        let why = match std::fs::read(&path) {
+            Ok(old) if old == bytes => continue,
+            Ok(_) => "it differed from the checkpoint's results",
+            Err(_) => "it was missing",
+        };
+        checkpoint::write_atomic(&path, &bytes)
+            .with_context(|| format!("cannot write {}", path.display()))?;
+        eprintln!("warning: rewrote {} ({why})", path.display());
+    }
+    Ok(status)
 }
 
 /// The configuration in `dir/config.toml`, which must be as shearjam wrote

@@ -5,6 +5,7 @@
 use super::files;
 use super::state::RunState;
 use super::summary::Summary;
+use super::RunError;
 use crate::checkpoint;
 use crate::io::gsd::GsdWriter;
 use crate::io::{self, xyz};
@@ -24,38 +25,81 @@ pub(super) struct Outputs {
 
 impl Outputs {
     /// Creates the outputs of a new run, or reopens those of a resumed one
-    /// cut back to the checkpoint's cursor.
+    /// cut back to the checkpoint's cursor (see [`Outputs::reopen`]).
     pub fn open(out: &Path, st: &RunState, resumed: bool) -> Result<Self> {
+        if resumed {
+            return Self::reopen(out, st);
+        }
         let ts_path = out.join(files::TIMESERIES);
         let gsd_path = out.join(files::TRAJECTORY);
-        if resumed {
-            // Cut both back to the checkpoint, then append.
-            let f = OpenOptions::new()
-                .write(true)
-                .open(&ts_path)
-                .with_context(|| format!("cannot open {}", ts_path.display()))?;
-            f.set_len(st.cursor.timeseries_bytes)?;
-            drop(f);
-            let mut gsd = GsdWriter::open_append(&gsd_path)
-                .with_context(|| format!("cannot reopen {}", gsd_path.display()))?;
-            gsd.truncate_frames(st.cursor.frames)?;
-            let f = OpenOptions::new().append(true).open(&ts_path)?;
-            Ok(Self {
-                timeseries: BufWriter::new(f),
-                gsd,
-            })
-        } else {
-            let mut f = File::create(&ts_path)
-                .with_context(|| format!("cannot create {}", ts_path.display()))?;
-            f.write_all(TIMESERIES_HEADER.as_bytes())?;
-            debug_assert_eq!(st.cursor.timeseries_bytes, TIMESERIES_HEADER.len() as u64);
-            let gsd =
-                GsdWriter::create(&gsd_path, concat!("shearjam ", env!("CARGO_PKG_VERSION")))?;
-            Ok(Self {
-                timeseries: BufWriter::new(f),
-                gsd,
-            })
+        let mut f = File::create(&ts_path)
+            .with_context(|| format!("cannot create {}", ts_path.display()))?;
+        f.write_all(TIMESERIES_HEADER.as_bytes())?;
+        debug_assert_eq!(st.cursor.timeseries_bytes, TIMESERIES_HEADER.len() as u64);
+        let gsd = GsdWriter::create(&gsd_path, concat!("shearjam ", env!("CARGO_PKG_VERSION")))?;
+        Ok(Self {
+            timeseries: BufWriter::new(f),
+            gsd,
+        })
+    }
+
+    /// The outputs of a resumed run, each cut back to exactly what it was
+    /// at the checkpoint: `timeseries.csv` to its length (after checking
+    /// that those bytes are this run's, by their CRC32), `trajectory.gsd` to
+    /// its mark (length, header, index), so that the resumed files are the
+    /// uninterrupted run's byte for byte. A file shorter than the checkpoint
+    /// says, or not this run's, is refused: never padded, never mixed.
+    /// The final products of an unfinished run are removed (a kill during
+    /// the last writes can leave some): the run writes them again.
+    fn reopen(out: &Path, st: &RunState) -> Result<Self> {
+        let ts_path = out.join(files::TIMESERIES);
+        let gsd_path = out.join(files::TRAJECTORY);
+        // Both files are checked before either is changed.
+        check_prefix(
+            &ts_path,
+            st.cursor.timeseries_bytes,
+            st.cursor.timeseries_crc,
+        )?;
+        if let Some(mark) = &st.cursor.gsd {
+            GsdWriter::verify(&gsd_path, mark)
+                .map_err(|e| RunError::Input(format!("cannot resume: {e}")))?;
         }
+        let f = OpenOptions::new()
+            .write(true)
+            .open(&ts_path)
+            .with_context(|| format!("cannot open {}", ts_path.display()))?;
+        f.set_len(st.cursor.timeseries_bytes)?;
+        drop(f);
+        let gsd = match &st.cursor.gsd {
+            Some(mark) => GsdWriter::restore(&gsd_path, mark)
+                .map_err(|e| RunError::Input(format!("cannot resume: {e}")))?,
+            None => GsdWriter::create(&gsd_path, concat!("shearjam ", env!("CARGO_PKG_VERSION")))?,
+        };
+        if gsd.frames() != st.cursor.frames {
+            return Err(RunError::Input(format!(
+                "cannot resume: {} has {} frames at the checkpoint's length, the checkpoint says {}",
+                gsd_path.display(),
+                gsd.frames(),
+                st.cursor.frames
+            ))
+            .into());
+        }
+        if !st.cursor.done {
+            for name in [files::SUMMARY, files::FINAL, files::GX] {
+                match std::fs::remove_file(out.join(name)) {
+                    Err(e) if e.kind() != std::io::ErrorKind::NotFound => {
+                        return Err(e)
+                            .with_context(|| format!("cannot remove {}", out.join(name).display()))
+                    }
+                    _ => {}
+                }
+            }
+        }
+        let f = OpenOptions::new().append(true).open(&ts_path)?;
+        Ok(Self {
+            timeseries: BufWriter::new(f),
+            gsd,
+        })
     }
 
     /// Appends one time-series row for a step that started at `time` and
@@ -80,6 +124,9 @@ impl Outputs {
             rep.max_speed.to_f64()
         );
         self.timeseries.write_all(line.as_bytes())?;
+        let mut crc = crc32fast::Hasher::new_with_initial(st.cursor.timeseries_crc);
+        crc.update(line.as_bytes());
+        st.cursor.timeseries_crc = crc.finalize();
         st.cursor.timeseries_bytes += line.len() as u64;
         Ok(())
     }
@@ -94,6 +141,7 @@ impl Outputs {
             ("box/ly".to_string(), st.kin.ly),
         ];
         self.gsd.write_frame(&s)?;
+        st.cursor.gsd = Some(self.gsd.mark());
         st.cursor.frames += 1;
         st.cursor.last_frame_step = Some(st.kin.step);
         Ok(())
@@ -114,17 +162,68 @@ impl Outputs {
     }
 
     /// The final products of a finished run: the last frame (unless the
-    /// last step wrote one), `final.xyz`, `gx.csv` and `summary.json`.
+    /// last step wrote one), `final.xyz`, `gx.csv` and `summary.json` (last).
     pub fn finish(&mut self, out: &Path, st: &mut RunState, summary: &Summary) -> Result<()> {
         if st.cursor.last_frame_step != Some(st.kin.step) {
             self.frame(st)?;
         }
-        xyz::save_xyz(out.join(files::FINAL), &st.snapshot())?;
-        io::write_gx(&out.join(files::GX), &st.avg.gx)?;
-        let json = serde_json::to_string_pretty(summary)? + "\n";
-        checkpoint::write_atomic(&out.join(files::SUMMARY), json.as_bytes())?;
+        for (name, bytes) in final_products(st, summary)? {
+            let path = out.join(name);
+            checkpoint::write_atomic(&path, &bytes)
+                .with_context(|| format!("cannot write {}", path.display()))?;
+        }
         Ok(())
     }
+}
+
+/// The bytes of the final products of a finished run, `summary.json` last
+/// (its presence marks the run complete).
+pub(super) fn final_products(
+    st: &RunState,
+    summary: &Summary,
+) -> Result<[(&'static str, Vec<u8>); 3]> {
+    let mut xyz_bytes = Vec::new();
+    xyz::write_xyz(&mut xyz_bytes, &st.snapshot())?;
+    let json = serde_json::to_string_pretty(summary)? + "\n";
+    Ok([
+        (files::FINAL, xyz_bytes),
+        (files::GX, io::gx_csv(&st.avg.gx).into_bytes()),
+        (files::SUMMARY, json.into_bytes()),
+    ])
+}
+
+/// Checks that `path` is at least `len` bytes long and that its first `len`
+/// bytes have CRC32 `crc` (they are what this run wrote up to its
+/// checkpoint); an input error naming the file otherwise.
+fn check_prefix(path: &Path, len: u64, crc: u32) -> Result<()> {
+    use std::io::Read;
+    let bad = |why: String| -> anyhow::Error {
+        RunError::Input(format!("cannot resume: {}: {why}", path.display())).into()
+    };
+    let f = File::open(path).map_err(|e| bad(format!("{e}")))?;
+    let found = f.metadata()?.len();
+    if found < len {
+        return Err(bad(format!(
+            "{found} bytes, shorter than the {len} of the checkpoint (cut or replaced); it is never padded"
+        )));
+    }
+    let mut h = crc32fast::Hasher::new();
+    let mut r = std::io::BufReader::new(f).take(len);
+    let mut buf = vec![0u8; 1 << 16];
+    loop {
+        let k = r.read(&mut buf)?;
+        if k == 0 {
+            break;
+        }
+        h.update(&buf[..k]);
+    }
+    let got = h.finalize();
+    if got != crc {
+        return Err(bad(format!(
+            "its first {len} bytes are not the ones this run's checkpoint recorded (CRC32 {got:08x}, checkpoint {crc:08x}): the file belongs to another run"
+        )));
+    }
+    Ok(())
 }
 
 /// Appends the session's wall-clock facts to `run.log` (not deterministic,

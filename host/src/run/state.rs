@@ -5,7 +5,7 @@
 
 use super::RunError;
 use crate::config::{num, RunConfig, ScalarKind};
-use crate::io::gsd::{GsdReader, Snapshot};
+use crate::io::gsd::{GsdMark, GsdReader, Snapshot};
 use crate::io::xyz;
 use crate::stats::{Blocking, Gx};
 use anyhow::Result;
@@ -35,6 +35,38 @@ pub struct RunState {
     pub(super) avg: Averages,
     /// How far each output has been written.
     pub(super) cursor: Cursor,
+    /// Which run this is: a resume refuses a folder whose `config.toml`
+    /// says otherwise.
+    pub(super) identity: Identity,
+}
+
+/// The identity of a run: the SHA-256 of its resolved configuration (as
+/// `config.toml` holds it) and the checkpoint format it was written in.
+#[derive(Clone, Debug, Serialize, Deserialize, PartialEq, Eq)]
+pub(super) struct Identity {
+    /// SHA-256 of [`RunConfig::to_toml`], lowercase hex.
+    pub config_sha256: String,
+    /// [`crate::checkpoint::FORMAT_VERSION`] when the run started.
+    pub format: u32,
+}
+
+impl Identity {
+    /// The identity of a run of `cfg`.
+    pub fn of(cfg: &RunConfig) -> Self {
+        Self {
+            config_sha256: config_hash(cfg),
+            format: crate::checkpoint::FORMAT_VERSION,
+        }
+    }
+}
+
+/// SHA-256 of the resolved configuration's TOML, lowercase hex.
+pub(super) fn config_hash(cfg: &RunConfig) -> String {
+    use sha2::{Digest, Sha256};
+    Sha256::digest(cfg.to_toml().as_bytes())
+        .iter()
+        .map(|b| format!("{b:02x}"))
+        .collect()
 }
 
 /// The packing, the strain and the clock, with the time step.
@@ -134,10 +166,19 @@ pub(super) struct Averages {
 /// How far the outputs have been written: a resume cuts them back to this.
 #[derive(Clone, Debug, Serialize, Deserialize, PartialEq)]
 pub(super) struct Cursor {
+    /// Length of `timeseries.csv`.
     pub timeseries_bytes: u64,
+    /// CRC32 of those bytes (a resume checks the file is this run's).
+    pub timeseries_crc: u32,
+    /// `trajectory.gsd` as it was (its length and the parts later frames
+    /// rewrite); `None` before its first frame.
+    pub gsd: Option<GsdMark>,
     pub frames: u64,
     pub last_frame_step: Option<u64>,
     pub next_frame_strain: f64,
+    /// Energy of the last state of a finished run (for rewriting its
+    /// summary); `None` until it is done.
+    pub final_energy: Option<f64>,
     /// The run is finished and its final products are written.
     pub done: bool,
 }
@@ -271,11 +312,15 @@ pub(super) fn initial_state(cfg: &RunConfig) -> Result<RunState> {
             jammed_at_strain: None,
             last_energy: 0.0,
         },
+        identity: Identity::of(cfg),
         cursor: Cursor {
             timeseries_bytes: super::files::TIMESERIES_HEADER.len() as u64,
+            timeseries_crc: crc32fast::hash(super::files::TIMESERIES_HEADER.as_bytes()),
+            gsd: None,
             frames: 0,
             last_frame_step: None,
             next_frame_strain: 0.0,
+            final_energy: None,
             done: false,
         },
     })

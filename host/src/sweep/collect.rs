@@ -58,6 +58,12 @@ pub fn collect(dir: &Path) -> Result<CollectReport> {
     let mut missing = 0;
     for e in &entries {
         let path = point_dir(dir, e).join(files::SUMMARY);
+        // A summary that is not one (garbage, cut short) is an incomplete
+        // point, as `sweep run` and `sweep status` see it.
+        if crate::run::status_in(&point_dir(dir, e)).is_none() {
+            missing += 1;
+            continue;
+        }
         let text = match fs::read_to_string(&path) {
             Ok(t) => t,
             Err(err) if err.kind() == io::ErrorKind::NotFound => {

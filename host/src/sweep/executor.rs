@@ -40,19 +40,19 @@ pub enum PointState {
     NotStarted,
 }
 
-fn summary_status(pdir: &Path) -> Option<String> {
-    let text = fs::read_to_string(pdir.join(files::SUMMARY)).ok()?;
-    let v: serde_json::Value = serde_json::from_str(&text).ok()?;
-    v.get("status").and_then(|s| s.as_str()).map(str::to_owned)
+/// Whether the point in `pdir` is complete: its `summary.json` is there
+/// and reads as a summary (a garbage or cut one is not; the next `sweep
+/// run` resumes the point, which writes it again from the checkpoint).
+pub fn is_complete(pdir: &Path) -> bool {
+    run::status_in(pdir).is_some()
 }
 
 /// The state of one point.
 pub fn point_state(pdir: &Path) -> PointState {
-    if pdir.join(files::SUMMARY).exists() {
-        return match summary_status(pdir).as_deref() {
-            Some("jammed") => PointState::Jammed,
-            _ => PointState::Done,
-        };
+    match run::status_in(pdir) {
+        Some(Status::Jammed) => return PointState::Jammed,
+        Some(_) => return PointState::Done,
+        None => {}
     }
     if pdir.join(names::LOCK).exists() {
         if let Ok(Some(_held)) = PointLock::try_acquire(pdir) {
@@ -244,7 +244,7 @@ fn run_point(pdir: &Path, stop: &StopFlag, resume_line: &dyn Fn(bool)) -> Outcom
         }
     };
     // Another process may have finished it since we looked.
-    if pdir.join(files::SUMMARY).exists() {
+    if is_complete(pdir) {
         return Outcome::AlreadyComplete;
     }
     let _ = fs::remove_file(pdir.join(names::FAILED));
@@ -310,7 +310,7 @@ pub fn run(dir: &Path, selection: Selection, jobs: usize, stop: &StopFlag) -> Re
                 files::CONFIG
             )));
         }
-        if pdir.join(files::SUMMARY).exists() {
+        if is_complete(&pdir) {
             report.already += 1;
         } else {
             queue.push(e.clone());
