@@ -552,3 +552,164 @@ fn a_run_killed_before_its_first_checkpoint_resumes_from_the_start() {
         assert!(x == y, "{f} differs from the uninterrupted run's");
     }
 }
+
+// ---------------------------------------------------------------------------
+// Sweeps
+// ---------------------------------------------------------------------------
+
+fn plan(tmp: &Path, name: &str, text: &str) -> PathBuf {
+    let file = tmp.join(format!("{name}.toml"));
+    std::fs::write(&file, text).unwrap();
+    let dir = tmp.join(name);
+    let o = run(&[
+        "sweep",
+        "plan",
+        file.to_str().unwrap(),
+        "--out",
+        dir.to_str().unwrap(),
+    ]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    dir
+}
+
+fn point_dirs(dir: &Path) -> Vec<PathBuf> {
+    let mut v: Vec<PathBuf> = std::fs::read_dir(dir.join("points"))
+        .unwrap()
+        .map(|e| e.unwrap().path())
+        .collect();
+    v.sort();
+    v
+}
+
+/// Deleting a point's lock file while it ran let a second `sweep run` run the
+/// same point at once (NUL bytes, an unreadable GSD). The lock is on the
+/// point's folder now; the second runner skips the point and, having only
+/// skipped busy points, does not exit 0 ("all selected points complete")
+/// but 4.
+#[test]
+fn a_deleted_lock_does_not_let_a_second_runner_in_and_busy_is_not_complete() {
+    let tmp = tempfile::tempdir().unwrap();
+    let dir = plan(
+        tmp.path(),
+        "long",
+        "[run]\nn = 256\nrho = 0.82\nsigma = 2e-3\nstrain = 200\ntransient = 0.5\ncheckpoint_every = 1\n[grid]\nseed = [1]\n",
+    );
+    let point = point_dirs(&dir).remove(0);
+    let first = cli()
+        .args(["sweep", "run", dir.to_str().unwrap()])
+        .stdout(Stdio::null())
+        .spawn()
+        .unwrap();
+    let start = Instant::now();
+    while !point.join("checkpoint").exists() {
+        assert!(start.elapsed() < Duration::from_secs(300), "no checkpoint");
+        std::thread::sleep(Duration::from_millis(10));
+    }
+    let _ = std::fs::remove_file(point.join("lock"));
+    let mut second = cli()
+        .args(["sweep", "run", dir.to_str().unwrap()])
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn()
+        .unwrap();
+    let t0 = Instant::now();
+    let status = loop {
+        if let Some(s) = second.try_wait().unwrap() {
+            break s;
+        }
+        if t0.elapsed() > Duration::from_secs(60) {
+            let _ = second.kill();
+            let _ = Command::new("kill")
+                .args(["-TERM", &first.id().to_string()])
+                .status();
+            panic!("the second runner is running the locked point");
+        }
+        std::thread::sleep(Duration::from_millis(20));
+    };
+    let out = second.wait_with_output().unwrap();
+    let text = String::from_utf8_lossy(&out.stdout);
+    let o = run(&["sweep", "status", dir.to_str().unwrap()]);
+    let counts = String::from_utf8_lossy(&o.stdout).into_owned();
+    assert!(Command::new("kill")
+        .args(["-TERM", &first.id().to_string()])
+        .status()
+        .unwrap()
+        .success());
+    let mut first = first;
+    assert_eq!(
+        first.wait().unwrap().code(),
+        Some(3),
+        "the first runner checkpoints on SIGTERM"
+    );
+    assert!(text.contains("another process is running it"), "{text}");
+    assert_eq!(
+        status.code(),
+        Some(4),
+        "only busy points: exit 4, not 0: {text}"
+    );
+    assert!(
+        counts
+            .lines()
+            .any(|l| l.split_whitespace().collect::<Vec<_>>() == ["running", "1"]),
+        "{counts}"
+    );
+}
+
+/// A truncated manifest.csv was read as a smaller sweep.
+#[test]
+fn a_cut_manifest_is_detected() {
+    let tmp = tempfile::tempdir().unwrap();
+    let dir = plan(
+        tmp.path(),
+        "four",
+        "[run]\nn = 16\nrho = 0.5\nstrain = 0.01\ntransient = 0\n[grid]\nseed = [1, 2, 3, 4]\n",
+    );
+    let manifest = dir.join("manifest.csv");
+    let text = std::fs::read_to_string(&manifest).unwrap();
+    let lines: Vec<&str> = text.lines().collect();
+    let at_row = lines[..lines.len() - 1].join("\n") + "\n";
+    let mid_row = &text[..text.len() - 3];
+    for (what, cut) in [("at a row", at_row.as_str()), ("in a row", mid_row)] {
+        std::fs::write(&manifest, cut).unwrap();
+        for cmd in ["run", "status", "collect"] {
+            let o = run(&["sweep", cmd, dir.to_str().unwrap()]);
+            assert_refused(
+                &o,
+                &format!("{what}: sweep {cmd}"),
+                &["manifest.csv", "cut short"],
+            );
+        }
+    }
+    assert!(point_dirs(&dir)
+        .iter()
+        .all(|p| !p.join("timeseries.csv").exists()));
+}
+
+/// A garbage summary.json made the sweep count a point done. Now the point
+/// is not complete until `sweep run` has written it again from the
+/// checkpoint.
+#[test]
+fn a_sweep_point_with_a_broken_summary_is_not_done() {
+    let tmp = tempfile::tempdir().unwrap();
+    let dir = plan(
+        tmp.path(),
+        "two",
+        "[run]\nn = 16\nrho = 0.5\nstrain = 0.02\ntransient = 0\n[grid]\nseed = [1, 2]\n",
+    );
+    let o = run(&["sweep", "run", dir.to_str().unwrap(), "--jobs", "1"]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let point = point_dirs(&dir).remove(0);
+    let good = std::fs::read(point.join("summary.json")).unwrap();
+    std::fs::write(point.join("summary.json"), "{\"n\": 16,").unwrap();
+    let o = run(&["sweep", "status", dir.to_str().unwrap()]);
+    let counts = String::from_utf8_lossy(&o.stdout).into_owned();
+    assert!(
+        counts
+            .lines()
+            .any(|l| l.split_whitespace().collect::<Vec<_>>() == ["done", "1"]),
+        "{counts}"
+    );
+    let o = run(&["sweep", "run", dir.to_str().unwrap(), "--jobs", "1"]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    assert_eq!(std::fs::read(point.join("summary.json")).unwrap(), good);
+}

@@ -8,7 +8,9 @@
 //!
 //! `shearjam sweep run` uses the same codes: 0 every selected point is
 //! complete, 1 some point failed (recorded in its `failed` file), 3 a signal
-//! made the running points checkpoint (run the same command again).
+//! made the running points checkpoint (run the same command again), and one
+//! more, 4: nothing failed, but some selected points were being run by
+//! another process and are not complete yet (that process finishes them).
 
 use crate::config;
 use crate::error::{self, RunError};
@@ -25,6 +27,9 @@ pub const EXIT_INPUT: u8 = 2;
 pub const EXIT_FAILURE: u8 = 1;
 /// Exit code for a run stopped by a signal after checkpointing.
 pub const EXIT_INTERRUPTED: u8 = 3;
+/// Exit code of a `sweep run` that left points to another process running
+/// them: not a failure, but not "all selected points complete" either.
+pub const EXIT_BUSY: u8 = 4;
 
 /// Shear-driven jamming of athermal soft disks (Olsson & Teitel, PRL 2007).
 #[derive(Parser, Debug)]
@@ -234,8 +239,10 @@ fn sweep_command(cmd: SweepCommand) -> anyhow::Result<u8> {
             Ok(match r.outcome() {
                 sweep::SweepOutcome::Failed => EXIT_FAILURE,
                 sweep::SweepOutcome::Interrupted => EXIT_INTERRUPTED,
-                // The points another process holds are its to finish.
-                sweep::SweepOutcome::BusyElsewhere | sweep::SweepOutcome::Complete => 0,
+                // The points another process holds are its to finish, but
+                // they are not complete: 0 would say they are.
+                sweep::SweepOutcome::BusyElsewhere => EXIT_BUSY,
+                sweep::SweepOutcome::Complete => 0,
             })
         }
         SweepCommand::Slurm {

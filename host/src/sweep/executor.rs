@@ -54,13 +54,10 @@ pub fn point_state(pdir: &Path) -> PointState {
         Some(_) => return PointState::Done,
         None => {}
     }
-    if pdir.join(names::LOCK).exists() {
-        if let Ok(Some(_held)) = PointLock::try_acquire(pdir) {
-            // We got it, so nobody runs the point; dropped at once.
-        } else {
-            return PointState::Running;
-        }
+    if let Ok(None) = PointLock::try_acquire(pdir) {
+        return PointState::Running;
     }
+    // Otherwise we got it, so nobody runs the point; dropped at once.
     if let Ok(text) = fs::read_to_string(pdir.join(names::FAILED)) {
         return PointState::Failed(text.lines().next().unwrap_or("").to_owned());
     }
@@ -71,9 +68,18 @@ pub fn point_state(pdir: &Path) -> PointState {
     }
 }
 
-/// An exclusive advisory lock (`flock`) on `points/<id>/lock`, held while a
-/// process runs the point and released by the kernel when it dies, so two
-/// `sweep run`s never run one point at once.
+/// An exclusive advisory lock (`flock`) held while a process runs the
+/// point, released by the kernel when it dies, so two `sweep run`s never
+/// run one point at once.
+///
+/// The lock is on the point's folder itself, which cannot be unlinked from
+/// under the holder while it holds files: a `lock` file could be (deleting it
+/// let a second runner lock a new file of that name and run the point at
+/// the same time, corrupting its files). Where a folder cannot be locked
+/// (NFS emulates flock with fcntl locks, which need a file open for
+/// writing), the lock falls back to `points/<id>/lock`, checked after
+/// locking to be the file that the name still names (same device and
+/// inode), so a runner never holds a lock on a deleted file.
 struct PointLock {
     _file: File,
 }
@@ -82,17 +88,48 @@ impl PointLock {
     /// `Ok(None)` when another process holds it; `Err` when the filesystem
     /// cannot lock (the caller goes on without).
     fn try_acquire(pdir: &Path) -> io::Result<Option<PointLock>> {
-        let file = fs::OpenOptions::new()
-            .create(true)
-            .truncate(false)
-            .write(true)
-            .open(pdir.join(names::LOCK))?;
-        if lock_nonblocking(&file)? {
-            Ok(Some(PointLock { _file: file }))
-        } else {
-            Ok(None)
+        let dir = File::open(pdir)?;
+        match lock_nonblocking(&dir) {
+            Ok(true) => return Ok(Some(PointLock { _file: dir })),
+            Ok(false) => return Ok(None),
+            Err(_) => {}
         }
+        // The fallback: the lock file, verified by identity.
+        let path = pdir.join(names::LOCK);
+        for _ in 0..8 {
+            let file = fs::OpenOptions::new()
+                .create(true)
+                .truncate(false)
+                .write(true)
+                .open(&path)?;
+            if !lock_nonblocking(&file)? {
+                return Ok(None);
+            }
+            if same_file(&file, &path) {
+                return Ok(Some(PointLock { _file: file }));
+            }
+            // Deleted or replaced between open and lock: try the new one.
+        }
+        Err(io::Error::other(format!(
+            "{} keeps being replaced",
+            path.display()
+        )))
     }
+}
+
+/// Whether the open `file` is the one `path` names now.
+#[cfg(unix)]
+fn same_file(file: &File, path: &Path) -> bool {
+    use std::os::unix::fs::MetadataExt;
+    match (file.metadata(), fs::metadata(path)) {
+        (Ok(a), Ok(b)) => a.dev() == b.dev() && a.ino() == b.ino(),
+        _ => false,
+    }
+}
+
+#[cfg(not(unix))]
+fn same_file(_file: &File, path: &Path) -> bool {
+    path.exists()
 }
 
 #[cfg(unix)]

@@ -78,6 +78,16 @@ pub struct Sweep {
     rules: Vec<Rule>,
 }
 
+impl Sweep {
+    /// The number of points the grid gives (rules change values, not the
+    /// count); `None` beyond `usize`.
+    pub fn points(&self) -> Option<usize> {
+        self.grid
+            .iter()
+            .try_fold(1usize, |acc, (_, v)| acc.checked_mul(v.len()))
+    }
+}
+
 /// One state point of a plan.
 #[derive(Clone, Debug, PartialEq)]
 pub struct PlannedPoint {

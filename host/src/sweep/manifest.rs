@@ -187,6 +187,15 @@ pub fn read_manifest(dir: &Path) -> Result<Vec<Entry>> {
     {
         return Err(input(format!("{}: no index,id header", path.display())));
     }
+    let cut = |why: String| {
+        input(format!(
+            "{}: {why}: the manifest is cut short (remove it and plan again with the same sweep file to rewrite it)",
+            path.display()
+        ))
+    };
+    if !text.ends_with('\n') {
+        return Err(cut("the last row has no line end".into()));
+    }
     let mut out = Vec::new();
     for (row, (line, cells)) in rows.enumerate() {
         let index = cells.get(0).and_then(|s| s.parse::<usize>().ok());
@@ -205,6 +214,18 @@ pub fn read_manifest(dir: &Path) -> Result<Vec<Entry>> {
                 )))
             }
         }
+    }
+    // The plan's own count: the grid of the sweep file copied beside it.
+    let planned = fs::read_to_string(dir.join(names::SWEEP))
+        .ok()
+        .and_then(|t| parse(&t, names::SWEEP).ok())
+        .and_then(|s| s.points());
+    if let Some(m) = planned.filter(|&m| m != out.len()) {
+        return Err(cut(format!(
+            "it lists {} points but {} plans {m}",
+            out.len(),
+            dir.join(names::SWEEP).display()
+        )));
     }
     Ok(out)
 }
