@@ -3,7 +3,7 @@
 //! This module owns running the selected points that are not complete (all
 //! of them, one `--index`, or one `--shard I/K`) on a rayon pool through the
 //! same code as `shearjam run` ([`run::start`] / [`run::resume`]); the
-//! per-point advisory lock (`flock` on `points/<id>/lock`) that keeps two
+//! per-point advisory lock (`flock` on the folder `points/<id>/`) that keeps two
 //! processes off one point; the `failed` record of a point whose attempt
 //! failed; a point's state as judged from its files; and the outcome of a
 //! sweep run ([`RunReport`], [`SweepOutcome`]), which the command line turns

@@ -21,10 +21,10 @@
 //! - [`collect`]: the collected table `summary.csv` (read back by
 //!   [`crate::table::read_table`]).
 //!
-//! A point is complete exactly when its `summary.json` exists (the run writes
-//! it atomically, last). Nothing here ever removes or rewrites a run's
+//! A point is complete exactly when its `summary.json` exists and reads as a
+//! summary (the run writes it atomically, last). Nothing here ever removes or rewrites a run's
 //! outputs: a complete point is skipped, a point with a checkpoint is resumed,
-//! any other point is started afresh.
+//! any other point is started afresh (by the resume, from its `config.toml`).
 //!
 //! # Layout of a plan
 //!
@@ -35,7 +35,8 @@
 //! DIR/points/<id>/value.json  the point's grid values (glotzerlab `row` reads it)
 //! DIR/points/<id>/...         the run's own outputs (summary.json, checkpoint, ...)
 //! DIR/points/<id>/failed      the last error, if the point's last attempt failed
-//! DIR/points/<id>/lock        held (flock) while a process runs the point
+//! DIR/points/<id>/            flock-ed while a process runs the point
+//! DIR/points/<id>/lock        the lock's fallback where a folder cannot be locked
 //! DIR/summary.csv             `shearjam sweep collect`
 //! DIR/logs/                   Slurm output (`shearjam sweep slurm`)
 //! ```
