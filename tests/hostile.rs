@@ -365,6 +365,18 @@ fn contents(dir: &Path) -> Vec<(String, Vec<u8>)> {
     v
 }
 
+/// Replaces `to` with the other run's `from`, made at least as long as `to`
+/// was (the runs were killed at different moments), so that the resume
+/// meets a file of the right length with the wrong bytes.
+fn foreign_copy(from: &Path, to: &Path) {
+    let mut bytes = std::fs::read(from).unwrap();
+    let len = size(to) as usize;
+    if bytes.len() < len {
+        bytes.resize(len, b'\n');
+    }
+    std::fs::write(to, bytes).unwrap();
+}
+
 fn resume(dir: &Path) -> Output {
     run(&["run", "--quiet", "--resume", dir.to_str().unwrap()])
 }
@@ -425,16 +437,12 @@ fn a_resume_refuses_files_of_another_run_and_changes_nothing() {
     );
     case(
         "foreign-timeseries",
-        &|d| {
-            std::fs::copy(b.join("timeseries.csv"), d.join("timeseries.csv")).unwrap();
-        },
+        &|d| foreign_copy(&b.join("timeseries.csv"), &d.join("timeseries.csv")),
         &["timeseries.csv", "belongs to another run"],
     );
     case(
         "foreign-trajectory",
-        &|d| {
-            std::fs::copy(b.join("trajectory.gsd"), d.join("trajectory.gsd")).unwrap();
-        },
+        &|d| foreign_copy(&b.join("trajectory.gsd"), &d.join("trajectory.gsd")),
         &["trajectory.gsd", "belongs to another run"],
     );
     case(
