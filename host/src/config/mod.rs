@@ -64,7 +64,8 @@ pub use keys::{EnsembleKind, InitFile, IntegratorKind, RunConfig, ScalarKind};
 pub use shearjam_kernel::Potential;
 
 use keys::Given;
-use text::{line_column, num, toml_string};
+pub(crate) use text::num;
+use text::{line_column, toml_string};
 
 /// Total strain run when neither `strain` nor `time` is given.
 pub const DEFAULT_STRAIN: f64 = 5.0;
@@ -168,6 +169,20 @@ impl RunConfig {
             }
         }
         out
+    }
+
+    /// The keys whose values differ between `self` and `other`, in table
+    /// order, with both values as TOML literals (`unset` for an unset option).
+    pub fn differences(&self, other: &RunConfig) -> Vec<(&'static str, String, String)> {
+        self.literals()
+            .into_iter()
+            .zip(other.literals())
+            .filter(|((_, a), (_, b))| a != b)
+            .map(|((key, a), (_, b))| {
+                let show = |v: Option<String>| v.unwrap_or_else(|| "unset".to_owned());
+                (key, show(a), show(b))
+            })
+            .collect()
     }
 
     /// Checks every range, the `init` file (extension, then existence) and

@@ -8,13 +8,14 @@
 //! its future is in the checkpointed [`RunState`].
 
 mod driver;
+mod limits;
 mod outputs;
 mod state;
 mod summary;
 mod timestep;
 
 pub use state::RunState;
-pub use summary::{failed_checks, Summary};
+pub use summary::{failed_checks, status_in, Summary};
 pub use timestep::RECHECK_STEPS;
 
 use crate::checkpoint;
@@ -81,34 +82,30 @@ fn kind(name: &str) -> String {
     format!("run/{name}")
 }
 
-/// Starts a new run of `cfg` in `out` (which must not hold a run already).
+/// Starts a new run of `cfg` in `out`, which must be a new or empty folder
+/// (see [`crate::folder`]). Everything the input decides is checked first
+/// (the start file, the memory, the box, the time step's stability): bad
+/// input writes nothing, not even the folder.
 pub fn start(cfg: &RunConfig, out: &Path, opts: &RunOptions, stop: &StopFlag) -> Result<Status> {
-    if out.join(files::SUMMARY).exists() || checkpoint::exists(out) {
-        return Err(RunError::Input(format!(
-            "--out {}: the directory already holds a run (use `shearjam run --resume {}` to continue it, or another --out)",
-            out.display(),
-            out.display()
-        ))
-        .into());
-    }
-    std::fs::create_dir_all(out)
-        .with_context(|| format!("cannot create the output directory {}", out.display()))?;
+    crate::folder::require_new_or_empty(out, "--out")?;
     let state = state::initial_state(cfg)?;
-    checkpoint::write_atomic(&out.join(files::CONFIG), cfg.to_toml().as_bytes())?;
     dispatch(state, out, opts, stop, false)
 }
 
-/// Continues the run in `dir` from its checkpoint.
+/// Continues the run in `dir` from its checkpoint; a run without one (killed
+/// before its first checkpoint, or a planned sweep point) starts over from
+/// its `config.toml`.
 pub fn resume(dir: &Path, opts: &RunOptions, stop: &StopFlag) -> Result<Status> {
+    if !dir.is_dir() {
+        return Err(RunError::Input(format!("--resume {}: no such folder", dir.display())).into());
+    }
     if !checkpoint::exists(dir) {
-        if dir.join(files::SUMMARY).exists() {
-            return Ok(Status::Done);
+        if let Some(status) = summary::status_in(dir) {
+            return Ok(status);
         }
-        return Err(RunError::Input(format!(
-            "--resume {}: no checkpoint there (a run writes one after its first checkpoint interval)",
-            dir.display()
-        ))
-        .into());
+        let cfg = own_config(dir)?;
+        let state = state::initial_state(&cfg)?;
+        return dispatch(state, dir, opts, stop, false);
     }
     // The scalar type is in the checkpoint's header ("run/f64", "run/f32"),
     // and must agree with the configuration inside it.
@@ -127,14 +124,151 @@ pub fn resume(dir: &Path, opts: &RunOptions, stop: &StopFlag) -> Result<Status> 
         eprintln!("warning: {w}");
     }
     let state = loaded.payload;
+    check_identity(dir, &state)?;
     if state.cursor.done {
-        return Ok(if state.avg.jammed_at_strain.is_some() {
-            Status::Jammed
-        } else {
-            Status::Done
-        });
+        return refinish(dir, &state);
     }
     dispatch(state, dir, opts, stop, true)
+}
+
+/// Refuses a checkpoint that is not the run of `dir`: its configuration
+/// (by the SHA-256 recorded at the start, and key by key) must be the one
+/// in `dir/config.toml`. A missing `config.toml` is written back from the
+/// checkpoint.
+fn check_identity(dir: &Path, st: &RunState) -> Result<()> {
+    let shown = dir.display();
+    let own = state::config_hash(&st.config);
+    if own != st.identity.config_sha256 {
+        return Err(RunError::Input(format!(
+            "--resume {shown}: the checkpoint is inconsistent: its configuration's SHA-256 is {own}, its recorded identity {}",
+            st.identity.config_sha256
+        ))
+        .into());
+    }
+    let path = dir.join(files::CONFIG);
+    let text = match std::fs::read_to_string(&path) {
+        Ok(t) => t,
+        Err(e) if e.kind() == std::io::ErrorKind::NotFound => {
+            eprintln!(
+                "warning: {} was missing: written back from the checkpoint",
+                path.display()
+            );
+            return checkpoint::write_atomic(&path, st.config.to_toml().as_bytes())
+                .with_context(|| format!("cannot write {}", path.display()));
+        }
+        Err(e) => {
+            return Err(RunError::Input(format!(
+                "--resume {shown}: cannot read {}: {e}",
+                path.display()
+            ))
+            .into())
+        }
+    };
+    let cfg = crate::config::load_str(&text, &path.display().to_string(), &[])
+        .map_err(|e| {
+            RunError::Input(format!(
+                "--resume {shown}: {} no longer loads ({e}); it must be the configuration the run started with",
+                path.display()
+            ))
+        })?
+        .config;
+    if state::config_hash(&cfg) == st.identity.config_sha256 {
+        return Ok(());
+    }
+    let diffs = cfg.differences(&st.config);
+    let listed = diffs
+        .iter()
+        .take(4)
+        .map(|(key, file, ck)| format!("{key} = {file} in config.toml, {ck} in the checkpoint"))
+        .collect::<Vec<_>>()
+        .join("; ");
+    Err(RunError::Input(format!(
+        "--resume {shown}: the checkpoint is not this folder's run: {}{}{} (a checkpoint of another run, or config.toml edited since the run started); resume refused",
+        if listed.is_empty() { "the configurations differ".to_owned() } else { listed },
+        if diffs.len() > 4 { format!("; and {} more", diffs.len() - 4) } else { String::new() },
+        ""
+    ))
+    .into())
+}
+
+/// A finished run's folder made whole again: `timeseries.csv` and
+/// `trajectory.gsd` cut back to their checkpointed state (a later session
+/// cannot have added to them, but a copy or an edit can), and the final
+/// products (`final.xyz`, `gx.csv`, `summary.json`) rewritten from the
+/// checkpoint wherever they are missing or differ, with a warning each.
+fn refinish(dir: &Path, st: &RunState) -> Result<Status> {
+    let status = if st.avg.jammed_at_strain.is_some() {
+        Status::Jammed
+    } else {
+        Status::Done
+    };
+    let final_energy = st.cursor.final_energy.ok_or_else(|| {
+        RunError::Input(format!(
+            "--resume {}: the checkpoint says the run is done but holds no final energy",
+            dir.display()
+        ))
+    })?;
+    drop(outputs::Outputs::open(dir, st, true)?);
+    let summary = summary::summarize(st, status, final_energy);
+    for (name, bytes) in outputs::final_products(st, &summary)? {
+        let path = dir.join(name);
+        let why = match std::fs::read(&path) {
+            Ok(old) if old == bytes => continue,
+            Ok(_) => "it differed from the checkpoint's results",
+            Err(_) => "it was missing",
+        };
+        checkpoint::write_atomic(&path, &bytes)
+            .with_context(|| format!("cannot write {}", path.display()))?;
+        eprintln!("warning: rewrote {} ({why})", path.display());
+    }
+    Ok(status)
+}
+
+/// The configuration in `dir/config.toml`, which must be as shearjam wrote
+/// it (`shearjam run` or `sweep plan`): it loads, and writing it back gives
+/// the same bytes. Anything else is not a run of ours to start over.
+fn own_config(dir: &Path) -> Result<RunConfig> {
+    let path = dir.join(files::CONFIG);
+    let shown = dir.display();
+    let text = match std::fs::read_to_string(&path) {
+        Ok(t) => t,
+        Err(e) if e.kind() == std::io::ErrorKind::NotFound => {
+            return Err(RunError::Input(format!(
+                "--resume {shown}: no checkpoint and no {} there: not a run folder",
+                files::CONFIG
+            ))
+            .into())
+        }
+        Err(e) => {
+            return Err(RunError::Input(format!(
+                "--resume {shown}: cannot read {}: {e}",
+                path.display()
+            ))
+            .into())
+        }
+    };
+    let cfg = crate::config::load_str(&text, &path.display().to_string(), &[])
+        .map_err(|e| RunError::Input(format!("--resume {shown}: {e}")))?
+        .config;
+    if cfg.to_toml() != text {
+        return Err(RunError::Input(format!(
+            "--resume {shown}: {} is not as shearjam wrote it (edited?) and there is no checkpoint: start a new run with it (`shearjam run {} --out NEW`)",
+            path.display(),
+            path.display()
+        ))
+        .into());
+    }
+    Ok(cfg)
+}
+
+/// Creates the folder of a new run and writes its `config.toml`: called
+/// once everything the input decides has been checked.
+fn create_run_dir(out: &Path, cfg: &RunConfig) -> Result<()> {
+    std::fs::create_dir_all(out)
+        .with_context(|| format!("cannot create the output directory {}", out.display()))?;
+    checkpoint::write_atomic(&out.join(files::CONFIG), cfg.to_toml().as_bytes())
+        .with_context(|| format!("cannot write {}", out.join(files::CONFIG).display()))?;
+    Ok(())
 }
 
 /// Picks the scalar type and the cell-list capacity and runs.
@@ -154,6 +288,13 @@ fn dispatch(
     }
     let cutoff = 2.0 * state.kin.radius.iter().fold(0.0f64, |m, &r| m.max(r));
     let (lx, ly) = (state.kin.lx, state.kin.ly);
+    check_memory(
+        state.config.scalar,
+        &state.kin.radius,
+        lx,
+        ly,
+        state.avg.gx.n_bins(),
+    )?;
     macro_rules! go {
         ($s:ty) => {{
             let mut l = HostList::<$s>::new(n, lx, ly, cutoff);
@@ -164,6 +305,36 @@ fn dispatch(
         ScalarKind::F64 => go!(f64),
         ScalarKind::F32 => go!(f32),
     }
+}
+
+/// Refuses a run of these particles (`radius`) in an `lx` x `ly` box with
+/// `gx_bins` g(x) bins when it needs more memory than the machine has
+/// (see [`limits`]), before anything of that size is allocated.
+fn check_memory(
+    scalar: ScalarKind,
+    radius: &[f64],
+    lx: f64,
+    ly: f64,
+    gx_bins: usize,
+) -> Result<()> {
+    let n = radius.len();
+    let cutoff = 2.0 * radius.iter().fold(0.0f64, |m, &r| m.max(r));
+    let scalar_bytes = match scalar {
+        ScalarKind::F64 => 8,
+        ScalarKind::F32 => 4,
+    };
+    let footprint = limits::Footprint::of(n, lx, ly, cutoff, gx_bins, scalar_bytes);
+    let area: f64 = radius.iter().map(|r| std::f64::consts::PI * r * r).sum();
+    limits::check(
+        &footprint,
+        &format!(
+            "n = {n} in a {} x {} box (rho = {})",
+            crate::config::num(lx),
+            crate::config::num(ly),
+            crate::config::num(area / (lx * ly))
+        ),
+    )?;
+    Ok(())
 }
 
 /// Model parameters of a config.

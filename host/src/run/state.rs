@@ -4,8 +4,8 @@
 //! and how a run's first state is made (a random start or a file).
 
 use super::RunError;
-use crate::config::{RunConfig, ScalarKind};
-use crate::io::gsd::{GsdReader, Snapshot};
+use crate::config::{num, RunConfig, ScalarKind};
+use crate::io::gsd::{GsdMark, GsdReader, Snapshot};
 use crate::io::xyz;
 use crate::stats::{Blocking, Gx};
 use anyhow::Result;
@@ -20,6 +20,10 @@ use std::path::Path;
 /// Largest number of coarse gamma-dot blocks kept for the stationarity test.
 const MAX_COARSE_BLOCKS: usize = 4096;
 
+/// Most g(x) bins a run keeps (each costs 16 bytes in up to 65 sample
+/// blocks, in memory and in every checkpoint).
+pub(super) const MAX_GX_BINS: usize = 1 << 16;
+
 /// Everything that determines the rest of a run: what a checkpoint holds.
 #[derive(Clone, Debug, Serialize, Deserialize, PartialEq)]
 pub struct RunState {
@@ -31,6 +35,38 @@ pub struct RunState {
     pub(super) avg: Averages,
     /// How far each output has been written.
     pub(super) cursor: Cursor,
+    /// Which run this is: a resume refuses a folder whose `config.toml`
+    /// says otherwise.
+    pub(super) identity: Identity,
+}
+
+/// The identity of a run: the SHA-256 of its resolved configuration (as
+/// `config.toml` holds it) and the checkpoint format it was written in.
+#[derive(Clone, Debug, Serialize, Deserialize, PartialEq, Eq)]
+pub(super) struct Identity {
+    /// SHA-256 of [`RunConfig::to_toml`], lowercase hex.
+    pub config_sha256: String,
+    /// [`crate::checkpoint::FORMAT_VERSION`] when the run started.
+    pub format: u32,
+}
+
+impl Identity {
+    /// The identity of a run of `cfg`.
+    pub fn of(cfg: &RunConfig) -> Self {
+        Self {
+            config_sha256: config_hash(cfg),
+            format: crate::checkpoint::FORMAT_VERSION,
+        }
+    }
+}
+
+/// SHA-256 of the resolved configuration's TOML, lowercase hex.
+pub(super) fn config_hash(cfg: &RunConfig) -> String {
+    use sha2::{Digest, Sha256};
+    Sha256::digest(cfg.to_toml().as_bytes())
+        .iter()
+        .map(|b| format!("{b:02x}"))
+        .collect()
 }
 
 /// The packing, the strain and the clock, with the time step.
@@ -130,10 +166,19 @@ pub(super) struct Averages {
 /// How far the outputs have been written: a resume cuts them back to this.
 #[derive(Clone, Debug, Serialize, Deserialize, PartialEq)]
 pub(super) struct Cursor {
+    /// Length of `timeseries.csv`.
     pub timeseries_bytes: u64,
+    /// CRC32 of those bytes (a resume checks the file is this run's).
+    pub timeseries_crc: u32,
+    /// `trajectory.gsd` as it was (its length and the parts later frames
+    /// rewrite); `None` before its first frame.
+    pub gsd: Option<GsdMark>,
     pub frames: u64,
     pub last_frame_step: Option<u64>,
     pub next_frame_strain: f64,
+    /// Energy of the last state of a finished run (for rewriting its
+    /// summary); `None` until it is done.
+    pub final_energy: Option<f64>,
     /// The run is finished and its final products are written.
     pub done: bool,
 }
@@ -220,6 +265,19 @@ pub(super) fn initial_state(cfg: &RunConfig) -> Result<RunState> {
             }
         }
     };
+    // The memory first (a huge box also needs many g(x) bins: the figure
+    // says more than the bin range), with the bins the range allows at most.
+    let bins_wanted = (0.5 * snap.lx / cfg.gx_bin)
+        .ceil()
+        .clamp(3.0, MAX_GX_BINS as f64);
+    super::check_memory(
+        cfg.scalar,
+        &snap.radius,
+        snap.lx,
+        snap.ly,
+        bins_wanted as usize,
+    )?;
+    let gx_bins = gx_bins(cfg.gx_bin, snap.lx)?;
     let ratio = snap.lx / snap.ly;
     let remaps = ((snap.strain - snap.gamma) / ratio).round();
     let remaps = if remaps.is_finite() { remaps as i64 } else { 0 };
@@ -249,23 +307,42 @@ pub(super) fn initial_state(cfg: &RunConfig) -> Result<RunState> {
             gamma_dot: Blocking::new(),
             p_xy: Blocking::new(),
             coarse: Coarse::new(),
-            gx: Gx::new(
-                lx,
-                ((lx / 2.0) / cfg.gx_bin).ceil().max(2.0) as usize,
-                cfg.gx_slab,
-            ),
+            gx: Gx::new(lx, gx_bins, cfg.gx_slab),
             jam_count: 0,
             jammed_at_strain: None,
             last_energy: 0.0,
         },
+        identity: Identity::of(cfg),
         cursor: Cursor {
             timeseries_bytes: super::files::TIMESERIES_HEADER.len() as u64,
+            timeseries_crc: crc32fast::hash(super::files::TIMESERIES_HEADER.as_bytes()),
+            gsd: None,
             frames: 0,
             last_frame_step: None,
             next_frame_strain: 0.0,
+            final_energy: None,
             done: false,
         },
     })
+}
+
+/// The number of g(x) bins of width `gx_bin` over half the box width
+/// `lx / 2`: from 3 (a minimum needs two neighbours) to [`MAX_GX_BINS`];
+/// outside that, an input error naming the range of `gx_bin` for this box.
+fn gx_bins(gx_bin: f64, lx: f64) -> Result<usize> {
+    let bins = (0.5 * lx / gx_bin).ceil();
+    if (3.0..=MAX_GX_BINS as f64).contains(&bins) {
+        return Ok(bins as usize);
+    }
+    Err(RunError::Input(format!(
+        "gx_bin = {} gives {} bins over half the box width (Lx/2 = {}): accepted for this box [{}, {}) (3 to {MAX_GX_BINS} bins)",
+        num(gx_bin),
+        num(bins),
+        num(0.5 * lx),
+        num(0.5 * lx / MAX_GX_BINS as f64),
+        num(0.25 * lx)
+    ))
+    .into())
 }
 
 /// Reads a start configuration from extended XYZ or GSD (the last frame).

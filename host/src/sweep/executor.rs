@@ -3,7 +3,7 @@
 //! This module owns running the selected points that are not complete (all
 //! of them, one `--index`, or one `--shard I/K`) on a rayon pool through the
 //! same code as `shearjam run` ([`run::start`] / [`run::resume`]); the
-//! per-point advisory lock (`flock` on `points/<id>/lock`) that keeps two
+//! per-point advisory lock (`flock` on the folder `points/<id>/`) that keeps two
 //! processes off one point; the `failed` record of a point whose attempt
 //! failed; a point's state as judged from its files; and the outcome of a
 //! sweep run ([`RunReport`], [`SweepOutcome`]), which the command line turns
@@ -11,7 +11,6 @@
 
 use super::manifest::{names, point_dir, read_manifest};
 use crate::checkpoint::{self, write_atomic};
-use crate::config;
 use crate::error::{self, input};
 use crate::run::{self, files, RunOptions, Status};
 use crate::signals::StopFlag;
@@ -41,27 +40,24 @@ pub enum PointState {
     NotStarted,
 }
 
-fn summary_status(pdir: &Path) -> Option<String> {
-    let text = fs::read_to_string(pdir.join(files::SUMMARY)).ok()?;
-    let v: serde_json::Value = serde_json::from_str(&text).ok()?;
-    v.get("status").and_then(|s| s.as_str()).map(str::to_owned)
+/// Whether the point in `pdir` is complete: its `summary.json` is there
+/// and reads as a summary (a garbage or cut one is not; the next `sweep
+/// run` resumes the point, which writes it again from the checkpoint).
+pub fn is_complete(pdir: &Path) -> bool {
+    run::status_in(pdir).is_some()
 }
 
 /// The state of one point.
 pub fn point_state(pdir: &Path) -> PointState {
-    if pdir.join(files::SUMMARY).exists() {
-        return match summary_status(pdir).as_deref() {
-            Some("jammed") => PointState::Jammed,
-            _ => PointState::Done,
-        };
+    match run::status_in(pdir) {
+        Some(Status::Jammed) => return PointState::Jammed,
+        Some(_) => return PointState::Done,
+        None => {}
     }
-    if pdir.join(names::LOCK).exists() {
-        if let Ok(Some(_held)) = PointLock::try_acquire(pdir) {
-            // We got it, so nobody runs the point; dropped at once.
-        } else {
-            return PointState::Running;
-        }
+    if let Ok(None) = PointLock::try_acquire(pdir) {
+        return PointState::Running;
     }
+    // Otherwise we got it, so nobody runs the point; dropped at once.
     if let Ok(text) = fs::read_to_string(pdir.join(names::FAILED)) {
         return PointState::Failed(text.lines().next().unwrap_or("").to_owned());
     }
@@ -72,9 +68,18 @@ pub fn point_state(pdir: &Path) -> PointState {
     }
 }
 
-/// An exclusive advisory lock (`flock`) on `points/<id>/lock`, held while a
-/// process runs the point and released by the kernel when it dies, so two
-/// `sweep run`s never run one point at once.
+/// An exclusive advisory lock (`flock`) held while a process runs the
+/// point, released by the kernel when it dies, so two `sweep run`s never
+/// run one point at once.
+///
+/// The lock is on the point's folder itself, which cannot be unlinked from
+/// under the holder while it holds files: a `lock` file could be (deleting it
+/// let a second runner lock a new file of that name and run the point at
+/// the same time, corrupting its files). Where a folder cannot be locked
+/// (NFS emulates flock with fcntl locks, which need a file open for
+/// writing), the lock falls back to `points/<id>/lock`, checked after
+/// locking to be the file that the name still names (same device and
+/// inode), so a runner never holds a lock on a deleted file.
 struct PointLock {
     _file: File,
 }
@@ -83,17 +88,48 @@ impl PointLock {
     /// `Ok(None)` when another process holds it; `Err` when the filesystem
     /// cannot lock (the caller goes on without).
     fn try_acquire(pdir: &Path) -> io::Result<Option<PointLock>> {
-        let file = fs::OpenOptions::new()
-            .create(true)
-            .truncate(false)
-            .write(true)
-            .open(pdir.join(names::LOCK))?;
-        if lock_nonblocking(&file)? {
-            Ok(Some(PointLock { _file: file }))
-        } else {
-            Ok(None)
+        let dir = File::open(pdir)?;
+        match lock_nonblocking(&dir) {
+            Ok(true) => return Ok(Some(PointLock { _file: dir })),
+            Ok(false) => return Ok(None),
+            Err(_) => {}
         }
+        // The fallback: the lock file, verified by identity.
+        let path = pdir.join(names::LOCK);
+        for _ in 0..8 {
+            let file = fs::OpenOptions::new()
+                .create(true)
+                .truncate(false)
+                .write(true)
+                .open(&path)?;
+            if !lock_nonblocking(&file)? {
+                return Ok(None);
+            }
+            if same_file(&file, &path) {
+                return Ok(Some(PointLock { _file: file }));
+            }
+            // Deleted or replaced between open and lock: try the new one.
+        }
+        Err(io::Error::other(format!(
+            "{} keeps being replaced",
+            path.display()
+        )))
     }
+}
+
+/// Whether the open `file` is the one `path` names now.
+#[cfg(unix)]
+fn same_file(file: &File, path: &Path) -> bool {
+    use std::os::unix::fs::MetadataExt;
+    match (file.metadata(), fs::metadata(path)) {
+        (Ok(a), Ok(b)) => a.dev() == b.dev() && a.ino() == b.ino(),
+        _ => false,
+    }
+}
+
+#[cfg(not(unix))]
+fn same_file(_file: &File, path: &Path) -> bool {
+    path.exists()
 }
 
 #[cfg(unix)]
@@ -248,7 +284,7 @@ fn run_point(pdir: &Path, stop: &StopFlag, resume_line: &dyn Fn(bool)) -> Outcom
         }
     };
     // Another process may have finished it since we looked.
-    if pdir.join(files::SUMMARY).exists() {
+    if is_complete(pdir) {
         return Outcome::AlreadyComplete;
     }
     let _ = fs::remove_file(pdir.join(names::FAILED));
@@ -258,15 +294,9 @@ fn run_point(pdir: &Path, stop: &StopFlag, resume_line: &dyn Fn(bool)) -> Outcom
     };
     let resume = checkpoint::exists(pdir);
     resume_line(resume);
+    // Without a checkpoint the resume starts the point from its config.toml.
     let attempt = std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| {
-        if resume {
-            run::resume(pdir, &opts, stop)
-        } else {
-            let cfg = config::load(Some(&pdir.join(files::CONFIG)), &[])
-                .map_err(|e| input(e.to_string()))?
-                .config;
-            run::start(&cfg, pdir, &opts, stop)
-        }
+        run::resume(pdir, &opts, stop)
     }));
     let result = match attempt {
         Ok(r) => r,
@@ -319,7 +349,7 @@ pub fn run(dir: &Path, selection: Selection, jobs: usize, stop: &StopFlag) -> Re
                 files::CONFIG
             )));
         }
-        if pdir.join(files::SUMMARY).exists() {
+        if is_complete(&pdir) {
             report.already += 1;
         } else {
             queue.push(e.clone());

@@ -123,17 +123,8 @@ pub fn plan(file: &Path, out: &Path) -> Result<PlanReport> {
                 file.display()
             )))
         }
-        Err(_) => {
-            if let Ok(mut entries) = fs::read_dir(out) {
-                if entries.next().is_some() {
-                    return Err(input(format!(
-                        "--out {}: the folder exists and holds no sweep plan ({} missing); use a new or empty folder",
-                        out.display(),
-                        names::SWEEP
-                    )));
-                }
-            }
-        }
+        // No plan there: the rule of every --out.
+        Err(_) => crate::folder::require_new_or_empty(out, "--out")?,
     }
     fs::create_dir_all(out).with_context(|| format!("cannot create {}", out.display()))?;
     let mut written = 0;
@@ -196,6 +187,15 @@ pub fn read_manifest(dir: &Path) -> Result<Vec<Entry>> {
     {
         return Err(input(format!("{}: no index,id header", path.display())));
     }
+    let cut = |why: String| {
+        input(format!(
+            "{}: {why}: the manifest is cut short (remove it and plan again with the same sweep file to rewrite it)",
+            path.display()
+        ))
+    };
+    if !text.ends_with('\n') {
+        return Err(cut("the last row has no line end".into()));
+    }
     let mut out = Vec::new();
     for (row, (line, cells)) in rows.enumerate() {
         let index = cells.get(0).and_then(|s| s.parse::<usize>().ok());
@@ -214,6 +214,18 @@ pub fn read_manifest(dir: &Path) -> Result<Vec<Entry>> {
                 )))
             }
         }
+    }
+    // The plan's own count: the grid of the sweep file copied beside it.
+    let planned = fs::read_to_string(dir.join(names::SWEEP))
+        .ok()
+        .and_then(|t| parse(&t, names::SWEEP).ok())
+        .and_then(|s| s.points());
+    if let Some(m) = planned.filter(|&m| m != out.len()) {
+        return Err(cut(format!(
+            "it lists {} points but {} plans {m}",
+            out.len(),
+            dir.join(names::SWEEP).display()
+        )));
     }
     Ok(out)
 }
