@@ -25,9 +25,13 @@ pub struct ForceField<S> {
     /// Its energy scale.
     pub eps: S,
     /// Whether the pair sums beyond `dU/dgamma` (energy, virial,
-    /// `d2U/dgamma2`, contacts) are wanted; the forces and `dU/dgamma` always
-    /// are.
+    /// `d2U/dgamma2`, contacts) are wanted; `dU/dgamma` always is.
     pub observables: bool,
+    /// Whether the forces are wanted. `false` (with `observables` false)
+    /// asks for `dU/dgamma` alone: a structure may skip the force arrays
+    /// (the Verlet list does) or fill them as usual; their contents are then
+    /// unspecified.
+    pub forces: bool,
 }
 
 /// Sums over the pairs and particles of one force evaluation.

@@ -34,18 +34,19 @@
 //!   and the power balance shows (5e-3 at dt = 0.2 near jamming). `a` is
 //!   needed only along the stage velocities: along the first, `a.k1 =
 //!   (f_gamma(x + dt k1, gamma) - f_gamma(x, gamma)) / dt`, one more force
-//!   evaluation at the predicted positions and the old strain; `J`'s row is
+//!   pair pass at the predicted positions and the old strain (`dU/dgamma`
+//!   alone: the Verlet list skips the force scatter); `J`'s row is
 //!   `a` projected on `k1`, so `a.k2 = a.k1 (k1.k2)/|k1|^2`. That `J` is fixed
 //!   for the step, as a W-method needs, so the method stays second order.
-//!   A ROS2 step with contacts under stress control costs three force
-//!   evaluations, Heun's two.
+//!   A ROS2 step with contacts under stress control costs two force
+//!   evaluations and that pass, Heun's two evaluations.
 
 use crate::error::StepError;
 use crate::forces::{max_abs, Measurement};
 use crate::model::{strain_rate, Ensemble};
 use crate::neighbours::Neighbours;
 use crate::scalar::Scalar;
-use crate::state::{evaluate, reduced_velocities, stages, System};
+use crate::state::{du_dgamma_at, evaluate, reduced_velocities, stages, System};
 
 /// The time integrator of a step.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Default)]
@@ -193,7 +194,7 @@ impl<S: Scalar, B: AsRef<[S]> + AsMut<[S]>> System<S, B> {
             S::zero()
         } else {
             nb.rebuild(&self.geom, xp, yp, self.radius.as_ref(), self.cutoff)?;
-            let ma = evaluate(
+            let du = du_dgamma_at(
                 &self.geom,
                 gamma0,
                 &self.params,
@@ -204,9 +205,8 @@ impl<S: Scalar, B: AsRef<[S]> + AsMut<[S]>> System<S, B> {
                 self.radius.as_ref(),
                 fxp,
                 fyp,
-                false,
             );
-            let moved = strain_rate(&self.params, self.geom.area(), ma.du_dgamma);
+            let moved = strain_rate(&self.params, self.geom.area(), du);
             (moved - gd0) / dt
         };
         let g_dt = S::from_f64(ROS2_GAMMA) * dt;

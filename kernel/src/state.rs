@@ -34,6 +34,38 @@ pub struct System<S: Scalar, B> {
     pub(crate) cutoff: S,
 }
 
+/// `dU/dgamma` alone at strain `gamma` (ROS2's coupling): the same bits as
+/// [`evaluate`]'s, with the force arrays as scratch (their contents
+/// afterwards unspecified) for a structure that has no cheaper pass.
+#[allow(clippy::too_many_arguments)]
+#[inline(always)]
+pub(crate) fn du_dgamma_at<S: Scalar, N: Neighbours<S>>(
+    geom: &LeesEdwards<S>,
+    gamma: S,
+    params: &Params<S>,
+    cutoff: S,
+    nb: &N,
+    x: &[S],
+    y: &[S],
+    radius: &[S],
+    fx: &mut [S],
+    fy: &mut [S],
+) -> S {
+    for v in fx.iter_mut().chain(fy.iter_mut()) {
+        *v = S::zero();
+    }
+    let field = ForceField {
+        potential: params.potential,
+        eps: params.eps,
+        observables: false,
+        forces: false,
+    };
+    match nb.accumulate_forces(geom, gamma, &field, x, y, radius, fx, fy) {
+        Some(m) => m.du_dgamma,
+        None => evaluate(geom, gamma, params, cutoff, nb, x, y, radius, fx, fy, false).du_dgamma,
+    }
+}
+
 /// Evaluates forces (into `fx`, `fy`) and pair sums at strain `gamma`:
 /// all of them if `observables`, else at least the forces and `dU/dgamma`
 /// (what a stage of the step needs).
@@ -63,6 +95,7 @@ pub(crate) fn evaluate<S: Scalar, N: Neighbours<S>>(
         potential,
         eps,
         observables,
+        forces: true,
     };
     if let Some(mut m) = nb.accumulate_forces(geom, gamma, &field, x, y, radius, fx, fy) {
         if observables {

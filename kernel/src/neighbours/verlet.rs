@@ -678,6 +678,65 @@ impl<S: Scalar, R: AsRef<[S]> + AsMut<[S]>, U: AsRef<[u32]> + AsMut<[u32]>> Verl
     }
 }
 
+impl<S: Scalar, R: AsRef<[S]> + AsMut<[S]>, U: AsRef<[u32]> + AsMut<[u32]>> VerletList<S, R, U> {
+    /// `dU/dgamma` alone: the branch-free pass of [`Self::run_pairs`]
+    /// without the force scatter, summed in the same list order (the same
+    /// bits as its `dU/dgamma`).
+    #[inline(always)]
+    fn run_du<const HERTZ: bool>(
+        &self,
+        geom: &LeesEdwards<S>,
+        gamma: S,
+        eps: S,
+        x: &[S],
+        y: &[S],
+    ) -> Measurement<S> {
+        let (pi, pj) = self.pair_indices();
+        let dist = &self.reals.as_ref()[2 * self.n..2 * self.n + self.npairs];
+        let n = self.n;
+        let (x, y) = (&x[..n], &y[..n]);
+        let last = last_index(n);
+        let z = S::zero();
+        let mut b = Block {
+            fx: [z; BLOCK],
+            fy: [z; BLOCK],
+            energy: [z; BLOCK],
+            du: [z; BLOCK],
+            virial: [z; BLOCK],
+            d2u: [z; BLOCK],
+            contact: [0; BLOCK],
+        };
+        let mut du = z;
+        let mut start = 0;
+        while start < pi.len() {
+            let end = (start + BLOCK).min(pi.len());
+            let (bi, bj) = (&pi[start..end], &pj[start..end]);
+            let bd = &dist[start..end];
+            match Verified::new(bi, bj, n) {
+                Some(ix) => {
+                    pair_block::<S, _, false, HERTZ>(geom, gamma, eps, &ix, bd, x, y, &mut b)
+                }
+                None => {
+                    let ix = Clamped {
+                        pi: bi,
+                        pj: bj,
+                        last,
+                    };
+                    pair_block::<S, _, false, HERTZ>(geom, gamma, eps, &ix, bd, x, y, &mut b);
+                }
+            }
+            for &t in &b.du[..end - start] {
+                du += t;
+            }
+            start = end;
+        }
+        Measurement {
+            du_dgamma: du,
+            ..Measurement::default()
+        }
+    }
+}
+
 impl<S: Scalar, R: AsRef<[S]> + AsMut<[S]>, U: AsRef<[u32]> + AsMut<[u32]>> Neighbours<S>
     for VerletList<S, R, U>
 {
@@ -746,6 +805,12 @@ impl<S: Scalar, R: AsRef<[S]> + AsMut<[S]>, U: AsRef<[u32]> + AsMut<[u32]>> Neig
             return None;
         }
         let eps = field.eps;
+        if !field.forces && !field.observables {
+            return Some(match field.potential {
+                Potential::Harmonic => self.run_du::<false>(geom, gamma, eps, x, y),
+                Potential::Hertzian => self.run_du::<true>(geom, gamma, eps, x, y),
+            });
+        }
         Some(match (field.observables, field.potential) {
             (true, Potential::Harmonic) => {
                 self.run_pairs::<true, false>(geom, gamma, eps, x, y, fx, fy)
