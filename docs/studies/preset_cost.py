@@ -1,32 +1,31 @@
 #!/usr/bin/env python3
-"""Estimated wall time of a `shearjam reproduce` preset, from short probes.
+"""Estimated wall time of a `shearjam reproduce` preset, from a finished run
+of another (smaller) one.
 
-Plans the preset's sweep (the preset text is read from host/src/reproduce.rs,
-so it is the one the binary runs), runs every point for a short strain from
-its own start with the preset's integrator, and measures two things per
-point: the steps per unit strain late in the probe (from timeseries.csv) and
-the wall time per step (from run.log). The estimate for the whole preset is
-then
+The cost of a state point is its strain target times its steps per unit
+strain times the cost of a step. Steps per unit strain are `1 / (dt
+gamma-dot)`: with ROS2, whose automatic dt (about 0.2) does not depend on N,
+they depend on the state point (rho, sigma) but hardly on N, so a finished
+quick run (N = 256) gives them for every (rho, sigma) of the preset
+(log-log interpolation in sigma at the nearest density; a point that jammed
+at N = 256 takes the steps of the nearest flowing point at the same sigma and
+a lower density, so the estimate is a lower bound there: larger systems
+jam less and flow slowly). A step costs N times the measured nanoseconds per
+particle-step (`--ns-ros2`, `--ns-heun`; from `shearjam bench` and the
+instruction ratio of the two steps). Heun's steps per unit strain are ROS2's
+times `dt_ros2 / dt_heun(N)`, with Heun's automatic dt `dt_heun_n / N`
+(measured: 4.2 at N = 256, 4.5 at 1024 and 2048, rho = 0.83-0.84).
 
-    sum over points of  strain target * steps per strain * seconds per step
-
-on one core; with J workers (the sweep runs points in parallel) divide by J.
-A point that jams in its probe counts with the probe's own wall time (a run
-that jams stops there). For Heun, whose time step shrinks as 1/N while
-ROS2's does not, `--timing timing.csv` (from `integrators.py timing`, same
-machine) gives the cost per unit of simulated time of Heun over ROS2 at each
-N; the same physics means the same strain per unit time, so the Heun estimate
-is the ROS2 one times that ratio (interpolated in log N).
-
-    python3 docs/studies/preset_cost.py --preset FULL --out /tmp/cost \\
-        --timing docs/studies/timing/timing.csv
+    python3 docs/studies/preset_cost.py --preset FULL --from runs/quick/sweep
 """
 import argparse
+import bisect
 import csv
 import json
 import math
 import re
 import subprocess
+import tempfile
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[2]
@@ -42,102 +41,82 @@ def preset_text(name):
 
 def toml_value(text, key):
     m = re.search(r"^" + key + r"\s*=\s*(.+)$", text, re.M)
-    return m.group(1).strip() if m else None
+    return m.group(1).strip().strip('"') if m else None
 
 
-def probe(binary, out, cfg, strain):
-    """One short run of a planned point; steps per strain late in it, seconds
-    per step, and whether it jammed."""
-    summary = out / "summary.json"
-    if not summary.exists():
-        if out.exists():
-            subprocess.run([binary, "run", "--resume", str(out), "--quiet"], check=False)
-        else:
-            sets = {"n": cfg["n"], "rho": cfg["rho"], "sigma": cfg["sigma"], "seed": cfg["seed"],
-                    "integrator": cfg["integrator"], "jam_tol": cfg["jam_tol"], "strain": strain,
-                    "transient": 0, "sample_every": 100, "frame_every": 0, "checkpoint_every": 600}
-            args = [binary, "run", "--out", str(out), "--quiet"]
-            for k, v in sets.items():
-                if v is not None:
-                    args += ["--set", f"{k}={v}"]
-            subprocess.run(args, check=False)
-    s = json.loads(summary.read_text())
-    wall = sum(float(l.split()[1]) for l in (out / "run.log").read_text().splitlines()
-               if l.startswith("wall_seconds"))
-    rows = list(csv.DictReader(open(out / "timeseries.csv")))
-    late = [r for r in rows if float(r["strain"]) >= strain / 3]
-    sps = None
-    if len(late) >= 2:
-        d = float(late[-1]["strain"]) - float(late[0]["strain"])
-        if d > 0:
-            sps = 100 * (len(late) - 1) / d
-    return s, wall, sps
+def measured(sweep):
+    """(rho, sigma) -> steps per unit strain of the finished points; None
+    for a jammed one."""
+    out = {}
+    for point in (Path(sweep) / "points").iterdir():
+        f = point / "summary.json"
+        if not f.exists():
+            continue
+        s = json.loads(f.read_text())
+        sps = None if s.get("jammed") or not s.get("strain") else s["steps"] / s["strain"]
+        out[(round(s["rho"], 6), s["sigma"])] = sps
+    return out
 
 
-def ratio_at(timing, n):
-    pts = sorted((r["n"], r["ratio"]) for r in timing)
-    if n <= pts[0][0]:
-        return pts[0][1]
-    if n >= pts[-1][0]:
-        return pts[-1][1]
-    for (n0, r0), (n1, r1) in zip(pts, pts[1:]):
-        if n0 <= n <= n1:
-            t = (math.log(n) - math.log(n0)) / (math.log(n1) - math.log(n0))
-            return math.exp((1 - t) * math.log(r0) + t * math.log(r1))
+def steps_per_strain(table, rho, sigma):
+    rhos = sorted({r for r, _ in table})
+    near = min(rhos, key=lambda r: abs(r - rho))
+    candidates = [near] + [r for r in sorted(rhos, reverse=True) if r < near]
+    for r in candidates:
+        pts = sorted((s, v) for (rr, s), v in table.items() if rr == r and v)
+        if not pts:
+            continue
+        xs = [math.log(s) for s, _ in pts]
+        ys = [math.log(v) for _, v in pts]
+        x = math.log(sigma)
+        if len(pts) == 1:
+            return math.exp(ys[0]), r
+        k = min(max(bisect.bisect_left(xs, x), 1), len(xs) - 1)
+        t = (x - xs[k - 1]) / (xs[k] - xs[k - 1])
+        return math.exp(ys[k - 1] + t * (ys[k] - ys[k - 1])), r
+    return None, None
 
 
 def main():
     p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--preset", default="FULL", help="the constant's name in reproduce.rs")
-    p.add_argument("--out", required=True)
+    p.add_argument("--from", dest="sweep", required=True, help="a finished sweep folder (e.g. runs/quick/sweep)")
     p.add_argument("--bin", default=str(ROOT / "target" / "release" / "shearjam"))
-    p.add_argument("--strain", type=float, default=0.1, help="each probe's strain")
-    p.add_argument("--timing", help="integrators.py timing's timing.csv, for the Heun estimate")
-    p.add_argument("--jobs", type=int, default=2, help="workers the estimate divides by")
+    p.add_argument("--ns-ros2", type=float, default=40.6, help="ns per particle-step of a ROS2 step")
+    p.add_argument("--ns-heun", type=float, default=29.9, help="ns per particle-step of a Heun step")
+    p.add_argument("--dt-ros2", type=float, default=0.2)
+    p.add_argument("--dt-heun-n", type=float, default=4.5)
+    p.add_argument("--jobs", type=int, default=2)
+    p.add_argument("--csv", help="write the per-point estimate here")
     a = p.parse_args()
-    out = Path(a.out)
-    out.mkdir(parents=True, exist_ok=True)
-    text = preset_text(a.preset)
-    (out / "preset.toml").write_text(text)
-    plan = out / "plan"
-    if not plan.exists():
-        subprocess.run([a.bin, "sweep", "plan", str(out / "preset.toml"), "--out", str(plan)], check=True)
-    timing = None
-    if a.timing:
-        timing = [{"n": int(r["n"]), "ratio": float(r["heun_over_ros2_per_time"])}
-                  for r in csv.DictReader(open(a.timing)) if r["heun_over_ros2_per_time"]]
-    rows = []
-    for point in sorted((plan / "points").iterdir()):
-        cfg_text = (point / "config.toml").read_text()
-        cfg = {k: toml_value(cfg_text, k) for k in
-               ["n", "rho", "sigma", "seed", "integrator", "jam_tol", "strain"]}
-        s, wall, sps = probe(a.bin, out / "probes" / point.name, cfg, a.strain)
-        target = float(cfg["strain"])
-        per_step = wall / max(s["steps"], 1)
-        if s.get("jammed") or sps is None:
-            seconds = wall
-        else:
-            seconds = target * sps * per_step
-        row = {"point": point.name, "n": int(cfg["n"]), "rho": float(cfg["rho"]),
-               "sigma": float(cfg["sigma"]), "jammed": bool(s.get("jammed")),
-               "steps_per_strain": sps, "us_per_step": 1e6 * per_step, "estimate_s": seconds}
-        if timing:
-            row["heun_estimate_s"] = seconds * ratio_at(timing, row["n"])
-        rows.append(row)
-        print(row, flush=True)
-    total = sum(r["estimate_s"] for r in rows)
-    lines = [f"preset {a.preset}: {len(rows)} points, probes of strain {a.strain}",
-             f"estimated: {total / 3600:.2f} core-hours, {total / 3600 / a.jobs:.2f} h on {a.jobs} workers"]
-    if timing:
-        heun = sum(r["heun_estimate_s"] for r in rows)
-        lines.append(f"with Heun: {heun / 3600:.1f} core-hours, {heun / 3600 / a.jobs:.1f} h "
-                     f"({heun / 86400 / a.jobs:.1f} days) on {a.jobs} workers")
-    (out / "estimate.txt").write_text("\n".join(lines) + "\n")
-    with open(out / "probes.csv", "w", newline="") as f:
-        w = csv.DictWriter(f, fieldnames=list(rows[0].keys()))
-        w.writeheader()
-        w.writerows(rows)
-    print("\n".join(lines))
+    table = measured(a.sweep)
+    with tempfile.TemporaryDirectory() as tmp:
+        f = Path(tmp) / "preset.toml"
+        f.write_text(preset_text(a.preset))
+        subprocess.run([a.bin, "sweep", "plan", str(f), "--out", str(Path(tmp) / "plan")],
+                       check=True, capture_output=True)
+        rows = []
+        for point in sorted((Path(tmp) / "plan" / "points").iterdir()):
+            c = (point / "config.toml").read_text()
+            n, rho, sigma = int(toml_value(c, "n")), float(toml_value(c, "rho")), float(toml_value(c, "sigma"))
+            strain = float(toml_value(c, "strain"))
+            sps, used = steps_per_strain(table, rho, sigma)
+            if sps is None:
+                raise SystemExit(f"no flowing point near rho = {rho}, sigma = {sigma} in {a.sweep}")
+            ros2 = strain * sps * n * a.ns_ros2 * 1e-9
+            heun = strain * sps * (a.dt_ros2 / (a.dt_heun_n / n)) * n * a.ns_heun * 1e-9
+            rows.append({"n": n, "rho": rho, "sigma": sigma, "from_rho": used,
+                         "steps_per_strain": sps, "ros2_s": ros2, "heun_s": heun})
+    r, h = sum(x["ros2_s"] for x in rows), sum(x["heun_s"] for x in rows)
+    print(f"preset {a.preset}: {len(rows)} points, steps per strain from {a.sweep}")
+    print(f"ROS2: {r / 3600:.1f} core-hours, {r / 3600 / a.jobs:.1f} h on {a.jobs} workers")
+    print(f"Heun: {h / 3600:.0f} core-hours, {h / 86400 / a.jobs:.1f} days on {a.jobs} workers "
+          f"({h / r:.0f}x)")
+    if a.csv:
+        with open(a.csv, "w", newline="") as f:
+            w = csv.DictWriter(f, fieldnames=list(rows[0].keys()))
+            w.writeheader()
+            w.writerows(rows)
 
 
 if __name__ == "__main__":

@@ -40,7 +40,7 @@ pub struct ReproduceArgs {
 
 /// The quick preset: N = 256 (a size whose flow stays disordered at these
 /// stresses, docs/model.md section 7), ten densities on both sides of
-/// rho_c, stresses over 1.5 decades (the fit needs each density's points to
+/// rho_c, stresses over 1.7 decades (the fit needs each density's points to
 /// overlap its neighbours' in the scaling variable) and below the stress at
 /// which a finite system's strain runs away (about 1e-2 at N = 256: the
 /// particles cannot carry it and gamma-dot grows to D_gamma A sigma), strain
@@ -55,7 +55,7 @@ checkpoint_every = 30
 [grid]
 n = 256
 rho = [0.80, 0.81, 0.82, 0.83, 0.835, 0.84, 0.845, 0.85, 0.86, 0.87]
-sigma = { geomspace = [1.58e-4, 5e-3, 6] }
+sigma = { geomspace = [1.58e-4, 8e-3, 7] }
 seed = 1
 "#;
 
