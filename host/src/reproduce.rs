@@ -36,6 +36,10 @@ pub struct ReproduceArgs {
     /// Worker threads (default: all cores).
     #[arg(long, value_name = "J")]
     pub jobs: Option<usize>,
+    /// The seed of every state point's random start (default 1, the
+    /// presets'); another seed repeats the reproduction independently.
+    #[arg(long, value_name = "SEED")]
+    pub seed: Option<u64>,
 }
 
 /// The quick preset: N = 256 (a size whose flow stays disordered at these
@@ -130,11 +134,32 @@ fn preset(args: &ReproduceArgs) -> Result<(&'static str, &'static str)> {
     }
 }
 
+/// The preset with its grid's `seed = 1` replaced by `seed` (if given).
+fn with_seed(text: &str, seed: Option<u64>) -> String {
+    match seed {
+        None => text.to_owned(),
+        Some(seed) => text
+            .lines()
+            .map(|l| {
+                if l.trim_start().starts_with("seed = ") {
+                    format!("seed = {seed}")
+                } else {
+                    l.to_owned()
+                }
+            })
+            .collect::<Vec<_>>()
+            .join("\n")
+            + "\n",
+    }
+}
+
 /// Runs the whole pipeline; returns `Interrupted` when a signal stopped it
 /// (run the same command again to continue).
 pub fn command(args: ReproduceArgs, stop: &StopFlag) -> Result<Status> {
     let started = Instant::now();
     let (name, text) = preset(&args)?;
+    let text = with_seed(text, args.seed);
+    let text = text.as_str();
     let out = &args.out;
     std::fs::create_dir_all(out).with_context(|| format!("cannot create {}", out.display()))?;
     let sweep_file = out.join("reproduce.toml");
@@ -441,4 +466,23 @@ fn render_report(r: &ReportInput) -> String {
          than the paper's dt ~ 1/N; runs with an unstable step are refused, not reported."
     );
     s
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn another_seed_changes_only_the_grid_seed() {
+        assert_eq!(with_seed(QUICK, None), QUICK);
+        let seeded = with_seed(QUICK, Some(7));
+        assert!(seeded.contains("\nseed = 7\n") && !seeded.contains("seed = 1"));
+        let changed: Vec<(&str, &str)> = QUICK
+            .lines()
+            .zip(seeded.lines())
+            .filter(|(a, b)| a != b)
+            .collect();
+        assert_eq!(changed, [("seed = 1", "seed = 7")]);
+        assert_eq!(QUICK.lines().count(), seeded.lines().count());
+    }
 }
