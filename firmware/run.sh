@@ -9,10 +9,11 @@
 # Needs: rustup targets thumbv7m-none-eabi and thumbv6m-none-eabi, and
 # qemu-system-arm (Debian's qemu-system-arm).
 set -euo pipefail
-cd "$(dirname "$0")"
-out="${1:-target/qemu}"
+# DIR is taken relative to where the script is called from.
+out="${1:-$(dirname "$0")/target/qemu}"
 mkdir -p "$out"
 out="$(cd "$out" && pwd)"
+cd "$(dirname "$0")"
 qemu() { # board cpu image
   # QEMU exits with the firmware's semihosting exit code; a hang (a stack
   # overflow ends in a HardFault loop) is cut after 120 s.
