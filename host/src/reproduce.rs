@@ -138,18 +138,19 @@ fn preset(args: &ReproduceArgs) -> Result<(&'static str, &'static str)> {
 fn with_seed(text: &str, seed: Option<u64>) -> String {
     match seed {
         None => text.to_owned(),
-        Some(seed) => text
-            .lines()
-            .map(|l| {
-                if l.trim_start().starts_with("seed = ") {
-                    format!("seed = {seed}")
-                } else {
-                    l.to_owned()
-                }
-            })
-            .collect::<Vec<_>>()
-            .join("\n")
-            + "\n",
+        Some(seed) => {
+            text.lines()
+                .map(|l| {
+                    if l.trim_start().starts_with("seed = ") {
+                        format!("seed = {seed}")
+                    } else {
+                        l.to_owned()
+                    }
+                })
+                .collect::<Vec<_>>()
+                .join("\n")
+                + "\n"
+        }
     }
 }
 
