@@ -187,7 +187,7 @@ impl<S: Scalar, B: AsRef<[S]> + AsMut<[S]>> System<S, B> {
         }
         // ROS2's coupling: the strain row of `J` also holds how the strain
         // rate changes as the particles move, `a . v` with `a = d(dgamma/dt)
-        // / dx` (see `coupling`); measured along the first stage's
+        // / dx` (see the module docs); measured along the first stage's
         // velocities by a difference of `dU/dgamma` over the stage at fixed
         // strain.
         let alpha = if w == S::one() {
