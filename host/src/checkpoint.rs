@@ -541,7 +541,7 @@ fn load_file<T: DeserializeOwned>(
     path: &Path,
     kinds: &[&str],
 ) -> Result<Option<(T, String, String)>, CheckpointError> {
-    let bytes = match fs::read(path) {
+    let bytes = match crate::io::bounded::read_regular(path, crate::io::bounded::MAX_STATE_BYTES) {
         Ok(b) => b,
         Err(e) if e.kind() == io::ErrorKind::NotFound => return Ok(None),
         Err(e) => return Err(io_err("read", path)(e)),

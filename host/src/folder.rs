@@ -43,7 +43,8 @@ pub fn holds(dir: &Path) -> Option<Holds> {
 /// Whether `path` is a `config.toml` as shearjam writes it: it loads, and
 /// writing it back gives the same bytes.
 pub fn is_own_config(path: &Path) -> bool {
-    let Ok(text) = std::fs::read_to_string(path) else {
+    let Ok(text) = crate::io::bounded::read_regular_text(path, crate::io::bounded::MAX_TEXT_BYTES)
+    else {
         return false;
     };
     crate::config::load_str(&text, "", &[]).is_ok_and(|r| r.config.to_toml() == text)

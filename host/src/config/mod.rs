@@ -263,11 +263,13 @@ pub fn load(config_path: Option<&Path>, sets: &[String]) -> Result<Resolved, Con
     match config_path {
         None => load_str("", "(no file)", sets),
         Some(path) => {
-            let text = std::fs::read_to_string(path).map_err(|e| ConfigError::Read {
-                path: path.to_owned(),
-                kind: e.kind(),
-                message: e.to_string(),
-            })?;
+            let text =
+                crate::io::bounded::read_regular_text(path, crate::io::bounded::MAX_TEXT_BYTES)
+                    .map_err(|e| ConfigError::Read {
+                        path: path.to_owned(),
+                        kind: e.kind(),
+                        message: e.to_string(),
+                    })?;
             load_str(&text, &path.display().to_string(), sets)
         }
     }

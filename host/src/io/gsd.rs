@@ -1248,6 +1248,8 @@ impl GsdReader {
     /// GSD and [`GsdError::Corrupt`] on an inconsistent one; never panics.
     pub fn open(path: impl AsRef<Path>) -> Result<Self> {
         let path = path.as_ref();
+        // A FIFO or a device would block or never end: only a regular file.
+        super::bounded::check_regular(path, u64::MAX).map_err(io_err(path))?;
         let mut file = File::open(path).map_err(io_err(path))?;
         let layout = read_layout(&mut file, path)?;
         let name_ids = layout

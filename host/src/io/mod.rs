@@ -1,6 +1,7 @@
 //! File formats: GSD trajectories, extended XYZ snapshots, the snapshot type
 //! they share, and the small CSV products of a run.
 
+pub mod bounded;
 pub mod gsd;
 pub mod snapshot;
 pub mod xyz;

@@ -273,10 +273,13 @@ pub fn read_xyz_frames(path: impl AsRef<Path>) -> Result<Vec<Snapshot>> {
 }
 
 fn read_text(path: &Path) -> Result<String> {
-    let bytes = std::fs::read(path).map_err(|source| XyzError::Io {
-        path: path.to_path_buf(),
-        source,
-    })?;
+    let bytes =
+        super::bounded::read_regular(path, super::bounded::MAX_STATE_BYTES).map_err(|source| {
+            XyzError::Io {
+                path: path.to_path_buf(),
+                source,
+            }
+        })?;
     String::from_utf8(bytes).map_err(|e| {
         let good = &e.as_bytes()[..e.utf8_error().valid_up_to()];
         let line = 1 + good.iter().filter(|&&b| b == b'\n').count();

@@ -146,7 +146,7 @@ fn check_identity(dir: &Path, st: &RunState) -> Result<()> {
         .into());
     }
     let path = dir.join(files::CONFIG);
-    let text = match std::fs::read_to_string(&path) {
+    let text = match read_text(&path) {
         Ok(t) => t,
         Err(e) if e.kind() == std::io::ErrorKind::NotFound => {
             eprintln!(
@@ -230,7 +230,7 @@ fn refinish(dir: &Path, st: &RunState) -> Result<Status> {
 fn own_config(dir: &Path) -> Result<RunConfig> {
     let path = dir.join(files::CONFIG);
     let shown = dir.display();
-    let text = match std::fs::read_to_string(&path) {
+    let text = match read_text(&path) {
         Ok(t) => t,
         Err(e) if e.kind() == std::io::ErrorKind::NotFound => {
             return Err(RunError::Input(format!(
@@ -259,6 +259,12 @@ fn own_config(dir: &Path) -> Result<RunConfig> {
         .into());
     }
     Ok(cfg)
+}
+
+/// A run folder's small text file (`config.toml`): a regular file of at
+/// most [`crate::io::bounded::MAX_TEXT_BYTES`].
+fn read_text(path: &Path) -> std::io::Result<String> {
+    crate::io::bounded::read_regular_text(path, crate::io::bounded::MAX_TEXT_BYTES)
 }
 
 /// Creates the folder of a new run and writes its `config.toml`: called

@@ -17,6 +17,9 @@ use shearjam_kernel::{
 };
 use std::path::Path;
 
+/// The fewest particles a run takes (the `n` key's lower end).
+const MIN_PARTICLES: usize = 4;
+
 /// Largest number of coarse gamma-dot blocks kept for the stationarity test.
 const MAX_COARSE_BLOCKS: usize = 4096;
 
@@ -382,5 +385,15 @@ fn read_init(path: &Path) -> Result<Snapshot> {
         }
         _ => xyz::read_xyz(path).map_err(|e| bad(e.to_string()))?,
     };
+    // The same range as the `n` key's lower end (the kernel's random start
+    // and the bidisperse halves need 4) and the most a run takes.
+    let n = snap.x.len();
+    if !(MIN_PARTICLES..=super::MAX_PARTICLES).contains(&n) {
+        return Err(bad(format!(
+            "{n} particles: accepted {MIN_PARTICLES} to {} (as for n)",
+            super::MAX_PARTICLES
+        ))
+        .into());
+    }
     Ok(snap)
 }

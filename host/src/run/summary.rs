@@ -263,7 +263,11 @@ pub(super) fn summarize(st: &RunState, status: Status, final_energy: f64) -> Sum
 /// when the file is missing or is not a summary (garbage, cut short, no
 /// `status`), so that the run is not taken for finished.
 pub fn status_in(dir: &std::path::Path) -> Option<Status> {
-    let text = std::fs::read_to_string(dir.join(super::files::SUMMARY)).ok()?;
+    let text = crate::io::bounded::read_regular_text(
+        &dir.join(super::files::SUMMARY),
+        crate::io::bounded::MAX_TEXT_BYTES,
+    )
+    .ok()?;
     let v: serde_json::Value = serde_json::from_str(&text).ok()?;
     let complete = ["n", "inv_eta", "seed", "version"]
         .iter()

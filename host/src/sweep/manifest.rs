@@ -104,8 +104,8 @@ pub struct PlanReport {
 /// the same file into the same folder writes nothing; a folder that holds
 /// another plan, or something else, is refused.
 pub fn plan(file: &Path, out: &Path) -> Result<PlanReport> {
-    let bytes =
-        fs::read(file).map_err(|e| input(format!("cannot read {}: {e}", file.display())))?;
+    let bytes = crate::io::bounded::read_regular(file, crate::io::bounded::MAX_TEXT_BYTES)
+        .map_err(|e| input(format!("cannot read {}: {e}", file.display())))?;
     let text = String::from_utf8(bytes.clone())
         .map_err(|_| input(format!("{}: not UTF-8 text", file.display())))?;
     let sweep = parse(&text, &file.display().to_string()).map_err(input)?;
