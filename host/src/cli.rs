@@ -173,6 +173,10 @@ struct RunArgs {
     /// Run a user dt above the stability limit (flagged in summary.json).
     #[arg(long)]
     allow_unstable: bool,
+    /// Run a request that needs more than 1e12 steps at least, or whose
+    /// jamming test cannot pass (jam_tol below the scalar's rounding).
+    #[arg(long)]
+    allow_long: bool,
     /// No progress display.
     #[arg(long, short)]
     quiet: bool,
@@ -330,6 +334,7 @@ fn run_command(args: RunArgs) -> anyhow::Result<Status> {
     let opts = RunOptions {
         allow_unstable: args.allow_unstable,
         quiet: args.quiet,
+        allow_long: args.allow_long,
     };
     if let Some(dir) = &args.resume {
         return run::resume(dir, &opts, &stop);

@@ -40,6 +40,7 @@ pub(super) fn run_loop<S: Scalar, N: Neighbours<S>>(
         // The last check of the input (the time step's stability) comes
         // before the folder is made: bad input writes nothing.
         let m = timestep::choose(&mut st, &mut sys, cells, opts)?;
+        super::feasible::check_steps(&st, opts)?;
         create_run_dir(out, &st.config)?;
         let mut outputs = Outputs::open(out, &st, false)?;
         st.kin.strain_start = sys.geometry().total_strain();

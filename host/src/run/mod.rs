@@ -8,6 +8,7 @@
 //! its future is in the checkpointed [`RunState`].
 
 mod driver;
+mod feasible;
 mod limits;
 mod outputs;
 mod state;
@@ -49,6 +50,9 @@ pub struct RunOptions {
     pub allow_unstable: bool,
     /// No progress output.
     pub quiet: bool,
+    /// Run a request that needs more than [`feasible::MAX_STEPS`] steps, or
+    /// whose jamming test cannot pass (`--allow-long`).
+    pub allow_long: bool,
 }
 
 /// The input-error marker (it lives in [`crate::error`]; named here too for

@@ -242,7 +242,11 @@ impl RunState {
 /// The starting configuration: read from `init`, or random from `seed`.
 pub(super) fn initial_state(cfg: &RunConfig) -> Result<RunState> {
     let snap = match &cfg.init {
-        Some(init) => read_init(init.path())?,
+        Some(init) => {
+            let snap = read_init(init.path())?;
+            super::feasible::check_start_strain(cfg, init.as_str(), snap.strain)?;
+            snap
+        }
         None => {
             let n = cfg.n;
             let mut radius = vec![0.0f64; n];

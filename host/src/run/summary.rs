@@ -45,6 +45,9 @@ pub struct Summary {
     pub averaged_strain: f64,
     /// Time of the averaging window.
     pub averaged_time: f64,
+    /// Steps in the averaging window: 0 when the run ended before its
+    /// transient did (nothing averaged, the averages are null).
+    pub averaged_steps: u64,
     /// Inverse viscosity: `<gamma-dot>/sigma` (stress) or `rate/<p_xy>` (rate).
     pub inv_eta: Option<f64>,
     /// Its error (blocking analysis).
@@ -117,11 +120,20 @@ pub struct Summary {
 
 /// The run's own checks that failed, one phrase each, from its summary
 /// (`summary.json` as JSON): the error bar not converged, the series not
-/// stationary, an unstable time step. Empty for a jammed run (no averages)
+/// stationary, an unstable time step; a run that ended before its transient
+/// did (nothing averaged) says that alone. Empty for a jammed run (no averages)
 /// and when every check passed.
 pub fn failed_checks(summary: &serde_json::Value) -> Vec<String> {
     let mut out = Vec::new();
     if summary["jammed"].as_bool() == Some(true) {
+        return out;
+    }
+    if summary["averaged_steps"].as_u64() == Some(0) {
+        out.push(format!(
+            "the run ended (strain {}) before its transient (strain {}) did: nothing was averaged and its results are null; raise strain or time, or lower transient",
+            summary["strain"].as_f64().map_or("?".into(), crate::config::num),
+            summary["transient"].as_f64().map_or("?".into(), crate::config::num)
+        ));
         return out;
     }
     if summary["error_converged"].as_bool() == Some(false) {
@@ -218,6 +230,7 @@ pub(super) fn summarize(st: &RunState, status: Status, final_energy: f64) -> Sum
         transient: cfg.transient,
         averaged_strain: if avg { window_strain } else { 0.0 },
         averaged_time: if avg { window_time } else { 0.0 },
+        averaged_steps: if st.avg.averaging { w.steps } else { 0 },
         inv_eta: inv_eta.and_then(finite),
         inv_eta_err: inv_eta_err.and_then(finite),
         eta,

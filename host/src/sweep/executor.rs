@@ -291,6 +291,7 @@ fn run_point(pdir: &Path, stop: &StopFlag, resume_line: &dyn Fn(bool)) -> Outcom
     let opts = RunOptions {
         allow_unstable: false,
         quiet: true,
+        allow_long: false,
     };
     let resume = checkpoint::exists(pdir);
     resume_line(resume);
