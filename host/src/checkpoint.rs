@@ -231,9 +231,12 @@ fn io_err<'a>(op: &'static str, path: &'a Path) -> impl FnOnce(io::Error) -> Che
 
 /// Does `dir` hold anything [`load`] could resume from (`checkpoint` or
 /// `checkpoint.prev`)? A stray `checkpoint.tmp` does not count. This only
-/// checks existence; [`load`] decides whether the files are good.
+/// checks existence, of anything by that name (a FIFO or a device too, so
+/// that [`load`] refuses it by name instead of the run starting over);
+/// [`load`] decides whether the files are good.
 pub fn exists(dir: &Path) -> bool {
-    dir.join(FILE_NAME).is_file() || dir.join(PREV_FILE_NAME).is_file()
+    let there = |name: &str| std::fs::symlink_metadata(dir.join(name)).is_ok();
+    there(FILE_NAME) || there(PREV_FILE_NAME)
 }
 
 /// Serialise `payload` into a complete checkpoint file image (layout in the
