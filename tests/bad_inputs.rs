@@ -582,3 +582,33 @@ fn a_run_that_ends_in_its_transient_says_so() {
     assert!(v["inv_eta"].is_null(), "{text}");
     assert_eq!(v["status"], "done");
 }
+
+/// `--allow-long` runs what the step bound and the jam_tol floor refuse:
+/// a flowing state finishes whatever its jam_tol.
+#[test]
+fn allow_long_runs_a_request_the_bounds_refuse() {
+    let tmp = tempfile::tempdir().unwrap();
+    let out = tmp.path().join("long");
+    let mut args: Vec<String> = ["run", "--quiet", "--out", out.to_str().unwrap()]
+        .iter()
+        .map(|s| s.to_string())
+        .collect();
+    for s in [
+        "n=16",
+        "rho=0.6",
+        "sigma=1e-2",
+        "strain=0.05",
+        "transient=0",
+        "jam_tol=1e-300",
+    ] {
+        args.extend(["--set".to_owned(), s.to_owned()]);
+    }
+    let o = run(&args).expect("runs");
+    assert_eq!(o.status.code(), Some(2), "without the flag it is refused");
+    assert!(!out.exists());
+    args.push("--allow-long".into());
+    let o = run(&args).expect("a short run ends");
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert_eq!(o.status.code(), Some(0), "{err}");
+    assert!(out.join("summary.json").is_file());
+}

@@ -98,7 +98,7 @@ pub(super) fn check_steps(st: &RunState, opts: &RunOptions) -> Result<()> {
         if cfg.jam_tol < least {
             return Err(RunError::Input(format!(
                 "jam_tol = {} is below what {} resolves: a balanced state's speeds do not fall below the rounding of its forces, so a jammed run would never stop; accepted for scalar = \"{}\" [{least:.1e}, 1e-2] (or pass --allow-long)",
-                num(cfg.jam_tol),
+                sci(cfg.jam_tol),
                 st.scalar_name(),
                 st.scalar_name()
             ))
