@@ -231,9 +231,12 @@ fn io_err<'a>(op: &'static str, path: &'a Path) -> impl FnOnce(io::Error) -> Che
 
 /// Does `dir` hold anything [`load`] could resume from (`checkpoint` or
 /// `checkpoint.prev`)? A stray `checkpoint.tmp` does not count. This only
-/// checks existence; [`load`] decides whether the files are good.
+/// checks existence, of anything by that name (a FIFO or a device too, so
+/// that [`load`] refuses it by name instead of the run starting over);
+/// [`load`] decides whether the files are good.
 pub fn exists(dir: &Path) -> bool {
-    dir.join(FILE_NAME).is_file() || dir.join(PREV_FILE_NAME).is_file()
+    let there = |name: &str| std::fs::symlink_metadata(dir.join(name)).is_ok();
+    there(FILE_NAME) || there(PREV_FILE_NAME)
 }
 
 /// Serialise `payload` into a complete checkpoint file image (layout in the
@@ -541,7 +544,7 @@ fn load_file<T: DeserializeOwned>(
     path: &Path,
     kinds: &[&str],
 ) -> Result<Option<(T, String, String)>, CheckpointError> {
-    let bytes = match fs::read(path) {
+    let bytes = match crate::io::bounded::read_regular(path, crate::io::bounded::MAX_STATE_BYTES) {
         Ok(b) => b,
         Err(e) if e.kind() == io::ErrorKind::NotFound => return Ok(None),
         Err(e) => return Err(io_err("read", path)(e)),

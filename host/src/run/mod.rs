@@ -8,6 +8,7 @@
 //! its future is in the checkpointed [`RunState`].
 
 mod driver;
+mod feasible;
 mod limits;
 mod outputs;
 mod state;
@@ -49,6 +50,9 @@ pub struct RunOptions {
     pub allow_unstable: bool,
     /// No progress output.
     pub quiet: bool,
+    /// Run a request that needs more than [`feasible::MAX_STEPS`] steps, or
+    /// whose jamming test cannot pass (`--allow-long`).
+    pub allow_long: bool,
 }
 
 /// The input-error marker (it lives in [`crate::error`]; named here too for
@@ -146,7 +150,7 @@ fn check_identity(dir: &Path, st: &RunState) -> Result<()> {
         .into());
     }
     let path = dir.join(files::CONFIG);
-    let text = match std::fs::read_to_string(&path) {
+    let text = match read_text(&path) {
         Ok(t) => t,
         Err(e) if e.kind() == std::io::ErrorKind::NotFound => {
             eprintln!(
@@ -230,7 +234,7 @@ fn refinish(dir: &Path, st: &RunState) -> Result<Status> {
 fn own_config(dir: &Path) -> Result<RunConfig> {
     let path = dir.join(files::CONFIG);
     let shown = dir.display();
-    let text = match std::fs::read_to_string(&path) {
+    let text = match read_text(&path) {
         Ok(t) => t,
         Err(e) if e.kind() == std::io::ErrorKind::NotFound => {
             return Err(RunError::Input(format!(
@@ -259,6 +263,12 @@ fn own_config(dir: &Path) -> Result<RunConfig> {
         .into());
     }
     Ok(cfg)
+}
+
+/// A run folder's small text file (`config.toml`): a regular file of at
+/// most [`crate::io::bounded::MAX_TEXT_BYTES`].
+fn read_text(path: &Path) -> std::io::Result<String> {
+    crate::io::bounded::read_regular_text(path, crate::io::bounded::MAX_TEXT_BYTES)
 }
 
 /// Creates the folder of a new run and writes its `config.toml`: called

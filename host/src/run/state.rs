@@ -17,6 +17,9 @@ use shearjam_kernel::{
 };
 use std::path::Path;
 
+/// The fewest particles a run takes (the `n` key's lower end).
+const MIN_PARTICLES: usize = 4;
+
 /// Largest number of coarse gamma-dot blocks kept for the stationarity test.
 const MAX_COARSE_BLOCKS: usize = 4096;
 
@@ -239,7 +242,11 @@ impl RunState {
 /// The starting configuration: read from `init`, or random from `seed`.
 pub(super) fn initial_state(cfg: &RunConfig) -> Result<RunState> {
     let snap = match &cfg.init {
-        Some(init) => read_init(init.path())?,
+        Some(init) => {
+            let snap = read_init(init.path())?;
+            super::feasible::check_start_strain(cfg, init.as_str(), snap.strain)?;
+            snap
+        }
         None => {
             let n = cfg.n;
             let mut radius = vec![0.0f64; n];
@@ -382,5 +389,15 @@ fn read_init(path: &Path) -> Result<Snapshot> {
         }
         _ => xyz::read_xyz(path).map_err(|e| bad(e.to_string()))?,
     };
+    // The same range as the `n` key's lower end (the kernel's random start
+    // and the bidisperse halves need 4) and the most a run takes.
+    let n = snap.x.len();
+    if !(MIN_PARTICLES..=super::MAX_PARTICLES).contains(&n) {
+        return Err(bad(format!(
+            "{n} particles: accepted {MIN_PARTICLES} to {} (as for n)",
+            super::MAX_PARTICLES
+        ))
+        .into());
+    }
     Ok(snap)
 }
