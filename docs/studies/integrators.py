@@ -122,7 +122,10 @@ def dt_study(a):
 
 def timing(a):
     """Both integrators from the same steady state at each N (a ROS2 run of
-    strain 1 from the random start), Heun for a strain that shrinks as 1/N
+    strain --prep-strain from the random start: the timed runs average from
+    their first step, and an automatic dt does not grow while a run averages,
+    so a start still in the fast flow of the random start would keep dt
+    small; at N = 4096 strain 1 is not enough), Heun for a strain that shrinks as 1/N
     (its cost per unit strain grows as N^2), ROS2 for strain 1. The wall
     time per unit of simulated time is the clean comparison (the strain a
     short window covers fluctuates with the flow); per unit strain it is that
@@ -134,7 +137,7 @@ def timing(a):
             "sample_every": 1000, "frame_every": 0, "checkpoint_every": 600}
     for n in a.n:
         prep, _ = run(a.bin, out / "runs" / f"n{n}_prep",
-                      dict(base, n=n, strain=1.0, integrator='"ros2"'))
+                      dict(base, n=n, strain=a.prep_strain, integrator='"ros2"'))
         start = out / "runs" / f"n{n}_prep" / "final.xyz"
         for integ in ["heun", "ros2"]:
             strain = a.heun_strain * 256 / n if integ == "heun" else a.strain
@@ -276,6 +279,8 @@ def main():
                    help="dt: also Heun continued from its own final state (the fixed-dt ROS2 runs' start)")
     p.add_argument("--strain", type=float, default=4.0)
     p.add_argument("--transient", type=float, default=1.0)
+    p.add_argument("--prep-strain", type=float, default=3.0,
+                   help="timing: the ROS2 run from the random start that makes each N's steady start")
     p.add_argument("--heun-strain", type=float, default=1.0,
                    help="timing: Heun's strain at N = 256 (scaled as 256/N)")
     a = p.parse_intermixed_args()
