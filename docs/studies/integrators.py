@@ -86,7 +86,7 @@ def dt_study(a):
                 cases = [c for c in cases if c[0] in a.integrators]
                 for integ, dt in cases:
                     results = []
-                    for seed in range(1, a.seeds + 1):
+                    for seed in range(a.first_seed, a.first_seed + a.seeds):
                         sets = dict(base, seed=seed, integrator=f'"{integ}"')
                         if dt is not None:
                             # A fixed dt starts from the Heun run's final
@@ -273,6 +273,7 @@ def main():
     p.add_argument("--sigma", type=float, nargs="+", default=[1e-3])
     p.add_argument("--dts", type=float, nargs="+", default=[0.02, 0.05, 0.1, 0.2])
     p.add_argument("--seeds", type=int, default=4)
+    p.add_argument("--first-seed", type=int, default=1)
     p.add_argument("--integrators", nargs="+", default=["heun", "ros2"],
                    help="which integrators' runs to make (heun first: the fixed-dt ROS2 runs start from its final states)")
     p.add_argument("--continued", action="store_true",

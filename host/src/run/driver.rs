@@ -40,7 +40,13 @@ pub(super) fn run_loop<S: Scalar, N: Neighbours<S>>(
         // The last check of the input (the time step's stability) comes
         // before the folder is made: bad input writes nothing.
         let m = timestep::choose(&mut st, &mut sys, cells, opts)?;
-        super::feasible::check_steps(&st, opts)?;
+        let step = if st.kin.dt_auto {
+            let stress = st.config.ensemble == EnsembleKind::Stress;
+            super::feasible::Step::Auto(timestep::dt_cap(st.config.integrator.kernel(), stress))
+        } else {
+            super::feasible::Step::Fixed(st.kin.dt)
+        };
+        super::feasible::check_steps(&st.config, step, st.kin.lx * st.kin.ly, opts)?;
         create_run_dir(out, &st.config)?;
         let mut outputs = Outputs::open(out, &st, false)?;
         st.kin.strain_start = sys.geometry().total_strain();

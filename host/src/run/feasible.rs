@@ -10,10 +10,8 @@
 //! (`--allow-long` runs it anyway); a start strain too large to count on
 //! is refused with the accepted range.
 
-use super::state::RunState;
-use super::timestep::DT_MAX_ROS2;
 use super::{RunError, RunOptions};
-use crate::config::{num, EnsembleKind, IntegratorKind, RunConfig, ScalarKind};
+use crate::config::{num, EnsembleKind, RunConfig, ScalarKind};
 use anyhow::Result;
 
 /// The most steps a run may need (at least) without `--allow-long`: at a
@@ -28,14 +26,6 @@ const STRAIN_RESOLUTION: f64 = 1e-6;
 /// type: a balanced state's speeds, relative to `sigma`, do not fall below
 /// the rounding of its forces.
 const JAM_TOL_EPS: f64 = 4.0;
-
-/// The largest automatic time step of a run of `cfg` (see `timestep`).
-fn dt_cap(cfg: &RunConfig) -> f64 {
-    match (cfg.integrator, cfg.ensemble) {
-        (IntegratorKind::Ros2, EnsembleKind::Stress) => DT_MAX_ROS2,
-        _ => 0.1,
-    }
-}
 
 /// Refuses a start file whose total strain `strain` is so large that f64
 /// cannot count this run's strain on it. `init` names the file.
@@ -80,14 +70,25 @@ fn ulp(x: f64) -> f64 {
     f64::from_bits(x.to_bits() + 1) - x
 }
 
+/// The time step a run takes: automatic, or the user's.
+pub(super) enum Step {
+    /// Chosen by the run, at most this cap.
+    Auto(f64),
+    /// The user's `dt`.
+    Fixed(f64),
+}
+
 /// Refuses a run that needs more than [`MAX_STEPS`] steps at least, or whose
 /// jamming test can never pass, unless `--allow-long`. Called once the time
-/// step is chosen.
-pub(super) fn check_steps(st: &RunState, opts: &RunOptions) -> Result<()> {
+/// step is chosen; `area` is the box's `Lx Ly`.
+pub(super) fn check_steps(cfg: &RunConfig, step: Step, area: f64, opts: &RunOptions) -> Result<()> {
     if opts.allow_long {
         return Ok(());
     }
-    let cfg = &st.config;
+    let scalar_name = match cfg.scalar {
+        ScalarKind::F64 => "f64",
+        ScalarKind::F32 => "f32",
+    };
     let stress = cfg.ensemble == EnsembleKind::Stress;
     if stress {
         let eps = match cfg.scalar {
@@ -99,26 +100,22 @@ pub(super) fn check_steps(st: &RunState, opts: &RunOptions) -> Result<()> {
             return Err(RunError::Input(format!(
                 "jam_tol = {} is below what {} resolves: a balanced state's speeds do not fall below the rounding of its forces, so a jammed run would never stop; accepted for scalar = \"{}\" [{least:.1e}, 1e-2] (or pass --allow-long)",
                 sci(cfg.jam_tol),
-                st.scalar_name(),
-                st.scalar_name()
+                scalar_name,
+                scalar_name
             ))
             .into());
         }
     }
-    let (dt, dt_words) = if st.kin.dt_auto {
-        (
-            dt_cap(cfg),
-            format!("dt <= {} (automatic)", sci(dt_cap(cfg))),
-        )
-    } else {
-        (st.kin.dt, format!("dt = {}", sci(st.kin.dt)))
+    let (dt, dt_words) = match step {
+        Step::Auto(cap) => (cap, format!("dt <= {} (automatic)", sci(cap))),
+        Step::Fixed(dt) => (dt, format!("dt = {}", sci(dt))),
     };
     // The mean strain rate of steady flow is at most D_gamma A sigma under
     // stress control (the power balance: <gamma-dot^2>/D_gamma <= A sigma
     // <gamma-dot>); the start's relaxation adds a strain of the order of its
     // overlaps over the box, far below a strain target.
     let (rate, rate_words) = if stress {
-        let r = cfg.d_gamma * st.kin.lx * st.kin.ly * cfg.sigma;
+        let r = cfg.d_gamma * area * cfg.sigma;
         (
             r,
             format!(

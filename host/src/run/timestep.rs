@@ -25,7 +25,7 @@ const STIFFNESS_ITERATIONS: u32 = 60;
 const DT_MAX: f64 = 0.1;
 /// Largest automatic time step with ROS2, whose limit does not shrink with
 /// N: the accuracy rule usually binds first.
-pub const DT_MAX_ROS2: f64 = 0.25;
+const DT_MAX_ROS2: f64 = 0.25;
 /// Largest relative displacement per step the automatic dt allows: particle
 /// speed times dt, and the affine shear of a neighbour pair, below this
 /// fraction of the small radius.
@@ -56,13 +56,19 @@ fn auto_dt(
     } else {
         f64::INFINITY
     };
-    // Under rate control there is no strain mode and a ROS2 step is Heun's,
-    // bit for bit: so is its dt.
-    let cap = match method {
+    stable
+        .min(by_speed)
+        .min(by_shear)
+        .min(dt_cap(method, stress))
+}
+
+/// The largest automatic time step of `method`. Under rate control there is
+/// no strain mode and a ROS2 step is Heun's, bit for bit: so is its cap.
+pub(super) fn dt_cap(method: Integrator, stress: bool) -> f64 {
+    match method {
         Integrator::Ros2 if stress => DT_MAX_ROS2,
         _ => DT_MAX,
-    };
-    stable.min(by_speed).min(by_shear).min(cap)
+    }
 }
 
 /// The measurement in `f64` (the time step is chosen in `f64` for every
