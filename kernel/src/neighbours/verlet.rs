@@ -383,6 +383,23 @@ struct Block<S> {
     contact: [u32; BLOCK],
 }
 
+impl<S: Scalar> Block<S> {
+    /// A block of zeros (each pass overwrites the entries it reads back).
+    #[inline(always)]
+    fn zeroed() -> Self {
+        let z = S::zero();
+        Block {
+            fx: [z; BLOCK],
+            fy: [z; BLOCK],
+            energy: [z; BLOCK],
+            du: [z; BLOCK],
+            virial: [z; BLOCK],
+            d2u: [z; BLOCK],
+            contact: [0; BLOCK],
+        }
+    }
+}
+
 /// The branch-free pass over one block of pairs: forces into `b.fx`, `b.fy`,
 /// `dU/dgamma` terms into `b.du` and, if `FULL`, the other pair sums'
 /// terms. `HERTZ` selects the potential.
@@ -605,15 +622,7 @@ impl<S: Scalar, R: AsRef<[S]> + AsMut<[S]>, U: AsRef<[u32]> + AsMut<[u32]>> Verl
         let (fx, fy) = (&mut fx[..n], &mut fy[..n]);
         let last = last_index(n);
         let z = S::zero();
-        let mut b = Block {
-            fx: [z; BLOCK],
-            fy: [z; BLOCK],
-            energy: [z; BLOCK],
-            du: [z; BLOCK],
-            virial: [z; BLOCK],
-            d2u: [z; BLOCK],
-            contact: [0; BLOCK],
-        };
+        let mut b = Block::zeroed();
         let mut contacts = [0u32; LANES];
         // The sums run in list order, one pair after another: a pair that
         // does not touch adds an exact +0, so the sums see the interacting
@@ -697,15 +706,7 @@ impl<S: Scalar, R: AsRef<[S]> + AsMut<[S]>, U: AsRef<[u32]> + AsMut<[u32]>> Verl
         let (x, y) = (&x[..n], &y[..n]);
         let last = last_index(n);
         let z = S::zero();
-        let mut b = Block {
-            fx: [z; BLOCK],
-            fy: [z; BLOCK],
-            energy: [z; BLOCK],
-            du: [z; BLOCK],
-            virial: [z; BLOCK],
-            d2u: [z; BLOCK],
-            contact: [0; BLOCK],
-        };
+        let mut b = Block::zeroed();
         let mut du = z;
         let mut start = 0;
         while start < pi.len() {
