@@ -75,10 +75,15 @@ fn points() -> Vec<P> {
 
 /// Writes the sweep (summary.csv, points/<id>/gx.csv) and a fit JSON.
 fn write_sweep(dir: &Path, with_nu: bool) {
+    write_sweep_of(dir, with_nu, &points());
+}
+
+/// [`write_sweep`] with the given points.
+fn write_sweep_of(dir: &Path, with_nu: bool, points: &[P]) {
     let mut csv = String::from(
         "index,id,dir,n,rho,sigma,inv_eta,inv_eta_err,xi,xi_err,jammed,stationary,lx,ly\n",
     );
-    for (i, p) in points().iter().enumerate() {
+    for (i, p) in points.iter().enumerate() {
         let id = format!("p{i:03}");
         let rel = format!("points/{id}");
         std::fs::create_dir_all(dir.join(&rel)).unwrap();
@@ -112,7 +117,7 @@ fn write_sweep(dir: &Path, with_nu: bool) {
         }
     }
     std::fs::write(dir.join("summary.csv"), csv).unwrap();
-    let used: Vec<usize> = points()
+    let used: Vec<usize> = points
         .iter()
         .enumerate()
         .filter(|(_, p)| p.n == 256 && !p.jammed && !p.empty && p.sigma > 1e-5)
@@ -321,6 +326,48 @@ fn plot_writes_all_figures_with_their_data() {
     let ((x0, y0), (x1, y1)) = (pt(&rows[0]), pt(&rows[1]));
     let slope = (y1 / y0).ln() / (x1 / x0).ln();
     assert!((slope - BETA / DELTA).abs() < 1e-6, "slope {slope}");
+}
+
+#[test]
+fn the_g_of_x_inset_is_the_papers_when_the_sweep_has_it() {
+    // N = 256 at sigma = 1e-3 has more densities, but N = 1024 at sigma =
+    // 1e-4 with rho = 0.830/0.834/0.838 is the paper's inset: it is drawn,
+    // and 0.80 (same group) is not.
+    let mut pts = points();
+    for &rho in &[0.80, 0.83, 0.834, 0.838] {
+        pts.push(P {
+            n: 1024,
+            rho,
+            sigma: 1e-4,
+            jammed: false,
+            empty: false,
+        });
+    }
+    let tmp = tempfile::tempdir().unwrap();
+    let sweep = tmp.path().join("sweep");
+    write_sweep_of(&sweep, true, &pts);
+    let figs = tmp.path().join("figs");
+    let fit = sweep.join("fit.json");
+    let o = run(&[
+        "plot",
+        sweep.to_str().unwrap(),
+        "--fit",
+        fit.to_str().unwrap(),
+        "--out",
+        figs.to_str().unwrap(),
+    ]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let (_, rows) = csv_rows(&figs.join("fig4_gx.csv"));
+    let curves: BTreeSet<(String, String, String)> = rows
+        .iter()
+        .filter(|r| r[4] == "curve")
+        .map(|r| (r[1].clone(), r[2].clone(), r[3].clone()))
+        .collect();
+    let rhos: Vec<f64> = curves.iter().map(|c| c.0.parse().unwrap()).collect();
+    assert_eq!(rhos, [0.83, 0.834, 0.838], "{curves:?}");
+    assert!(curves
+        .iter()
+        .all(|c| c.2 == "1024" && c.1.parse::<f64>().unwrap() == 1e-4));
 }
 
 #[test]

@@ -7,7 +7,8 @@ strain times the cost of a step. Steps per unit strain are `1 / (dt
 gamma-dot)`: with ROS2, whose automatic dt (about 0.2) does not depend on N,
 they depend on the state point (rho, sigma) but hardly on N, so a finished
 quick run (N = 256) gives them for every (rho, sigma) of the preset
-(log-log interpolation in sigma at the nearest density; a point that jammed
+(log-log interpolation in sigma at each measured density, log-linear in rho
+between the two measured densities around the preset's; a point that jammed
 at N = 256 takes the steps of the nearest flowing point at the same sigma and
 a lower density, so the estimate is a lower bound there: larger systems
 jam less and flow slowly). A step costs N times the measured nanoseconds per
@@ -58,22 +59,40 @@ def measured(sweep):
     return out
 
 
+def at_density(table, r, sigma):
+    """Steps per unit strain at measured density r, log-log interpolated
+    (or extrapolated from the two nearest stresses) in sigma; None if no
+    point flowed there."""
+    pts = sorted((s, v) for (rr, s), v in table.items() if rr == r and v)
+    if not pts:
+        return None
+    xs = [math.log(s) for s, _ in pts]
+    ys = [math.log(v) for _, v in pts]
+    if len(pts) == 1:
+        return math.exp(ys[0])
+    x = math.log(sigma)
+    k = min(max(bisect.bisect_left(xs, x), 1), len(xs) - 1)
+    t = (x - xs[k - 1]) / (xs[k] - xs[k - 1])
+    return math.exp(ys[k - 1] + t * (ys[k] - ys[k - 1]))
+
+
 def steps_per_strain(table, rho, sigma):
+    """Between two measured densities, log-linear in rho; at or outside
+    them, the nearest (a jammed nearest density: the next lower one)."""
     rhos = sorted({r for r, _ in table})
+    lo = [r for r in rhos if r <= rho]
+    hi = [r for r in rhos if r >= rho]
+    if lo and hi and lo[-1] != hi[0]:
+        a, b = lo[-1], hi[0]
+        va, vb = at_density(table, a, sigma), at_density(table, b, sigma)
+        if va and vb:
+            t = (rho - a) / (b - a)
+            return math.exp((1 - t) * math.log(va) + t * math.log(vb)), f"{a}-{b}"
     near = min(rhos, key=lambda r: abs(r - rho))
-    candidates = [near] + [r for r in sorted(rhos, reverse=True) if r < near]
-    for r in candidates:
-        pts = sorted((s, v) for (rr, s), v in table.items() if rr == r and v)
-        if not pts:
-            continue
-        xs = [math.log(s) for s, _ in pts]
-        ys = [math.log(v) for _, v in pts]
-        x = math.log(sigma)
-        if len(pts) == 1:
-            return math.exp(ys[0]), r
-        k = min(max(bisect.bisect_left(xs, x), 1), len(xs) - 1)
-        t = (x - xs[k - 1]) / (xs[k] - xs[k - 1])
-        return math.exp(ys[k - 1] + t * (ys[k] - ys[k - 1])), r
+    for r in [near] + [r for r in sorted(rhos, reverse=True) if r < near]:
+        v = at_density(table, r, sigma)
+        if v:
+            return v, r
     return None, None
 
 

@@ -83,8 +83,9 @@
 //! into its first row with the spread between the seeds in the error
 //! ([`average_seeds`]); dilute points,
 //! `inv_eta > 0.5 Lx Ly` (half the no-contact value `D_gamma Lx Ly`: not in the
-//! critical regime); `sigma` above `--sigma-max`; where the same `(rho, sigma)`
-//! was run at several `N`, all but the largest `N` (finite size); during the
+//! critical regime); `sigma` above `--sigma-max`; where a density was run at
+//! several `N`, all but its main `N`, the one with the most points there (the
+//! largest among equals; [`main_n_per_rho`]: finite size); during the
 //! fit, points with `|rho - rho_c|` above `--rho-window`; and at the end the
 //! points that had no neighbours at the fitted parameters. A missing or
 //! non-positive `inv_eta_err` is replaced by the median relative error of the
@@ -386,6 +387,31 @@ fn mean_with_spread(
     )
 }
 
+/// At each density, the N of its collapse curve: the N with the most points
+/// there, the largest N among equals. (A sweep that adds other N at one
+/// stress, for Fig. 1a, does not cut a density's curve into pieces.)
+pub fn main_n_per_rho<P: std::ops::Deref<Target = Point>>(points: &[P]) -> Vec<(f64, usize)> {
+    let mut counts: Vec<(f64, usize, usize)> = Vec::new();
+    for p in points {
+        match counts
+            .iter_mut()
+            .find(|(r, n, _)| same(*r, p.rho) && *n == p.n)
+        {
+            Some(c) => c.2 += 1,
+            None => counts.push((p.rho, p.n, 1)),
+        }
+    }
+    let mut main: Vec<(f64, usize, usize)> = Vec::new();
+    for (rho, n, k) in counts {
+        match main.iter_mut().find(|(r, _, _)| same(*r, rho)) {
+            Some(m) if (k, n) > (m.2, m.1) => *m = (rho, n, k),
+            Some(_) => {}
+            None => main.push((rho, n, k)),
+        }
+    }
+    main.into_iter().map(|(r, n, _)| (r, n)).collect()
+}
+
 /// Applies the selection rules of the module docs that do not depend on the
 /// fit (everything except `--rho-window` and overlap), after averaging the
 /// repeated seeds of a state point ([`average_seeds`]).
@@ -425,21 +451,23 @@ pub fn select(points: &[Point], opts: &FitOptions) -> Selection {
     let (merged, averaged) = average_seeds(&valid);
     sel.excluded.extend(averaged);
     let valid: Vec<&Point> = merged.iter().collect();
+    let main = main_n_per_rho(&valid);
     for p in &valid {
-        let bigger = valid
+        let n = main
             .iter()
-            .filter(|q| q.n > p.n && same(q.rho, p.rho) && same(q.sigma, p.sigma))
-            .map(|q| q.n)
-            .max();
-        match bigger {
-            Some(n) => sel.excluded.push((
+            .find(|(r, _)| same(*r, p.rho))
+            .map_or(p.n, |(_, n)| *n);
+        if n == p.n {
+            sel.usable.push((*p).clone());
+        } else {
+            sel.excluded.push((
                 p.index,
                 format!(
-                    "finite size: the same (rho, sigma) was run at N = {n} (> {})",
-                    p.n
+                    "finite size: one N per density, and at rho = {} it is N = {n} (the N with \
+                     the most stresses there, then the largest), not {}",
+                    p.rho, p.n
                 ),
-            )),
-            None => sel.usable.push((*p).clone()),
+            ));
         }
     }
     sel.excluded.sort_by_key(|e| e.0);
@@ -2158,6 +2186,21 @@ mod tests {
     }
 
     #[test]
+    fn each_density_keeps_the_n_with_most_points_then_the_largest() {
+        let pts = [
+            point(0, 256, 0.82, 1e-4, 0.5),
+            point(1, 256, 0.82, 1e-3, 2.0),
+            point(2, 1024, 0.82, 1e-4, 0.6),
+            point(3, 256, 0.83, 1e-4, 0.4),
+            point(4, 1024, 0.83, 1e-4, 0.45),
+            point(5, 64, 0.84, 1e-4, 0.1),
+        ];
+        let refs: Vec<&Point> = pts.iter().collect();
+        let main = main_n_per_rho(&refs);
+        assert_eq!(main, vec![(0.82, 256), (0.83, 1024), (0.84, 64)]);
+    }
+
+    #[test]
     fn selection_gives_each_exclusion_its_reason() {
         let mut pts = vec![
             point(0, 256, 0.82, 1e-4, 0.5),
@@ -2193,12 +2236,12 @@ mod tests {
         assert!(reason(5).starts_with("dilute"), "{}", reason(5));
         assert!(reason(6).starts_with("no inv_eta"));
         assert!(reason(7).starts_with("sigma above --sigma-max"));
-        // N = 256 at (0.82, 1e-3) loses to N = 1024; the jammed N = 2048 does
-        // not count (the largest N among the flowing runs is kept).
-        assert!(reason(1).starts_with("finite size"), "{}", reason(1));
-        assert!(reason(1).contains("N = 1024"));
+        // At rho = 0.82 N = 256 has two flowing points and N = 1024 one: the
+        // density's curve is N = 256's; the jammed N = 2048 does not count.
+        assert!(reason(2).starts_with("finite size"), "{}", reason(2));
+        assert!(reason(2).contains("N = 256"));
         let kept: Vec<usize> = sel.usable.iter().map(|p| p.index).collect();
-        assert_eq!(kept, vec![0, 2, 8]);
+        assert_eq!(kept, vec![0, 1, 8]);
         assert_eq!(sel.excluded.len() + sel.usable.len(), pts.len());
         // A flowing run with inv_eta = 0 is not a flowing state either.
         let mut z = point(0, 64, 0.8, 1e-3, 0.0);

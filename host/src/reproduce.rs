@@ -63,8 +63,13 @@ sigma = { geomspace = [1.58e-4, 8e-3, 7] }
 seed = 1
 "#;
 
-/// The default preset: the paper's rule N = 1024 below rho = 0.844 and 2048
-/// above, stresses 2e-4 .. 4e-3, longer runs. Hours on a workstation.
+/// The default preset: the paper's sizes and window. Figs. 2-4: N = 1024
+/// below rho = 0.844 and 2048 above (the paper's rule), twelve densities
+/// (0.830, 0.834 and 0.838 are the g(x) inset's), stresses 1e-4 .. 4e-3,
+/// strain 10. Fig. 1: sigma = 1e-5 at N = 64 ... 1024 below rho_c (strain 3:
+/// each of these points costs as much as a decade of the others), where a
+/// finite system has not jammed yet at these sizes. About one night on 2
+/// cores (README, "Reproducing the paper").
 pub const FULL: &str = r#"# shearjam reproduce: the paper's sizes (N = 1024 below rho = 0.844, 2048 above)
 [run]
 strain = 10
@@ -73,10 +78,39 @@ jam_tol = 1e-5
 checkpoint_every = 120
 
 [grid]
-n = 1024
-rho = [0.80, 0.81, 0.82, 0.83, 0.835, 0.84, 0.845, 0.85, 0.86, 0.87, 0.88]
-sigma = { geomspace = [2e-4, 4e-3, 6] }
+n = [64, 128, 256, 512, 1024]
+rho = [0.80, 0.81, 0.82, 0.83, 0.834, 0.838, 0.84, 0.845, 0.85, 0.86, 0.87, 0.88]
+sigma = [1e-5, 1e-4, 1.9e-4, 3.6e-4, 6.9e-4, 1.3e-3, 2.3e-3, 4e-3]
 seed = 1
+
+# Fig. 1: the smaller systems at sigma = 1e-5 only, and sigma = 1e-5 only
+# where the flow is fast enough to average (rho <= 0.834; at 0.838 one point
+# would cost more than the rest of Fig. 1).
+[[rule]]
+when = "n != 1024 and sigma > 2e-5"
+skip = true
+
+[[rule]]
+when = "sigma < 2e-5 and rho > 0.835"
+skip = true
+
+[[rule]]
+when = "sigma < 2e-5"
+set = { strain = 3, transient = 1 }
+
+# Above rho_c the flow slows down as sigma falls (Fig. 2's concave branch):
+# the smallest stresses there are left out where a point would take days.
+[[rule]]
+when = "rho > 0.844 and sigma < 1.5e-4"
+skip = true
+
+[[rule]]
+when = "rho > 0.855 and sigma < 3e-4"
+skip = true
+
+[[rule]]
+when = "rho > 0.865 and sigma < 6e-4"
+skip = true
 
 [[rule]]
 when = "rho >= 0.844"
@@ -377,6 +411,10 @@ fn render_report(r: &ReportInput) -> String {
         }
     }
 
+    if let Some(f) = fit.filter(|_| !undetermined) {
+        s.push_str(&against_targets(f, r.points));
+    }
+
     let _ = writeln!(s, "## Figures\n");
     match r.plots {
         Ok(p) => {
@@ -466,6 +504,83 @@ fn render_report(r: &ReportInput) -> String {
         "- Time step: chosen from the measured stability limit of each state (docs/model.md in the repository, section 6) rather \
          than the paper's dt ~ 1/N; runs with an unstable step are refused, not reported."
     );
+    s
+}
+
+/// How far from the paper each fitted value may be and still reproduce it:
+/// the paper's own error bars (rho_c: the later work's shift of 0.002 plus
+/// margin).
+const TARGETS: [(&str, f64, f64); 4] = [
+    ("rho_c", 0.8415, 0.003),
+    ("beta", 1.65, 0.2),
+    ("Delta", 1.2, 0.2),
+    ("nu", 0.6, 0.1),
+];
+
+/// The section that says which of the paper's values the fit reproduces
+/// within [`TARGETS`], and for those it does not, the measured reason.
+fn against_targets(f: &CollapseFit, points: &[table::Point]) -> String {
+    let mut s = String::from("## Against the paper's error bars\n\n");
+    let _ = writeln!(
+        s,
+        "| quantity | paper | reproduced if within | ours | reached |"
+    );
+    let _ = writeln!(s, "|---|---|---|---|---|");
+    let ours = [Some(f.rho_c), Some(f.beta), Some(f.delta), f.nu];
+    let mut missed = Vec::new();
+    for ((label, paper, tol), est) in TARGETS.iter().zip(ours) {
+        let (text, reached) = match est {
+            Some(e) => {
+                let ok = (e.value - paper).abs() <= *tol;
+                (fmt_est(&e), if ok { "yes" } else { "no" })
+            }
+            None => ("not fitted".to_string(), "no"),
+        };
+        if reached == "no" {
+            missed.push(*label);
+        }
+        let _ = writeln!(s, "| {label} | {paper} | ± {tol} | {text} | {reached} |");
+    }
+    s.push('\n');
+    if missed.contains(&"nu") {
+        // The g(x) minimum cannot lie beyond half the box: where xi comes
+        // near L/2 the 1/xi collapse saturates and nu is biased.
+        let used: Vec<&table::Point> = points
+            .iter()
+            .filter(|p| f.used.contains(&p.index) && p.xi.is_some())
+            .collect();
+        let ratio = |p: &table::Point| {
+            let half = p.area.map_or(f64::NAN, |a| 0.5 * a.sqrt());
+            p.xi.unwrap_or(f64::NAN) / half
+        };
+        let near = used.iter().filter(|p| ratio(p) > 0.5).count();
+        let worst = used
+            .iter()
+            .map(|p| ratio(p))
+            .filter(|r| r.is_finite())
+            .fold(0.0, f64::max);
+        let nmin = used.iter().map(|p| p.n).min().unwrap_or(0);
+        let _ = writeln!(
+            s,
+            "nu is not reproduced: of the {} fitted points with a xi, {near} have xi beyond a \
+             quarter of the box (xi > L/4), and the largest reaches {worst:.2} of L/2, the \
+             farthest a minimum of g(x) can lie. At N = {nmin} the box is too small for the \
+             correlation length near rho_c: 1/xi saturates near 2/L there instead of vanishing \
+             as |rho - rho_c|^nu, which biases nu, and the spread between seeds is large. The \
+             paper's N = 1024 box is twice as wide (the default preset).\n",
+            used.len()
+        );
+    }
+    for label in missed.iter().filter(|l| **l != "nu") {
+        let _ = writeln!(
+            s,
+            "{label} is outside the paper's error bar: see the window refits above (how it moves \
+             with the densities nearest rho_c and the largest stresses) and the notes of the fit.\n"
+        );
+    }
+    if missed.is_empty() {
+        let _ = writeln!(s, "All four are within the paper's error bars.\n");
+    }
     s
 }
 

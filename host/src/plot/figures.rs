@@ -14,9 +14,11 @@
 //!   counted in the notes);
 //! - rows that repeat a state point (other seeds) are drawn once, averaged
 //!   as the fit averages them ([`crate::analysis::average_seeds`]);
-//! - Figs. 2, 3 and 4 use, at each density, the largest N that has drawable
-//!   points (the paper's "systems large enough that finite size effects are
-//!   negligible"); one density keeps one colour and marker in all three;
+//! - Figs. 2, 3 and 4 use, at each density, the fit's main N there: the N
+//!   with the most drawable points, the largest among equals (the paper's
+//!   one N per density, "large enough that finite size effects are
+//!   negligible"; the other N of a Fig. 1a series stay in Fig. 1a); one
+//!   density keeps one colour and marker in all three;
 //! - with a fit, points above `rho_c` are filled and points below are open;
 //!   points the fit did not use are drawn faded in Fig. 3.
 
@@ -258,15 +260,10 @@ impl<'a> Data<'a> {
         format!("ρ = {rho:.d$}")
     }
 
-    /// At each density, the drawable points of the largest N there.
-    fn largest_n_per_rho(&self) -> Vec<&'a Point> {
-        let mut best: Vec<(f64, usize)> = Vec::new();
-        for p in &self.drawable {
-            match best.iter_mut().find(|(r, _)| same(*r, p.rho)) {
-                Some((_, n)) => *n = (*n).max(p.n),
-                None => best.push((p.rho, p.n)),
-            }
-        }
+    /// At each density, the drawable points of its main N (the N with the
+    /// most points there, the largest among equals: the fit's rule).
+    fn main_n_per_rho(&self) -> Vec<&'a Point> {
+        let best = crate::analysis::main_n_per_rho(&self.drawable);
         self.drawable
             .iter()
             .copied()
@@ -601,7 +598,7 @@ fn inv_xi(p: &Point) -> Option<f64> {
 }
 
 fn fig2(data: &Data) -> Result<Figure<Row>, String> {
-    let pts = data.largest_n_per_rho();
+    let pts = data.main_n_per_rho();
     if pts.is_empty() {
         return Err("fig2 skipped: no drawable points".into());
     }
@@ -643,7 +640,7 @@ fn fig2(data: &Data) -> Result<Figure<Row>, String> {
     panel.legend_notes.extend(data.jammed_note());
     let rows = panel_rows(&panel);
     notes.push(format!(
-        "fig2: {} points at {} densities (the largest N at each)",
+        "fig2: {} points at {} densities (the main N at each)",
         rows.len(),
         panel.series.len()
     ));
@@ -682,7 +679,7 @@ fn fig3(data: &Data) -> Result<Figure<Row>, String> {
         return Err("fig3 skipped: the collapse needs the fit (--fit FIT.json)".into());
     };
     let (rho_c, beta, delta) = (fit.rho_c.value, fit.beta.value, fit.delta.value);
-    let pts = data.largest_n_per_rho();
+    let pts = data.main_n_per_rho();
     let mut at_rho_c = 0;
     let mut rows = Vec::new();
     for p in &pts {
@@ -821,19 +818,31 @@ fn gx_panel(data: &Data, sweep_dir: &Path, notes: &mut Vec<String>) -> (Panel<Ro
         let key = (p.n, (p.sigma.log10() * 1e6).round() as i64);
         groups.entry(key).or_default().push(p);
     }
-    let best = groups.into_iter().max_by(|(ka, a), (kb, b)| {
-        a.len()
-            .cmp(&b.len())
-            .then(ka.0.cmp(&kb.0))
-            .then(kb.1.cmp(&ka.1))
-    });
+    // The paper's inset (N = 1024, sigma = 1e-4) when the sweep has it; else
+    // the group with most densities, then largest N, then smallest sigma.
+    let paper_key = (PAPER_INSET.0, (PAPER_INSET.1.log10() * 1e6).round() as i64);
+    let best = match groups.remove_entry(&paper_key) {
+        Some(paper) => Some(paper),
+        None => groups.into_iter().max_by(|(ka, a), (kb, b)| {
+            a.len()
+                .cmp(&b.len())
+                .then(ka.0.cmp(&kb.0))
+                .then(kb.1.cmp(&ka.1))
+        }),
+    };
     let Some((_, mut group)) = best else {
         panel.message = Some("no point with gx.csv and ξ".into());
         notes.push("fig4: no point has both gx.csv and xi: no g(x) panel".into());
         return (panel, csv);
     };
     group.sort_by(|a, b| a.rho.total_cmp(&b.rho));
+    let paper: Vec<&Point> = PAPER_INSET
+        .2
+        .iter()
+        .filter_map(|&rho| group.iter().copied().find(|p| same(p.rho, rho)))
+        .collect();
     let chosen: Vec<&Point> = match group.len() {
+        _ if paper.len() == PAPER_INSET.2.len() => paper,
         0..=3 => group.clone(),
         n => vec![group[0], group[n / 2], group[n - 1]],
     };
@@ -910,6 +919,9 @@ fn gx_panel(data: &Data, sweep_dir: &Path, notes: &mut Vec<String>) -> (Panel<Ro
     (panel, csv)
 }
 
+/// The paper's g(x) inset (Fig. 4): N, sigma and the three densities.
+const PAPER_INSET: (usize, f64, [f64; 3]) = (1024, 1e-4, [0.830, 0.834, 0.838]);
+
 fn fig4(data: &Data, sweep_dir: &Path) -> Result<Figure<Row>, String> {
     let Some(fit) = data.fit else {
         return Err("fig4 skipped: the collapse needs the fit (--fit FIT.json)".into());
@@ -923,7 +935,7 @@ fn fig4(data: &Data, sweep_dir: &Path) -> Result<Figure<Row>, String> {
     let mut own_notes = Vec::new();
     let mut csvs = Vec::new();
     let pts: Vec<&Point> = data
-        .largest_n_per_rho()
+        .main_n_per_rho()
         .into_iter()
         .filter(|p| p.xi.is_some_and(|x| x.is_finite() && x > 0.0))
         .collect();

@@ -61,12 +61,14 @@ struct Cond {
     value: f64,
 }
 
-/// One `[[rule]]`: when every condition holds, `set` the keys.
+/// One `[[rule]]`: when every condition holds, `set` the keys, or (with
+/// `skip = true`) leave the point out of the sweep.
 #[derive(Clone, Debug, PartialEq)]
 struct Rule {
     when_text: String,
     when: Vec<Cond>,
     set: Vec<(String, toml::Value)>,
+    skip: bool,
 }
 
 /// A parsed sweep file.
@@ -79,12 +81,73 @@ pub struct Sweep {
 }
 
 impl Sweep {
-    /// The number of points the grid gives (rules change values, not the
-    /// count); `None` beyond `usize`.
+    /// The number of points the sweep plans: the grid's cells less those a
+    /// `skip` rule leaves out; `None` beyond [`MAX_POINTS`] cells or where a
+    /// rule cannot be evaluated (planning says why).
     pub fn points(&self) -> Option<usize> {
-        self.grid
+        let cells = self
+            .grid
             .iter()
             .try_fold(1usize, |acc, (_, v)| acc.checked_mul(v.len()))
+            .filter(|&t| t <= MAX_POINTS)?;
+        if self.rules.iter().all(|r| !r.skip) {
+            return Some(cells);
+        }
+        let defaults = defaults();
+        let mut kept = 0;
+        for cell in 0..cells {
+            kept += usize::from(self.cell(cell, &defaults).ok()?.is_some());
+        }
+        Some(kept)
+    }
+
+    /// The values of grid cell `cell` (mixed radix, the last key fastest)
+    /// after the rules in order; `None` when a `skip` rule leaves it out.
+    fn cell(
+        &self,
+        cell: usize,
+        defaults: &toml::Table,
+    ) -> Result<Option<Vec<(String, toml::Value)>>, String> {
+        let mut rest = cell;
+        let mut values: Vec<(String, toml::Value)> = Vec::new();
+        for (key, list) in self.grid.iter().rev() {
+            values.push((key.clone(), list[rest % list.len()].clone()));
+            rest /= list.len();
+        }
+        values.reverse();
+        for (r, rule) in self.rules.iter().enumerate() {
+            let mut fires = true;
+            for c in &rule.when {
+                let v = values
+                    .iter()
+                    .find(|(k, _)| *k == c.key)
+                    .map(|(_, v)| v)
+                    .or_else(|| self.run.get(&c.key))
+                    .or_else(|| defaults.get(&c.key));
+                let x = v.and_then(number).ok_or_else(|| {
+                    format!(
+                        "rule {}: when = {:?}: {} has no numeric value at grid cell {cell} ({})",
+                        r + 1,
+                        rule.when_text,
+                        c.key,
+                        describe(&values)
+                    )
+                })?;
+                fires &= c.op.holds(x, c.value);
+            }
+            if fires && rule.skip {
+                return Ok(None);
+            }
+            if fires {
+                for (k, v) in &rule.set {
+                    match values.iter_mut().find(|(key, _)| key == k) {
+                        Some(slot) => slot.1 = v.clone(),
+                        None => values.push((k.clone(), v.clone())),
+                    }
+                }
+            }
+        }
+        Ok(Some(values))
     }
 }
 
@@ -408,14 +471,32 @@ fn grid_values(key: &str, value: &toml::Value, integer: bool) -> Result<Vec<toml
 
 fn parse_rule(number: usize, item: &toml::Value) -> Result<Rule, String> {
     let here = format!("rule {number}");
-    let t = item
-        .as_table()
-        .ok_or_else(|| format!("{here}: expected a [[rule]] table with `when` and `set`"))?;
-    if let Some(k) = t.keys().find(|k| !matches!(k.as_str(), "when" | "set")) {
+    let t = item.as_table().ok_or_else(|| {
+        format!("{here}: expected a [[rule]] table with `when` and `set` or `skip = true`")
+    })?;
+    if let Some(k) = t
+        .keys()
+        .find(|k| !matches!(k.as_str(), "when" | "set" | "skip"))
+    {
         return Err(format!(
-            "{here}: unknown key {k:?} (a rule has `when` and `set`)"
+            "{here}: unknown key {k:?} (a rule has `when`, and `set` or `skip = true`)"
         ));
     }
+    let skip = match t.get("skip") {
+        None => false,
+        Some(toml::Value::Boolean(true)) if t.get("set").is_none() => true,
+        Some(toml::Value::Boolean(true)) => {
+            return Err(format!(
+                "{here}: both `set` and `skip = true`: a skipped point has nothing to set"
+            ))
+        }
+        Some(other) => {
+            return Err(format!(
+                "{here}: skip = {}: expected true (leave the matching points out), or no `skip`",
+                show(other)
+            ))
+        }
+    };
     let when_text = match t.get("when") {
         Some(toml::Value::String(s)) => s.clone(),
         Some(other) => {
@@ -453,6 +534,7 @@ fn parse_rule(number: usize, item: &toml::Value) -> Result<Rule, String> {
         });
     }
     let set = match t.get("set") {
+        None if skip => Vec::new(),
         Some(toml::Value::Table(s)) if !s.is_empty() => {
             let mut out = Vec::new();
             for (k, v) in s {
@@ -478,12 +560,17 @@ fn parse_rule(number: usize, item: &toml::Value) -> Result<Rule, String> {
                 show(other)
             ))
         }
-        None => return Err(format!("{here}: no `set` (e.g. set = {{ n = 2048 }})")),
+        None => {
+            return Err(format!(
+                "{here}: no `set` (e.g. set = {{ n = 2048 }}) and no `skip = true`"
+            ))
+        }
     };
     Ok(Rule {
         when_text,
         when,
         set,
+        skip,
     })
 }
 
@@ -570,44 +657,12 @@ pub fn expand(sweep: &Sweep, base: &Path) -> Result<Plan, String> {
     let mut points = Vec::with_capacity(total);
     let mut ids: BTreeMap<String, usize> = BTreeMap::new();
     let mut all_keys: BTreeSet<(usize, String)> = BTreeSet::new();
-    for index in 0..total {
-        // Mixed radix, the last key fastest.
-        let mut rest = index;
-        let mut values: Vec<(String, toml::Value)> = Vec::new();
-        for (key, list) in sweep.grid.iter().rev() {
-            values.push((key.clone(), list[rest % list.len()].clone()));
-            rest /= list.len();
-        }
-        values.reverse();
-        for (r, rule) in sweep.rules.iter().enumerate() {
-            let mut fires = true;
-            for c in &rule.when {
-                let v = values
-                    .iter()
-                    .find(|(k, _)| *k == c.key)
-                    .map(|(_, v)| v)
-                    .or_else(|| sweep.run.get(&c.key))
-                    .or_else(|| defaults.get(&c.key));
-                let x = v.and_then(number).ok_or_else(|| {
-                    format!(
-                        "rule {}: when = {:?}: {} has no numeric value at point {index} ({})",
-                        r + 1,
-                        rule.when_text,
-                        c.key,
-                        describe(&values)
-                    )
-                })?;
-                fires &= c.op.holds(x, c.value);
-            }
-            if fires {
-                for (k, v) in &rule.set {
-                    match values.iter_mut().find(|(key, _)| key == k) {
-                        Some(slot) => slot.1 = v.clone(),
-                        None => values.push((k.clone(), v.clone())),
-                    }
-                }
-            }
-        }
+    for cell in 0..total {
+        let Some(mut values) = sweep.cell(cell, &defaults)? else {
+            continue;
+        };
+        // Points are numbered as kept (skipped grid cells leave no gap).
+        let index = points.len();
         values.sort_by(|a, b| key_rank(&a.0).cmp(&key_rank(&b.0)));
         let mut table = sweep.run.clone();
         for (k, v) in &values {
@@ -639,6 +694,11 @@ pub fn expand(sweep: &Sweep, base: &Path) -> Result<Plan, String> {
             config: resolved.config,
         });
     }
+    if points.is_empty() {
+        return Err(format!(
+            "the rules skip every one of the grid's {total} points: nothing to run"
+        ));
+    }
     Ok(Plan {
         keys: all_keys.into_iter().map(|(_, k)| k).collect(),
         points,
@@ -655,6 +715,35 @@ mod tests {
 
     fn values(p: &PlannedPoint, key: &str) -> toml::Value {
         p.values.iter().find(|(k, _)| k == key).unwrap().1.clone()
+    }
+
+    #[test]
+    fn skip_rules_leave_points_out_and_number_the_rest() {
+        let p = plan_of(
+            "[run]\nstrain = 1\ntransient = 0.1\n[grid]\nn = [64, 256]\nsigma = [1e-4, 1e-3]\nrho = 0.8\n\
+             [[rule]]\nwhen = \"n != 256 and sigma > 2e-4\"\nskip = true\n",
+        )
+        .unwrap();
+        let ids: Vec<&str> = p.points.iter().map(|p| p.id.as_str()).collect();
+        assert_eq!(
+            ids,
+            [
+                "n64_rho0.8_sigma1e-4",
+                "n256_rho0.8_sigma1e-4",
+                "n256_rho0.8_sigma1e-3"
+            ]
+        );
+        let index: Vec<usize> = p.points.iter().map(|p| p.index).collect();
+        assert_eq!(index, [0, 1, 2]);
+        // A rule that skips everything, or mixes skip with set, is refused.
+        let all = plan_of("[grid]\nrho = [0.8, 0.9]\n[[rule]]\nwhen = \"rho > 0\"\nskip = true\n");
+        assert!(all.unwrap_err().contains("skip every one"));
+        let both = plan_of(
+            "[grid]\nrho = 0.8\n[[rule]]\nwhen = \"rho > 0\"\nskip = true\nset = { n = 64 }\n",
+        );
+        assert!(both.unwrap_err().contains("both `set` and `skip = true`"));
+        let bad = plan_of("[grid]\nrho = 0.8\n[[rule]]\nwhen = \"rho > 0\"\nskip = 1\n");
+        assert!(bad.unwrap_err().contains("skip = 1: expected true"));
     }
 
     #[test]
