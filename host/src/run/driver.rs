@@ -116,7 +116,7 @@ pub(super) fn run_loop<S: Scalar, N: Neighbours<S>>(
 }
 
 /// The kernel system of a run state.
-fn build_system<S: Scalar>(st: &RunState) -> Result<System<S, Vec<S>>> {
+pub(super) fn build_system<S: Scalar>(st: &RunState) -> Result<System<S, Vec<S>>> {
     let k = &st.kin;
     let conv = |v: &[f64]| v.iter().map(|&a| S::from_f64(a)).collect::<Vec<S>>();
     let geom = LeesEdwards::new(S::from_f64(k.lx), S::from_f64(k.ly), S::from_f64(k.gamma))

@@ -11,10 +11,12 @@ mod driver;
 mod feasible;
 mod limits;
 mod outputs;
+mod own;
 mod state;
 mod summary;
 mod timestep;
 
+pub use own::{own_loop, OwnLoop};
 pub use state::RunState;
 pub use summary::{failed_checks, status_in, Summary};
 pub use timestep::RECHECK_STEPS;

@@ -1,0 +1,83 @@
+"""shearjam.System: the kernel stepped by hand gives the run's numbers."""
+
+import numpy as np
+import pytest
+
+import shearjam
+
+from test_run import assert_same_bits, bits
+
+
+@pytest.mark.parametrize("cfg", [
+    dict(n=32, rho=0.84, sigma=2e-3, time=4.0, transient=0.0, sample_every=1, seed=5),
+    dict(n=32, rho=0.86, ensemble="rate", rate=1e-3, integrator="heun", time=6.0,
+         transient=0.0, sample_every=1, seed=3, dt=0.02),
+], ids=["stress-ros2-auto-dt", "rate-heun-dt"])
+def test_steps_reproduce_the_runs_timeseries(cfg):
+    res = shearjam.run(**cfg)
+    steps = res.summary["steps"]
+    assert 50 < steps < 1000  # below the run's first stability re-check
+    sys = shearjam.System(**cfg)
+    assert bits(sys.dt) == bits(res.summary["dt"])
+    assert sys.n == cfg["n"] and len(sys) == cfg["n"]
+    inv_n = 1.0 / sys.n
+    ts = res.timeseries
+    assert len(ts["time"]) == steps
+    for i in range(steps):
+        m = sys.measure()
+        assert bits(ts["time"][i]) == bits(sys.time)
+        assert bits(ts["strain"][i]) == bits(m["strain"]) == bits(sys.strain)
+        rep = sys.step()
+        row = dict(gamma_dot=rep["gamma_dot"], energy_per_particle=rep["energy"] * inv_n,
+                   pressure=rep["pressure"], p_xy=rep["p_xy"],
+                   contact_number=2.0 * rep["contacts"] * inv_n, max_speed=rep["max_speed"])
+        for k, v in row.items():
+            assert bits(ts[k][i]) == bits(v), "step %d: %s" % (i + 1, k)
+        # measure() before the step is the state the step started from.
+        assert m["contacts"] == rep["contacts"]
+        for k in ["energy", "pressure", "p_xy", "max_speed"]:
+            assert m[k] == pytest.approx(rep[k], rel=1e-12, abs=1e-300), k
+        if cfg.get("ensemble") == "rate":
+            assert m["gamma_dot"] == cfg["rate"]
+    assert sys.steps == steps
+    assert_same_bits(sys.positions, res.final["positions"], "final positions")
+    assert_same_bits(sys.radius, res.final["radii"], "radii")
+    assert_same_bits(sys.box, res.final["box"], "box")
+    assert bits(sys.strain) == bits(res.summary["strain"])
+
+
+def test_views_share_the_kernels_memory_and_are_read_only():
+    sys = shearjam.System(n=64, rho=0.84, sigma=1e-3, seed=1)
+    x = sys.x
+    assert x.shape == (64,) and x.dtype == np.float64
+    assert not x.flags.writeable
+    with pytest.raises(ValueError):
+        x[0] = 1.0
+    assert np.shares_memory(x, sys.x)
+    pos = sys.positions
+    assert pos.shape == (64, 2) and not np.shares_memory(pos, x)
+    before = x.copy()
+    e0 = sys.measure()["energy"]
+    sys.step(50)
+    # The view shows the new state; the copy does not.
+    assert not np.array_equal(x, before)
+    assert_same_bits(x, sys.positions[:, 0], "x view")
+    assert_same_bits(pos[:, 0], before, "copy")
+    assert sys.measure()["energy"] < e0  # a random packing relaxes
+    del sys
+    assert np.isfinite(x).all()  # the view keeps the System alive
+    radius = shearjam.System(n=16, rho=0.8).radius
+    assert radius.min() == 0.5 and radius.max() == 0.7
+
+
+def test_step_and_dt_refuse_bad_values():
+    sys = shearjam.System(n=16, rho=0.8)
+    with pytest.raises(ValueError, match="k = 0"):
+        sys.step(0)
+    with pytest.raises(ValueError, match="dt = -1"):
+        sys.dt = -1.0
+    sys.dt = 0.01
+    assert sys.dt == 0.01
+    with pytest.raises(ValueError, match="f64 only"):
+        shearjam.System(n=16, scalar="f32")
+    assert "n=16" in repr(sys)
