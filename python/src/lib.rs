@@ -334,25 +334,37 @@ impl PySystem {
     /// quantities of a `timeseries.csv` row: `gamma_dot` (the strain the
     /// step advanced, over dt), and at the step's start `energy`,
     /// `pressure`, `p_xy`, `contacts` (pairs), `max_speed`, and
-    /// `gamma_dot_start`. Ctrl-C stops between steps (KeyboardInterrupt).
+    /// `gamma_dot_start`. The GIL is released while it steps (do not read
+    /// the views from another thread meanwhile); Ctrl-C stops it between
+    /// steps (KeyboardInterrupt), the steps taken kept.
     #[pyo3(signature = (k=1))]
     fn step<'py>(&mut self, py: Python<'py>, k: u64) -> PyResult<Bound<'py, PyDict>> {
         if k == 0 {
             return Err(PyValueError::new_err("k = 0: step takes k >= 1 steps"));
         }
+        let (sys, cells, dt, method) = (&mut self.sys, &mut self.cells, self.dt, self.integrator);
+        let (steps, time) = (&mut self.steps, &mut self.time);
         let mut last = None;
-        for i in 0..k {
-            if i > 0 && i % STEP_SIGNAL_POLL == 0 {
+        let mut left = k;
+        while left > 0 {
+            // A chunk of steps with the GIL released, then a look for Ctrl-C.
+            let chunk = left.min(STEP_SIGNAL_POLL);
+            let rep = py.detach(|| {
+                let mut rep = None;
+                for _ in 0..chunk {
+                    let r = shearjam::dispatch::step(sys, cells, dt, method)
+                        .map_err(|e| format!("step {}: {e}", *steps + 1))?;
+                    *steps += 1;
+                    *time += dt;
+                    rep = Some(r);
+                }
+                Ok::<_, String>(rep)
+            });
+            last = rep.map_err(PyRuntimeError::new_err)?;
+            left -= chunk;
+            if left > 0 {
                 py.check_signals()?;
             }
-            let rep =
-                shearjam::dispatch::step(&mut self.sys, &mut self.cells, self.dt, self.integrator)
-                    .map_err(|e| {
-                        PyRuntimeError::new_err(format!("step {}: {e}", self.steps + 1))
-                    })?;
-            self.steps += 1;
-            self.time += self.dt;
-            last = Some(rep);
         }
         let rep = last.expect("k >= 1 steps were taken");
         let d = PyDict::new(py);

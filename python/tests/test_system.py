@@ -33,10 +33,12 @@ def test_steps_reproduce_the_runs_timeseries(cfg):
                    contact_number=2.0 * rep["contacts"] * inv_n, max_speed=rep["max_speed"])
         for k, v in row.items():
             assert bits(ts[k][i]) == bits(v), "step %d: %s" % (i + 1, k)
-        # measure() before the step is the state the step started from.
+        # measure() before the step is the state the step started from,
+        # bit for bit.
         assert m["contacts"] == rep["contacts"]
         for k in ["energy", "pressure", "p_xy", "max_speed"]:
-            assert m[k] == pytest.approx(rep[k], rel=1e-12, abs=1e-300), k
+            assert bits(m[k]) == bits(rep[k]), "step %d: measure()'s %s" % (i + 1, k)
+        assert bits(m["gamma_dot"]) == bits(rep["gamma_dot_start"])
         if cfg.get("ensemble") == "rate":
             assert m["gamma_dot"] == cfg["rate"]
     assert sys.steps == steps
@@ -81,3 +83,24 @@ def test_step_and_dt_refuse_bad_values():
     with pytest.raises(ValueError, match="f64 only"):
         shearjam.System(n=16, scalar="f32")
     assert "n=16" in repr(sys)
+
+
+def test_ctrl_c_stops_a_long_step_between_steps():
+    import os
+    import signal
+    import threading
+
+    sys = shearjam.System(n=256, rho=0.84, sigma=1e-3)
+    timer = threading.Timer(0.3, os.kill, (os.getpid(), signal.SIGINT))
+    timer.start()
+    try:
+        with pytest.raises(KeyboardInterrupt):
+            sys.step(10**9)
+    finally:
+        timer.cancel()
+    assert 0 < sys.steps < 10**9
+    # Whole steps only: the system goes on.
+    before = sys.steps
+    sys.step(2)
+    assert sys.steps == before + 2
+    assert np.isfinite(sys.measure()["energy"])
