@@ -1,6 +1,7 @@
 """shearjam.load_sweep on a sweep the CLI planned and (partly) ran."""
 
 import json
+import os
 import subprocess
 import sys
 
@@ -63,8 +64,20 @@ def check_columns(cols, sweep):
     assert cols["rate"].dtype == np.float64 and np.isnan(cols["rate"]).all()
 
 
+def need_pandas():
+    """pandas, or a skip where it is not installed (a failure under CI=true,
+    as the project's other tests that need a tool)."""
+    try:
+        import pandas
+    except ImportError:
+        if os.environ.get("CI") == "true":
+            raise
+        pytest.skip("pandas is not installed (under CI=true this fails)")
+    return pandas
+
+
 def test_load_sweep_gives_a_typed_dataframe(sweep):
-    import pandas as pd
+    pd = need_pandas()
 
     df = shearjam.load_sweep(sweep)
     assert isinstance(df, pd.DataFrame)
