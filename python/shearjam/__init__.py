@@ -124,7 +124,8 @@ def run(out=None, *, allow_unstable=False, allow_long=False, progress=False, **c
     summary.json, timeseries.csv, gx.csv, final.xyz, trajectory.gsd, the
     checkpoint); without it the run goes to a temporary folder, deleted once
     read. ``allow_unstable``, ``allow_long``: the CLI's ``--allow-unstable``,
-    ``--allow-long``. ``progress``: the CLI's progress line on stderr.
+    ``--allow-long``. ``progress``: the CLI's progress line, on the
+    process's stderr (in a notebook: the terminal that runs it, not the cell).
 
     The GIL is released while it runs. Ctrl-C (KeyboardInterrupt) stops it
     cleanly: the run writes its checkpoint, and with ``out`` it continues
