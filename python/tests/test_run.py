@@ -217,3 +217,24 @@ def test_run_releases_the_gil():
     t.join()
     assert result["run"].summary["status"] == "done"
     assert count > 50000, "only %d loop turns while the run ran" % count
+
+
+def test_an_interrupted_run_resumes_with_the_cli_to_the_uninterrupted_result(cli, shearjam_bin, tmp_path):
+    import subprocess
+
+    cfg = dict(n=256, rho=0.84, sigma=1e-3, strain=8.0, transient=1.0, sample_every=50, seed=4)
+    timer = threading.Timer(0.3, os.kill, (os.getpid(), signal.SIGINT))
+    timer.start()
+    try:
+        with pytest.raises(KeyboardInterrupt):
+            shearjam.run(out=tmp_path / "py", **cfg)
+    finally:
+        timer.cancel()
+    assert not (tmp_path / "py" / "summary.json").exists()
+    p = subprocess.run([str(shearjam_bin), "run", "--quiet", "--resume", str(tmp_path / "py")],
+                       capture_output=True, text=True)
+    assert p.returncode == 0, p.stderr
+    cli(tmp_path / "cli", cfg)
+    for name in ["summary.json", "timeseries.csv", "gx.csv", "final.xyz"]:
+        assert (tmp_path / "py" / name).read_bytes() == (tmp_path / "cli" / name).read_bytes(), name
+    assert shearjam.load_run(tmp_path / "py").summary["status"] == "done"
