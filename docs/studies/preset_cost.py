@@ -45,18 +45,23 @@ def toml_value(text, key):
     return m.group(1).strip().strip('"') if m else None
 
 
-def measured(sweep):
-    """(rho, sigma) -> steps per unit strain of the finished points; None
-    for a jammed one."""
-    out = {}
-    for point in (Path(sweep) / "points").iterdir():
-        f = point / "summary.json"
-        if not f.exists():
-            continue
-        s = json.loads(f.read_text())
-        sps = None if s.get("jammed") or not s.get("strain") else s["steps"] / s["strain"]
-        out[(round(s["rho"], 6), s["sigma"])] = sps
-    return out
+def measured(sweeps):
+    """(rho, sigma) -> steps per unit strain of the finished points of the
+    sweeps (None for a jammed one); where several N ran one (rho, sigma),
+    the largest N that flowed (closest to the preset's sizes)."""
+    best = {}
+    for sweep in sweeps:
+        for point in (Path(sweep) / "points").iterdir():
+            f = point / "summary.json"
+            if not f.exists():
+                continue
+            s = json.loads(f.read_text())
+            sps = None if s.get("jammed") or not s.get("strain") else s["steps"] / s["strain"]
+            key = (round(s["rho"], 6), s["sigma"])
+            rank = (sps is not None, s["n"])
+            if key not in best or rank > best[key][0]:
+                best[key] = (rank, sps)
+    return {k: v for k, (_, v) in best.items()}
 
 
 def at_density(table, r, sigma):
@@ -99,7 +104,8 @@ def steps_per_strain(table, rho, sigma):
 def main():
     p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--preset", default="FULL", help="the constant's name in reproduce.rs")
-    p.add_argument("--from", dest="sweep", required=True, help="a finished sweep folder (e.g. runs/quick/sweep)")
+    p.add_argument("--from", dest="sweep", required=True, action="append",
+                   help="a finished sweep folder (e.g. runs/quick/sweep); repeat to combine several")
     p.add_argument("--bin", default=str(ROOT / "target" / "release" / "shearjam"))
     p.add_argument("--ns-ros2", type=float, default=40.6, help="ns per particle-step of a ROS2 step")
     p.add_argument("--ns-heun", type=float, default=29.9, help="ns per particle-step of a Heun step")
@@ -127,7 +133,7 @@ def main():
             rows.append({"n": n, "rho": rho, "sigma": sigma, "from_rho": used,
                          "steps_per_strain": sps, "ros2_s": ros2, "heun_s": heun})
     r, h = sum(x["ros2_s"] for x in rows), sum(x["heun_s"] for x in rows)
-    print(f"preset {a.preset}: {len(rows)} points, steps per strain from {a.sweep}")
+    print(f"preset {a.preset}: {len(rows)} points, steps per strain from {', '.join(a.sweep)}")
     print(f"ROS2: {r / 3600:.1f} core-hours, {r / 3600 / a.jobs:.1f} h on {a.jobs} workers")
     print(f"Heun: {h / 3600:.0f} core-hours, {h / 86400 / a.jobs:.1f} days on {a.jobs} workers "
           f"({h / r:.0f}x)")

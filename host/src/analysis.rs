@@ -1896,6 +1896,7 @@ pub mod synthetic {
                     xi_err: Some(truth.xi_noise * xi),
                     jammed: false,
                     stationary: Some(true),
+                    error_converged: Some(true),
                     area: None,
                 });
             }
@@ -1957,6 +1958,7 @@ mod tests {
             xi_err: None,
             jammed: false,
             stationary: Some(true),
+            error_converged: Some(true),
             area: Some(1000.0),
         }
     }

@@ -48,28 +48,40 @@ pub struct ReproduceArgs {
 /// overlap its neighbours' in the scaling variable) and below the stress at
 /// which a finite system's strain runs away (about 1e-2 at N = 256: the
 /// particles cannot carry it and gamma-dot grows to D_gamma A sigma), strain
-/// 6 with the default integrator (ROS2, whose step does not shrink with N).
-pub const QUICK: &str = r#"# shearjam reproduce --quick: the paper's model at N = 256
+/// 20 with the default integrator (ROS2, whose step does not shrink with N):
+/// about 300 correlation times of gamma-dot, where the blocking error
+/// converges for about half the points. Fig. 1a's N = 64, 128 and 512 at the
+/// smallest stress only, strain 6 (the fit and Figs. 2-4 use N = 256, the N
+/// with the most stresses at each density).
+pub const QUICK: &str = r#"# shearjam reproduce --quick: the paper's model at N = 256, and N = 64 ... 512 for Fig. 1a
 [run]
-strain = 6
+strain = 20
 transient = 1
 jam_tol = 1e-4
 checkpoint_every = 30
 
 [grid]
-n = 256
+n = [64, 128, 256, 512]
 rho = [0.80, 0.81, 0.82, 0.83, 0.835, 0.84, 0.845, 0.85, 0.86, 0.87]
 sigma = { geomspace = [1.58e-4, 8e-3, 7] }
 seed = 1
+
+# Fig. 1a: the other sizes at the smallest stress only, and shorter.
+[[rule]]
+when = "n != 256 and sigma > 1.6e-4"
+skip = true
+
+[[rule]]
+when = "n != 256"
+set = { strain = 6 }
 "#;
 
 /// The default preset: the paper's sizes and window. Figs. 2-4: N = 1024
 /// below rho = 0.844 and 2048 above (the paper's rule), twelve densities
 /// (0.830, 0.834 and 0.838 are the g(x) inset's), stresses 1e-4 .. 4e-3,
 /// strain 10. Fig. 1: sigma = 1e-5 at N = 64 ... 1024 below rho_c (strain 3:
-/// each of these points costs as much as a decade of the others), where a
-/// finite system has not jammed yet at these sizes. About one night on 2
-/// cores (README, "Reproducing the paper").
+/// each of these points costs as much as a decade of the others). About 5
+/// hours on 2 cores, estimated (README, "Reproducing the paper").
 pub const FULL: &str = r#"# shearjam reproduce: the paper's sizes (N = 1024 below rho = 0.844, 2048 above)
 [run]
 strain = 10
@@ -84,14 +96,14 @@ sigma = [1e-5, 1e-4, 1.9e-4, 3.6e-4, 6.9e-4, 1.3e-3, 2.3e-3, 4e-3]
 seed = 1
 
 # Fig. 1: the smaller systems at sigma = 1e-5 only, and sigma = 1e-5 only
-# where the flow is fast enough to average (rho <= 0.834; at 0.838 one point
-# would cost more than the rest of Fig. 1).
+# below rho_c (rho <= 0.838: N = 1024 at 0.838 is the longest point, about
+# 3 hours; at 0.84 the flow is too slow to average at this stress).
 [[rule]]
 when = "n != 1024 and sigma > 2e-5"
 skip = true
 
 [[rule]]
-when = "sigma < 2e-5 and rho > 0.835"
+when = "sigma < 2e-5 and rho > 0.839"
 skip = true
 
 [[rule]]
@@ -328,7 +340,23 @@ fn render_report(r: &ReportInput) -> String {
         r.jobs,
         machine()
     );
-    let _ = writeln!(s, "- the sweep file: `reproduce.toml`\n");
+    let _ = writeln!(s, "- the sweep file: `reproduce.toml`");
+    let flowing: Vec<&table::Point> = r.points.iter().filter(|p| !p.jammed).collect();
+    let conv = flowing
+        .iter()
+        .filter(|p| p.error_converged == Some(true))
+        .count();
+    let stat = flowing
+        .iter()
+        .filter(|p| p.stationary == Some(true))
+        .count();
+    let _ = writeln!(
+        s,
+        "- the runs' own checks: of the {} flowing points, {conv} have a converged error bar \
+         (the blocking error reached its plateau; the others' error bars are lower bounds) and \
+         {stat} passed the stationarity test (the others are left out of the fit)\n",
+        flowing.len()
+    );
 
     let _ = writeln!(s, "## Fitted exponents\n");
     let fit: Option<&CollapseFit> = r.analysis.as_ref().ok().map(|a| &a.fit);

@@ -42,6 +42,8 @@ pub struct Point {
     pub jammed: bool,
     /// The gamma-dot series passed the stationarity test (`None`: unknown).
     pub stationary: Option<bool>,
+    /// The blocking error of inv_eta reached its plateau (`None`: unknown).
+    pub error_converged: Option<bool>,
     /// Box area `Lx Ly` (for the dilute limit `inv_eta = D_gamma A`).
     pub area: Option<f64>,
 }
@@ -216,7 +218,7 @@ pub fn parse_table(text: &str) -> Result<Vec<Point>> {
     let (c_inv_err, c_xi, c_xi_err) = (col("inv_eta_err"), col("xi"), col("xi_err"));
     let (c_jam, c_stat, c_dir, c_idx) =
         (col("jammed"), col("stationary"), col("dir"), col("index"));
-    let (c_lx, c_ly) = (col("lx"), col("ly"));
+    let (c_lx, c_ly, c_conv) = (col("lx"), col("ly"), col("error_converged"));
     let mut points = Vec::new();
     for (row, (line_no, cells)) in rows.enumerate() {
         let get = |c: Option<usize>| c.and_then(|i| cells.get(i)).unwrap_or("");
@@ -251,6 +253,7 @@ pub fn parse_table(text: &str) -> Result<Vec<Point>> {
             xi_err: parse_opt(get(c_xi_err)),
             jammed: flag(c_jam).unwrap_or(false),
             stationary: flag(c_stat),
+            error_converged: flag(c_conv),
             area,
         });
     }

@@ -1023,6 +1023,7 @@ mod tests {
             xi_err: Some(0.1),
             jammed: false,
             stationary: Some(true),
+            error_converged: Some(true),
             area: None,
         }
     }
