@@ -121,3 +121,100 @@ fn fuzz_regressions() {
         ],
     });
 }
+
+/// A host fuzz target's body.
+type Body = fn(&[u8]);
+
+/// Every input kept under `fuzz/regressions/<target>/` for the host's
+/// readers (a crash the fuzzer found, fixed since) through the same target
+/// body the fuzzer runs: each must now give a value or a one-line error.
+#[test]
+fn host_fuzz_regressions_replay() {
+    use shearjam_tests::host_fuzz;
+    let root = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../fuzz/regressions");
+    let targets: [(&str, Body); 4] = [
+        ("config", host_fuzz::config),
+        ("checkpoint", host_fuzz::checkpoint),
+        ("xyz", host_fuzz::xyz),
+        ("gsd", host_fuzz::gsd),
+    ];
+    let mut replayed = 0;
+    for (name, body) in targets {
+        let Ok(dir) = std::fs::read_dir(root.join(name)) else {
+            continue;
+        };
+        for e in dir {
+            let p = e.unwrap().path();
+            body(&std::fs::read(&p).unwrap());
+            replayed += 1;
+        }
+    }
+    assert!(
+        replayed >= 1,
+        "no host regression inputs under {}",
+        root.display()
+    );
+}
+
+/// The host targets' bodies on the inputs they were seeded with (the test
+/// fixtures and a real run's files), cut and with bytes flipped, so that a
+/// change that breaks them fails here on stable, not only under the fuzzer.
+#[test]
+fn host_fuzz_bodies_hold_on_real_files_cut_and_flipped() {
+    use shearjam_tests::host_fuzz;
+    let fixtures = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("fixtures/config");
+    let mut configs = Vec::new();
+    for sub in ["good", "bad"] {
+        for e in std::fs::read_dir(fixtures.join(sub)).unwrap() {
+            configs.push(std::fs::read(e.unwrap().path()).unwrap());
+        }
+    }
+    let tmp = tempfile::tempdir().unwrap();
+    let dir = tmp.path().join("run");
+    let o = std::process::Command::new(env!("CARGO_BIN_EXE_shearjam-test-cli"))
+        .args(["run", "--quiet", "--out", dir.to_str().unwrap()])
+        .args([
+            "--set",
+            "n=16",
+            "--set",
+            "strain=0.05",
+            "--set",
+            "transient=0.01",
+        ])
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let read = |f: &str| std::fs::read(dir.join(f)).unwrap();
+    let mut whole_checkpoint = vec![1u8];
+    whole_checkpoint.extend(read("checkpoint"));
+    let cases: [(Body, Vec<Vec<u8>>); 4] = [
+        (host_fuzz::config, configs),
+        (host_fuzz::checkpoint, vec![whole_checkpoint]),
+        (host_fuzz::xyz, vec![read("final.xyz")]),
+        (host_fuzz::gsd, vec![read("trajectory.gsd")]),
+    ];
+    let mut state = 0x9e37_79b9_7f4a_7c15u64;
+    let mut next = move || {
+        state ^= state << 13;
+        state ^= state >> 7;
+        state ^= state << 17;
+        state
+    };
+    for (body, inputs) in cases {
+        for input in inputs {
+            body(&input);
+            for _ in 0..64 {
+                let mut b = input.clone();
+                let cut = (next() as usize) % (b.len() + 1);
+                b.truncate(cut.max(b.len() / 2));
+                for _ in 0..1 + next() % 4 {
+                    if !b.is_empty() {
+                        let i = (next() as usize) % b.len();
+                        b[i] ^= 1 << (next() % 8);
+                    }
+                }
+                body(&b);
+            }
+        }
+    }
+}

@@ -251,6 +251,17 @@ pub fn encode<T: Serialize>(
         reason,
     };
     let body = postcard::to_stdvec(payload).map_err(|e| encode_err(format!("payload: {e}")))?;
+    frame(path, kind, &body)
+}
+
+/// The file image around an already serialised payload `body`: the header,
+/// `body`, the CRC32 ([`encode`] is this after `postcard`; the fuzz target
+/// of the reader uses it to reach the payload decoder past the CRC).
+pub fn frame(path: &Path, kind: &str, body: &[u8]) -> Result<Vec<u8>, CheckpointError> {
+    let encode_err = |reason: String| CheckpointError::Encode {
+        path: path.to_path_buf(),
+        reason,
+    };
     let mut out = Vec::with_capacity(FIXED_PREFIX + 4 + PROGRAM_VERSION.len() + kind.len() + 12);
     out.extend_from_slice(MAGIC);
     out.extend_from_slice(&FORMAT_VERSION.to_le_bytes());
@@ -261,7 +272,7 @@ pub fn encode<T: Serialize>(
         out.extend_from_slice(s.as_bytes());
     }
     out.extend_from_slice(&(body.len() as u64).to_le_bytes());
-    out.extend_from_slice(&body);
+    out.extend_from_slice(body);
     let crc = crc32fast::hash(&out);
     out.extend_from_slice(&crc.to_le_bytes());
     Ok(out)

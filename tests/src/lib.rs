@@ -240,3 +240,8 @@ pub fn skip_or_fail(test: &str, reason: &str) {
 /// too), so the test suite runs them on generated inputs.
 #[path = "../../fuzz/src/kernel_check.rs"]
 pub mod fuzz;
+
+/// The host fuzz targets' bodies (config, checkpoint, xyz, gsd), compiled
+/// here too so that tests/fuzz_corpus.rs replays their regressions on stable.
+#[path = "../../fuzz/src/host_check.rs"]
+pub mod host_fuzz;

@@ -307,7 +307,7 @@ fn io_err(path: &Path) -> impl Fn(io::Error) -> GsdError + '_ {
     }
 }
 
-fn read_at(file: &mut File, path: &Path, offset: u64, len: u64) -> Result<Vec<u8>> {
+fn read_at<F: Read + Seek>(file: &mut F, path: &Path, offset: u64, len: u64) -> Result<Vec<u8>> {
     let len = usize::try_from(len).map_err(|_| GsdError::Corrupt {
         path: path.to_path_buf(),
         reason: format!("block of {len} bytes does not fit in memory"),
@@ -332,12 +332,12 @@ fn fits(location: u64, len: u64, file_size: u64) -> bool {
 
 /// Reads and validates header, name list and index, bounds-checking every offset
 /// against the file size (the checks of `gsd.c`, plus sort order).
-fn read_layout(file: &mut File, path: &Path) -> Result<Layout> {
+fn read_layout<F: Read + Seek>(file: &mut F, path: &Path) -> Result<Layout> {
     let corrupt = |reason: String| GsdError::Corrupt {
         path: path.to_path_buf(),
         reason,
     };
-    let file_size = file.metadata().map_err(io_err(path))?.len();
+    let file_size = file.seek(SeekFrom::End(0)).map_err(io_err(path))?;
     if file_size < HEADER_SIZE {
         return Err(GsdError::NotGsd {
             path: path.to_path_buf(),
@@ -1227,7 +1227,7 @@ pub fn truncate_frames(path: impl AsRef<Path>, keep: u64) -> Result<()> {
 /// Random-access reader of HOOMD-schema GSD files.
 #[derive(Debug)]
 pub struct GsdReader {
-    file: File,
+    file: Box<dyn ReadSeek>,
     path: PathBuf,
     application: String,
     schema: String,
@@ -1236,6 +1236,10 @@ pub struct GsdReader {
     chunks: HashMap<(u64, u16), Entry>,
     frames: u64,
 }
+
+/// What a [`GsdReader`] reads from: a file, or bytes in memory.
+trait ReadSeek: Read + Seek + Send + std::fmt::Debug {}
+impl<T: Read + Seek + Send + std::fmt::Debug> ReadSeek for T {}
 
 /// Decoded numeric chunk data.
 enum Values {
@@ -1250,7 +1254,17 @@ impl GsdReader {
         let path = path.as_ref();
         // A FIFO or a device would block or never end: only a regular file.
         super::bounded::check_regular(path, u64::MAX).map_err(io_err(path))?;
-        let mut file = File::open(path).map_err(io_err(path))?;
+        let file = File::open(path).map_err(io_err(path))?;
+        Self::from_source(Box::new(file), path)
+    }
+
+    /// [`GsdReader::open`] on a file image held in memory; `name` stands for
+    /// its path in messages (the fuzz target of the reader uses this).
+    pub fn from_bytes(bytes: Vec<u8>, name: impl AsRef<Path>) -> Result<Self> {
+        Self::from_source(Box::new(io::Cursor::new(bytes)), name.as_ref())
+    }
+
+    fn from_source(mut file: Box<dyn ReadSeek>, path: &Path) -> Result<Self> {
         let layout = read_layout(&mut file, path)?;
         let name_ids = layout
             .names

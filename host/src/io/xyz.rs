@@ -689,7 +689,9 @@ fn parse_header(line_no: usize, line: &str) -> Result<Header> {
 
     let mut log = Vec::new();
     for (key, value) in &pairs {
-        if is_reserved(key) {
+        // Only keys the writer can write back (plain identifiers, not
+        // reserved) are kept: `1.5ain=0` is ignored like a text value.
+        if check_log_key(key).is_err() {
             continue;
         }
         if let Some(v) = value.as_deref().and_then(|v| v.trim().parse::<f64>().ok()) {
