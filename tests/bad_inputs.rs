@@ -128,6 +128,16 @@ fn every_bad_input_is_refused_in_one_line_and_writes_nothing() {
     let three = write("three.xyz", xyz(3, "0").as_bytes());
     let one = write("one.xyz", xyz(1, "0").as_bytes());
     let far = write("far.xyz", xyz(16, "1e300").as_bytes());
+    // Four particles whose box is too small: for the interaction range,
+    // and (smaller still) for g(x)'s bins.
+    let four_in = |lattice: &str| {
+        format!(
+            "4\nLattice=\"{lattice} 0 0 0 {lattice} 0 0 0 1\" Properties=species:S:1:pos:R:3:radius:R:1 strain=0\n\
+             H 0.1 0.1 0 0.5\nHe 0.3 0.1 0 0.7\nH 0.1 0.3 0 0.5\nHe 0.3 0.3 0 0.7\n"
+        )
+    };
+    let small_box = write("small-box.xyz", four_in("1.5").as_bytes());
+    let tiny_box = write("tiny-box.xyz", four_in("0.5").as_bytes());
     let empty_xyz = write("empty.xyz", b"");
     let garbage_gsd = write("garbage.gsd", b"GSD? no, not at all");
     let txt = write("start.txt", xyz(16, "0").as_bytes());
@@ -319,6 +329,16 @@ fn every_bad_input_is_refused_in_one_line_and_writes_nothing() {
             "init at strain 1e300",
             init(&far),
             "strain 1e300 is too large",
+        ),
+        (
+            "init 4 particles in a box too small for their range",
+            init(&small_box),
+            "small-box.xyz\": box side 1.5e0 is too small for the interaction range: both sides must exceed 2.8e0",
+        ),
+        (
+            "init 4 particles in a box too small for g(x)",
+            init(&tiny_box),
+            "tiny-box.xyz\": its box: gx_bin = 0.25 gives 1 bins",
         ),
         ("init empty", init(&empty_xyz), "init ="),
         ("init garbage GSD", init(&garbage_gsd), "init ="),

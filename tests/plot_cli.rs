@@ -471,3 +471,130 @@ fn the_binary_links_no_system_font_library() {
         assert!(!libs.contains(lib), "the binary links {lib}:\n{libs}");
     }
 }
+
+/// Runs the command line; `None` when it is still running after a minute
+/// (it blocked: it is killed).
+fn run_or_hang(args: &[&str]) -> Option<Output> {
+    let mut child = Command::new(env!("CARGO_BIN_EXE_shearjam-test-cli"))
+        .args(args)
+        .stdin(Stdio::null())
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn()
+        .unwrap();
+    let t0 = std::time::Instant::now();
+    while child.try_wait().unwrap().is_none() {
+        if t0.elapsed() > std::time::Duration::from_secs(60) {
+            let _ = child.kill();
+            let _ = child.wait();
+            return None;
+        }
+        std::thread::sleep(std::time::Duration::from_millis(20));
+    }
+    Some(child.wait_with_output().unwrap())
+}
+
+/// `plot`'s table and fit, and a sweep's `manifest.csv`, are read through
+/// the capped reader: a FIFO is refused at once (it used to block until a
+/// writer came), and so is a file over the cap (256 MiB for a table, 1 MiB
+/// for the fit; sparse files here, so the test writes nothing big).
+#[test]
+fn a_fifo_or_an_oversize_table_fit_or_manifest_is_refused_in_one_line() {
+    let tmp = tempfile::tempdir().unwrap();
+    let sweep = tmp.path().join("sweep");
+    write_sweep(&sweep, true);
+    let out = tmp.path().join("figs");
+    let (s, o) = (sweep.to_str().unwrap(), out.to_str().unwrap());
+    let fifo = tmp.path().join("fifo.csv");
+    assert!(Command::new("mkfifo")
+        .arg(&fifo)
+        .status()
+        .unwrap()
+        .success());
+    let sparse = |name: &str, len: u64| {
+        let p = tmp.path().join(name);
+        std::fs::File::create(&p).unwrap().set_len(len).unwrap();
+        p
+    };
+    let huge_table = sparse("huge.csv", (256 << 20) + 1);
+    let huge_fit = sparse("huge.json", (1 << 20) + 1);
+    let fake = tmp.path().join("fake-sweep");
+    std::fs::create_dir(&fake).unwrap();
+    assert!(Command::new("mkfifo")
+        .arg(fake.join("manifest.csv"))
+        .status()
+        .unwrap()
+        .success());
+    let big = tmp.path().join("big-sweep");
+    std::fs::create_dir(&big).unwrap();
+    std::fs::File::create(big.join("manifest.csv"))
+        .unwrap()
+        .set_len((256 << 20) + 1)
+        .unwrap();
+    let f = |p: &Path| p.to_str().unwrap().to_owned();
+    let cases: Vec<(Vec<String>, &str)> = vec![
+        (
+            vec![
+                "plot".into(),
+                s.into(),
+                "--table".into(),
+                f(&fifo),
+                "--out".into(),
+                o.into(),
+            ],
+            "a FIFO",
+        ),
+        (
+            vec![
+                "plot".into(),
+                s.into(),
+                "--table".into(),
+                f(&huge_table),
+                "--out".into(),
+                o.into(),
+            ],
+            "more than the 256 MiB",
+        ),
+        (
+            vec![
+                "plot".into(),
+                s.into(),
+                "--fit".into(),
+                f(&fifo),
+                "--out".into(),
+                o.into(),
+            ],
+            "a FIFO",
+        ),
+        (
+            vec![
+                "plot".into(),
+                s.into(),
+                "--fit".into(),
+                f(&huge_fit),
+                "--out".into(),
+                o.into(),
+            ],
+            "more than the 1 MiB",
+        ),
+        (vec!["sweep".into(), "status".into(), f(&fake)], "a FIFO"),
+        (vec!["sweep".into(), "run".into(), f(&fake)], "a FIFO"),
+        (
+            vec!["sweep".into(), "status".into(), f(&big)],
+            "more than the 256 MiB",
+        ),
+    ];
+    for (args, want) in cases {
+        let args: Vec<&str> = args.iter().map(String::as_str).collect();
+        let r = run_or_hang(&args).unwrap_or_else(|| panic!("{args:?} blocked"));
+        let err = String::from_utf8_lossy(&r.stderr);
+        assert_eq!(r.status.code(), Some(2), "{args:?}: {err}");
+        assert_eq!(err.trim_end().lines().count(), 1, "{args:?}: {err}");
+        assert!(
+            err.starts_with("error: ") && err.contains(want),
+            "{args:?}: {err}"
+        );
+    }
+    let written = std::fs::read_dir(&out).map(|d| d.count()).unwrap_or(0);
+    assert_eq!(written, 0, "a refused plot wrote figures");
+}

@@ -937,3 +937,32 @@ fn a_real_slurm_array_runs_the_sweep_to_the_local_table() {
         t0.elapsed().as_secs_f64()
     );
 }
+
+/// `sweep plan` refuses a point that `run` would refuse as endless (the
+/// step bound of `--allow-long`), naming the point, before it writes
+/// anything; the same grid without it plans.
+#[test]
+fn sweep_plan_refuses_an_endless_point_and_writes_nothing() {
+    let tmp = tempfile::tempdir().unwrap();
+    let file = write(
+        tmp.path(),
+        "endless.toml",
+        "[run]\nn = 24\nstrain = 1\ntransient = 0.05\n[grid]\nsigma = [1e-3, 1e-300]\n",
+    );
+    let out = tmp.path().join("plan");
+    let o = run(&["sweep", "plan", s(&file), "--out", s(&out)]);
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert_eq!(o.status.code(), Some(2), "{err}");
+    assert_eq!(err.trim_end().lines().count(), 1, "{err}");
+    assert!(
+        err.contains("point 1 (") && err.contains("steps") && err.contains("--allow-long"),
+        "{err}"
+    );
+    assert!(!out.exists(), "a refused plan wrote {}", out.display());
+    let file = write(
+        tmp.path(),
+        "fine.toml",
+        "[run]\nn = 24\nstrain = 1\ntransient = 0.05\n[grid]\nsigma = [1e-3, 1e-2]\n",
+    );
+    ok(&["sweep", "plan", s(&file), "--out", s(&out)]);
+}

@@ -304,7 +304,7 @@ fn plot_command(args: PlotArgs) -> anyhow::Result<()> {
     let fit = match &args.fit {
         None => None,
         Some(f) => {
-            let text = std::fs::read_to_string(f)
+            let text = crate::io::bounded::read_regular_text(f, crate::io::bounded::MAX_TEXT_BYTES)
                 .map_err(|e| input(format!("--fit {}: {e}", f.display())))?;
             let fit: crate::table::CollapseFit = serde_json::from_str(&text)
                 .map_err(|e| input(format!("--fit {}: not a collapse fit: {e}", f.display())))?;

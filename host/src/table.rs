@@ -198,8 +198,8 @@ fn parse_opt(v: &str) -> Option<f64> {
 
 /// Reads a sweep table (CSV with a header row).
 pub fn read_table(path: &Path) -> Result<Vec<Point>> {
-    let text =
-        std::fs::read_to_string(path).with_context(|| format!("cannot read {}", path.display()))?;
+    let text = crate::io::bounded::read_table_text(path)
+        .with_context(|| format!("cannot read {}", path.display()))?;
     parse_table(&text).with_context(|| format!("{}", path.display()))
 }
 

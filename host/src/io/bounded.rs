@@ -15,6 +15,10 @@ use std::path::Path;
 
 /// 1 MiB: the most a TOML configuration (or a `summary.json`) may hold.
 pub const MAX_TEXT_BYTES: u64 = 1 << 20;
+/// 256 MiB: the most a table may hold (`manifest.csv`, `summary.csv`, a
+/// `gx.csv`, a `timeseries.csv` read back for a figure): a plan of the
+/// most points, 100000, lists them in under 10 MiB.
+pub const MAX_TABLE_BYTES: u64 = 256 << 20;
 /// 4 GiB: the most a start file or a checkpoint may hold (2^24 particles,
 /// the most a run takes, need well under that).
 pub const MAX_STATE_BYTES: u64 = 4 << 30;
@@ -66,6 +70,11 @@ fn open_nonblocking(path: &Path) -> io::Result<File> {
         o.custom_flags(libc::O_NONBLOCK);
     }
     o.open(path)
+}
+
+/// [`read_regular_text`] with a [`MAX_TABLE_BYTES`] cap.
+pub fn read_table_text(path: &Path) -> io::Result<String> {
+    read_regular_text(path, MAX_TABLE_BYTES)
 }
 
 /// Checks that `path` is a regular file of at most `max` bytes, without

@@ -751,7 +751,7 @@ fn fig3(data: &Data) -> Result<Figure<Row>, String> {
 
 /// One `gx.csv`: `(x, g, err)` rows where g is defined.
 fn read_gx(path: &Path) -> Result<Vec<(f64, f64, Option<f64>)>> {
-    let text = std::fs::read_to_string(path)?;
+    let text = crate::io::bounded::read_table_text(path)?;
     let mut lines = text.lines();
     let header: Vec<&str> = lines
         .next()

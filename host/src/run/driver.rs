@@ -9,7 +9,7 @@ use super::outputs::{log_session, Outputs};
 use super::state::{RunState, Window};
 use super::summary::summarize;
 use super::timestep::{self, RECHECK_STEPS};
-use super::{create_run_dir, kernel_input, kind, params, RunOptions, Status};
+use super::{create_run_dir, kernel_input, kind, params, RunError, RunOptions, Status};
 use crate::checkpoint;
 use crate::config::EnsembleKind;
 use crate::progress::Progress;
@@ -119,8 +119,13 @@ pub(super) fn run_loop<S: Scalar, N: Neighbours<S>>(
 fn build_system<S: Scalar>(st: &RunState) -> Result<System<S, Vec<S>>> {
     let k = &st.kin;
     let conv = |v: &[f64]| v.iter().map(|&a| S::from_f64(a)).collect::<Vec<S>>();
+    // The box and the radii of a start file: the message names the file.
+    let kernel_input = |e: shearjam_kernel::KernelError| match &st.config.init {
+        Some(init) => RunError::Input(format!("init = \"{}\": {e}", init.as_str())).into(),
+        None => kernel_input(e),
+    };
     let geom = LeesEdwards::new(S::from_f64(k.lx), S::from_f64(k.ly), S::from_f64(k.gamma))
-        .map_err(kernel_input)?;
+        .map_err(|e| kernel_input(e.into()))?;
     let mut sys = System::new(
         geom,
         params::<S>(&st.config),
@@ -129,9 +134,9 @@ fn build_system<S: Scalar>(st: &RunState) -> Result<System<S, Vec<S>>> {
         conv(&k.radius),
         vec![S::zero(); WORK_PER_PARTICLE * k.x.len()],
     )
-    .map_err(kernel_input)?;
+    .map_err(|e| kernel_input(e.into()))?;
     sys.set_strain(S::from_f64(k.gamma), k.remaps)
-        .map_err(kernel_input)?;
+        .map_err(|e| kernel_input(e.into()))?;
     Ok(sys)
 }
 

@@ -96,6 +96,30 @@ pub fn start(cfg: &RunConfig, out: &Path, opts: &RunOptions, stop: &StopFlag) ->
     dispatch(state, out, opts, stop, false)
 }
 
+/// The checks a run of `cfg` makes before it writes anything, but the time
+/// step's stability (that needs the forces): the start (the start file
+/// read and checked, or the random box), the memory it needs, and the step
+/// bound of `--allow-long` with `dt` or the automatic dt's cap. `sweep
+/// plan` refuses a point that fails them, as `sweep run` would.
+pub fn check_request(cfg: &RunConfig) -> Result<()> {
+    let st = state::initial_state(cfg)?;
+    check_memory(
+        cfg.scalar,
+        &st.kin.radius,
+        st.kin.lx,
+        st.kin.ly,
+        st.avg.gx.n_bins(),
+    )?;
+    let step = match cfg.dt {
+        None => feasible::Step::Auto(timestep::dt_cap(
+            cfg.integrator.kernel(),
+            cfg.ensemble == EnsembleKind::Stress,
+        )),
+        Some(dt) => feasible::Step::Fixed(dt),
+    };
+    feasible::check_steps(cfg, step, st.kin.lx * st.kin.ly, &RunOptions::default())
+}
+
 /// Continues the run in `dir` from its checkpoint; a run without one (killed
 /// before its first checkpoint, or a planned sweep point) starts over from
 /// its `config.toml`.

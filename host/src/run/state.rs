@@ -284,7 +284,16 @@ pub(super) fn initial_state(cfg: &RunConfig) -> Result<RunState> {
         snap.ly,
         bins_wanted as usize,
     )?;
-    let gx_bins = gx_bins(cfg.gx_bin, snap.lx)?;
+    let gx_bins = gx_bins(cfg.gx_bin, snap.lx).map_err(|e| match &cfg.init {
+        // The box is the start file's: say so.
+        Some(init) => RunError::Input(format!(
+            "init = \"{}\": its box: {}",
+            init.as_str(),
+            crate::error::one_line(&e)
+        ))
+        .into(),
+        None => e,
+    })?;
     let ratio = snap.lx / snap.ly;
     let remaps = ((snap.strain - snap.gamma) / ratio).round();
     let remaps = if remaps.is_finite() { remaps as i64 } else { 0 };

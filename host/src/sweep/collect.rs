@@ -10,7 +10,6 @@ use crate::checkpoint::write_atomic;
 use crate::run::files;
 use crate::table;
 use anyhow::{Context, Result};
-use std::fs;
 use std::io;
 use std::path::{Path, PathBuf};
 
@@ -64,7 +63,10 @@ pub fn collect(dir: &Path) -> Result<CollectReport> {
             missing += 1;
             continue;
         }
-        let text = match fs::read_to_string(&path) {
+        let text = match crate::io::bounded::read_regular_text(
+            &path,
+            crate::io::bounded::MAX_TEXT_BYTES,
+        ) {
             Ok(t) => t,
             Err(err) if err.kind() == io::ErrorKind::NotFound => {
                 missing += 1;

@@ -58,7 +58,10 @@ pub fn point_state(pdir: &Path) -> PointState {
         return PointState::Running;
     }
     // Otherwise we got it, so nobody runs the point; dropped at once.
-    if let Ok(text) = fs::read_to_string(pdir.join(names::FAILED)) {
+    if let Ok(text) = crate::io::bounded::read_regular_text(
+        &pdir.join(names::FAILED),
+        crate::io::bounded::MAX_TEXT_BYTES,
+    ) {
         return PointState::Failed(text.lines().next().unwrap_or("").to_owned());
     }
     if checkpoint::exists(pdir) {
@@ -322,7 +325,11 @@ fn run_point(pdir: &Path, stop: &StopFlag, resume_line: &dyn Fn(bool)) -> Outcom
 }
 
 fn summary_json(pdir: &Path) -> Option<serde_json::Value> {
-    let text = fs::read_to_string(pdir.join(files::SUMMARY)).ok()?;
+    let text = crate::io::bounded::read_regular_text(
+        &pdir.join(files::SUMMARY),
+        crate::io::bounded::MAX_TEXT_BYTES,
+    )
+    .ok()?;
     serde_json::from_str(&text).ok()
 }
 

@@ -111,9 +111,26 @@ pub fn plan(file: &Path, out: &Path) -> Result<PlanReport> {
     let sweep = parse(&text, &file.display().to_string()).map_err(input)?;
     let base = std::env::current_dir().context("the working directory")?;
     let plan = expand(&sweep, &base).map_err(|e| input(format!("{}: {e}", file.display())))?;
+    // What `sweep run` would refuse (it runs no point with --allow-long),
+    // refused now, before the folder is made.
+    for p in &plan.points {
+        crate::run::check_request(&p.config).map_err(|e| {
+            let msg = crate::error::one_line(&e);
+            let msg = msg
+                .strip_suffix(" (or pass --allow-long to run it anyway)")
+                .or_else(|| msg.strip_suffix(" (or pass --allow-long)"))
+                .unwrap_or(&msg);
+            input(format!(
+                "{}: point {} ({}): {msg}; sweep run would refuse it: change the point, or run it alone with `shearjam run --allow-long`",
+                file.display(),
+                p.index,
+                p.id
+            ))
+        })?;
+    }
 
     let copy = out.join(names::SWEEP);
-    match fs::read(&copy) {
+    match crate::io::bounded::read_regular(&copy, crate::io::bounded::MAX_TEXT_BYTES) {
         Ok(old) if old == bytes => {}
         Ok(_) => {
             return Err(input(format!(
@@ -129,7 +146,7 @@ pub fn plan(file: &Path, out: &Path) -> Result<PlanReport> {
     fs::create_dir_all(out).with_context(|| format!("cannot create {}", out.display()))?;
     let mut written = 0;
     let mut put = |path: &Path, content: &[u8]| -> Result<()> {
-        match fs::read(path) {
+        match crate::io::bounded::read_regular(path, crate::io::bounded::MAX_TABLE_BYTES) {
             Ok(old) if old == content => Ok(()),
             Ok(_) => Err(input(format!(
                 "{} differs from what this plan gives (was it edited, or written by another shearjam version?); plan into another folder",
@@ -171,7 +188,10 @@ pub struct Entry {
 /// Reads `DIR/manifest.csv`.
 pub fn read_manifest(dir: &Path) -> Result<Vec<Entry>> {
     let path = dir.join(names::MANIFEST);
-    let text = fs::read_to_string(&path).map_err(|_| {
+    let text = crate::io::bounded::read_table_text(&path).map_err(|e| {
+        if e.kind() != std::io::ErrorKind::NotFound {
+            return input(format!("cannot read {}: {e}", path.display()));
+        }
         input(format!(
             "{}: no {} (not a sweep plan; make one with `shearjam sweep plan SWEEP.toml --out {}`)",
             dir.display(),
@@ -216,10 +236,13 @@ pub fn read_manifest(dir: &Path) -> Result<Vec<Entry>> {
         }
     }
     // The plan's own count: the grid of the sweep file copied beside it.
-    let planned = fs::read_to_string(dir.join(names::SWEEP))
-        .ok()
-        .and_then(|t| parse(&t, names::SWEEP).ok())
-        .and_then(|s| s.points());
+    let planned = crate::io::bounded::read_regular_text(
+        &dir.join(names::SWEEP),
+        crate::io::bounded::MAX_TEXT_BYTES,
+    )
+    .ok()
+    .and_then(|t| parse(&t, names::SWEEP).ok())
+    .and_then(|s| s.points());
     if let Some(m) = planned.filter(|&m| m != out.len()) {
         return Err(cut(format!(
             "it lists {} points but {} plans {m}",
