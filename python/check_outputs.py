@@ -266,11 +266,57 @@ def compare_last(c, last, xyz):
     if len(pos) != len(xyz['pos']):
         c.check(name, False, f'N differs: {len(pos)} vs {len(xyz["pos"])}')
         return
-    shift = np.array([lx / 2 + gamma * ly / 2, ly / 2])
+    # The file's frame is centred on the box centre moving with the total
+    # strain: (Lx/2 + strain Ly/2, Ly/2), the same lattice point as
+    # Lx/2 + gamma Ly/2 + remaps Lx/2.
+    shift = np.array([lx / 2 + strain * ly / 2, ly / 2])
     res = lattice_residual(pos - (xyz['pos'] - shift), lx, ly, gamma * ly)
     err = np.abs(res).max() if len(res) else 0.0
     tol = 8 * F32_EPS * (lx + ly) * (1 + abs(gamma))
     c.check(name, err <= tol, f'max residual {err:g} > {tol:g}')
+
+
+def check_unwrapped(c, path):
+    """particles/image and particles/velocity in every frame; positions unwrapped
+    with the image counts and each frame's box vectors move continuously: between
+    frames, after the affine part (strain change times the mean height) is taken
+    off, no particle moves a quarter of the box, across remaps too."""
+    with gsd.hoomd.open(path, 'r') as traj:
+        n = len(traj)
+        missing, jumps, prev = [], [], None
+        worst = 0.0
+        for i in range(n):
+            fr = traj[i]
+            box = np.asarray(fr.configuration.box, dtype=np.float64)
+            pos = np.asarray(fr.particles.position, dtype=np.float64)
+            img = np.asarray(fr.particles.image, dtype=np.float64)
+            vel = np.asarray(fr.particles.velocity, dtype=np.float64)
+            if img.shape != pos.shape or vel.shape != pos.shape or not np.isfinite(vel).all():
+                missing.append(i)
+                prev = None
+                continue
+            lx, ly, xy = box[0], box[1], box[3]
+            un = pos[:, :2] + img[:, :1] * np.array([lx, 0.0]) + img[:, 1:2] * np.array([xy * ly, ly])
+            strain = float(np.asarray(fr.log['shear/strain_total']).item())
+            if prev is not None:
+                p_un, p_strain = prev
+                d = un - p_un
+                d[:, 0] -= (strain - p_strain) * 0.5 * (un[:, 1] + p_un[:, 1])
+                step = float(np.abs(d).max()) if len(d) else 0.0
+                worst = max(worst, step)
+                if step > 0.25 * min(lx, ly):
+                    jumps.append(i)
+            prev = (un, strain)
+    c.check(
+        'gsd: particles/image and particles/velocity N x 3 (every frame)',
+        not missing,
+        f'frames {missing}',
+    )
+    c.check(
+        'gsd: unwrapped positions continuous between frames (non-affine step < Lmin/4)',
+        not jumps,
+        f'frames {jumps}, largest non-affine step {worst:g}',
+    )
 
 
 def main(argv=None):
@@ -299,6 +345,11 @@ def main(argv=None):
             c.check('gsd: readable by gsd.hoomd.open', False, f'{type(exc).__name__}: {exc}')
     if xyz and last is not None:
         compare_last(c, last, xyz)
+    if last is not None:
+        try:
+            check_unwrapped(c, gsd_path)
+        except Exception as exc:  # noqa: BLE001
+            c.check('gsd: unwrapped positions', False, f'{type(exc).__name__}: {exc}')
 
     print(f'{c.passed} passed, {c.failed} failed')
     return 1 if c.failed else 0

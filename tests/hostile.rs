@@ -458,7 +458,7 @@ fn a_resume_refuses_files_of_another_run_and_changes_nothing() {
     );
 }
 
-/// A checkpoint of the old format (version 1) gives one clear line, not a
+/// A checkpoint of the old format (version 2, before the image counts) gives one clear line, not a
 /// decode failure.
 #[test]
 fn an_old_format_checkpoint_says_so_in_one_line() {
@@ -471,7 +471,7 @@ fn an_old_format_checkpoint_says_so_in_one_line() {
         let Ok(mut b) = std::fs::read(&p) else {
             continue;
         };
-        b[20..24].copy_from_slice(&1u32.to_le_bytes());
+        b[20..24].copy_from_slice(&2u32.to_le_bytes());
         let n = b.len();
         // A well-formed old file: its own CRC is right.
         let crc = crc32(&b[..n - 4]);
@@ -482,7 +482,7 @@ fn an_old_format_checkpoint_says_so_in_one_line() {
     assert_refused(
         &o,
         "old format",
-        &["format version 1", "older shearjam", "reads version 2"],
+        &["format version 2", "older shearjam", "reads version 3"],
     );
 }
 

@@ -715,3 +715,200 @@ fn run_help_lists_every_key_with_its_default_and_range() {
     assert!(help.contains("  sigma            0.001         (0, 10]  "));
     assert!(help.contains("  strain           5 if no time  (0, 1e7]  "));
 }
+
+/// `trajectory.gsd` carries `particles/image` and `particles/velocity`, and the
+/// positions unwrapped with the image counts and each frame's box vectors move
+/// between frames by no more than the fastest particle could (`max_speed` of
+/// every step, from the time series) plus the affine part (the total strain's
+/// change times the particle's height), across the remap of the tilt at
+/// strain 0.5 as everywhere else. Read with the project's own GSD reader.
+#[test]
+fn gsd_unwrapped_positions_are_continuous_across_remaps() {
+    let tmp = tempfile::tempdir().unwrap();
+    let out = tmp.path().join("unwrap");
+    run_ok(
+        &out,
+        &[
+            "n=64",
+            "rho=0.82",
+            "strain=1.3",
+            "transient=0.2",
+            "frame_every=0.02",
+            "sample_every=1",
+        ],
+    );
+    let ts = std::fs::read_to_string(out.join("timeseries.csv")).unwrap();
+    let vmax = ts
+        .lines()
+        .skip(1)
+        .map(|l| l.rsplit(',').next().unwrap().parse::<f64>().unwrap())
+        .fold(0.0f64, f64::max);
+    assert!(vmax > 0.0);
+    let mut r = GsdReader::open(out.join("trajectory.gsd")).unwrap();
+    assert!(r.chunk_names().iter().any(|n| n == "particles/image"));
+    assert!(r.chunk_names().iter().any(|n| n == "particles/velocity"));
+    let (mut prev, mut remaps_seen, mut crossed) = (None, 0, 0usize);
+    let mut worst = 0.0f64;
+    for f in 0..r.frames() {
+        let a = r.read_arrays(f).unwrap();
+        let v = a.velocity.as_ref().expect("velocity in every frame");
+        assert_eq!(v.len(), 64);
+        // Velocities are the equation of motion's: never faster than max_speed
+        // allows (with the Heun mean of two stages), never all zero.
+        let fastest = v.iter().map(|c| c[0].hypot(c[1])).fold(0.0, f64::max);
+        assert!(
+            fastest > 0.0 && fastest <= 2.0 * vmax,
+            "frame {f}: {fastest} vs {vmax}"
+        );
+        let img = a.image.as_ref().expect("image in every frame");
+        crossed += img.iter().filter(|i| i[0] != 0 || i[1] != 0).count();
+        let un = a.unwrapped().unwrap();
+        let strain = a.strain_total.unwrap();
+        let time = a.time.unwrap();
+        if let Some((p_un, p_strain, p_time, p_tilt)) = prev.take() {
+            let (p_un, p_tilt): (Vec<[f64; 2]>, f64) = (p_un, p_tilt);
+            let (ds, dt): (f64, f64) = (strain - p_strain, time - p_time);
+            if (a.box_[3] - p_tilt).abs() > 0.5 {
+                remaps_seen += 1;
+            }
+            // Non-affine motion at most vmax dt (1.5: the speed between
+            // samples of a step's start), plus f32 rounding of the positions.
+            let bound = 1.5 * vmax * dt + 1e-4;
+            for (q, p) in un.iter().zip(&p_un) {
+                let dy = q[1] - p[1];
+                let dx = q[0] - p[0] - ds * 0.5 * (q[1] + p[1]);
+                worst = worst.max(dx.abs().max(dy.abs()) / bound);
+                assert!(
+                    dx.abs() <= bound && dy.abs() <= bound,
+                    "frame {f}: non-affine step ({dx}, {dy}) over {dt} of time exceeds {bound} (strain {p_strain} -> {strain})"
+                );
+            }
+        }
+        prev = Some((un, strain, time, a.box_[3]));
+    }
+    assert_eq!(remaps_seen, 1, "the run crosses the remap at strain 0.5");
+    assert!(
+        crossed > 0,
+        "some particle left the box: image counts are used"
+    );
+    assert!(worst > 0.0);
+}
+
+/// `gsd_precision = "f64"` writes positions and velocities as f64 (values
+/// no f32 holds), and the snapshot still reads back; a bad value is refused
+/// in one line naming the accepted ones, and nothing is written.
+#[test]
+fn gsd_precision_f64_and_a_bad_value() {
+    let tmp = tempfile::tempdir().unwrap();
+    let out = tmp.path().join("f64");
+    run_ok(
+        &out,
+        &[
+            "n=16",
+            "rho=0.6",
+            "strain=0.3",
+            "transient=0",
+            "gsd_precision=\"f64\"",
+        ],
+    );
+    let mut r = GsdReader::open(out.join("trajectory.gsd")).unwrap();
+    let last = r.frames() - 1;
+    let a = r.read_arrays(last).unwrap();
+    let not_f32 = |v: f64| (v as f32) as f64 != v;
+    assert!(a.position.iter().flatten().any(|&v| not_f32(v)));
+    assert!(a.velocity.unwrap().iter().flatten().any(|&v| not_f32(v)));
+    let fin = xyz::read_xyz(out.join("final.xyz")).unwrap();
+    let s = r.read_snapshot(last).unwrap();
+    // The box chunk stays f32 (the schema's): the read-back is as good as it.
+    for (a, b) in s.x.iter().zip(&fin.x) {
+        let d = (a - b).abs();
+        assert!(d.min(s.lx - d) < 1e-6 * s.lx, "{a} vs {b}");
+    }
+    let bad = tmp.path().join("bad");
+    let o = run(&[
+        "run",
+        "--quiet",
+        "--out",
+        bad.to_str().unwrap(),
+        "--set",
+        "gsd_precision=\"f16\"",
+    ]);
+    assert_eq!(o.status.code(), Some(2));
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert_eq!(err.trim().lines().count(), 1, "{err}");
+    assert!(
+        err.contains("gsd_precision")
+            && err.contains("f16")
+            && err.contains("f32")
+            && err.contains("f64"),
+        "{err}"
+    );
+    assert!(!bad.exists());
+}
+
+/// The README's Python example (unwrapped positions and the mean squared
+/// non-affine displacement, with gsd and numpy) runs on a run's folder and
+/// prints finite numbers; the same reader mechanism as
+/// `outputs_open_in_ase_and_gsd` (SHEARJAM_PYTHON; SKIPPED without the
+/// readers, a failure under CI).
+#[test]
+fn the_readme_python_example_runs() {
+    let readme =
+        std::fs::read_to_string(Path::new(env!("CARGO_MANIFEST_DIR")).join("../README.md"))
+            .unwrap();
+    let marker = "# README example: unwrapped positions";
+    let start = readme.find(marker).expect("the example is in README.md");
+    let code = &readme[start..];
+    let code = &code[..code.find("```").expect("the example's block ends")];
+    let python = std::env::var("SHEARJAM_PYTHON").ok();
+    let required = python.is_some();
+    let python = python.unwrap_or_else(|| "python3".into());
+    let has = Command::new(&python)
+        .args(["-c", "import gsd.hoomd, numpy"])
+        .stderr(Stdio::null())
+        .status()
+        .map(|s| s.success())
+        .unwrap_or(false);
+    if !has {
+        assert!(!required, "SHEARJAM_PYTHON={python} lacks gsd/numpy");
+        shearjam_tests::skip_or_fail(
+            "the_readme_python_example_runs",
+            &format!("{python} has no gsd/numpy (set SHEARJAM_PYTHON)"),
+        );
+        return;
+    }
+    let tmp = tempfile::tempdir().unwrap();
+    let out = tmp.path().join("example");
+    run_ok(
+        &out,
+        &[
+            "n=64",
+            "rho=0.82",
+            "strain=1.2",
+            "transient=0.2",
+            "frame_every=0.1",
+        ],
+    );
+    let o = Command::new(&python)
+        .arg("-c")
+        .arg(code)
+        .arg(out.join("trajectory.gsd"))
+        .output()
+        .unwrap();
+    let stdout = String::from_utf8_lossy(&o.stdout);
+    assert!(
+        o.status.success(),
+        "{stdout}\n{}",
+        String::from_utf8_lossy(&o.stderr)
+    );
+    let msd: Vec<f64> = stdout
+        .lines()
+        .filter_map(|l| l.split_whitespace().nth(1)?.parse().ok())
+        .collect();
+    assert!(msd.len() >= 10, "{stdout}");
+    assert!(msd.iter().all(|v| v.is_finite() && *v >= 0.0), "{stdout}");
+    assert!(
+        msd.last().unwrap() > &0.0 && msd.last().unwrap() < &100.0,
+        "{stdout}"
+    );
+}

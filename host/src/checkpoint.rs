@@ -18,7 +18,7 @@
 //! bit-for-bit what was saved, or refuse; it must never resume from a torn
 //! or foreign file.
 //!
-//! # File layout (format version 2, all integers little-endian)
+//! # File layout (format version 3, all integers little-endian)
 //!
 //! | bytes | content |
 //! |---|---|
@@ -54,7 +54,7 @@ use serde::Serialize;
 /// version are refused with one line that says so. Version 2: the run's
 /// identity (the SHA-256 of its configuration) and, per output file, its
 /// checkpointed length and CRC32 (and the GSD file's header mark).
-pub const FORMAT_VERSION: u32 = 2;
+pub const FORMAT_VERSION: u32 = 3;
 
 /// First bytes of every checkpoint file.
 pub const MAGIC: &[u8; 20] = b"SHEARJAM-CHECKPOINT\n";
@@ -848,8 +848,8 @@ mod tests {
     #[test]
     fn wrong_version_is_refused() {
         let mut b = encode(Path::new("x"), KIND, &state(1)).unwrap();
-        b[20..24].copy_from_slice(&1u32.to_le_bytes());
-        // Even with a recomputed CRC, version 1 is refused.
+        b[20..24].copy_from_slice(&2u32.to_le_bytes());
+        // Even with a recomputed CRC, version 2 (before the image counts) is refused.
         let n = b.len();
         let crc = crc32fast::hash(&b[..n - 4]);
         b[n - 4..].copy_from_slice(&crc.to_le_bytes());
@@ -857,14 +857,14 @@ mod tests {
         assert!(matches!(
             e,
             CheckpointError::Version {
-                found: 1,
-                expected: 2,
+                found: 2,
+                expected: 3,
                 ..
             }
         ));
         assert_eq!(
             e.to_string(),
-            "run/checkpoint has checkpoint format version 1, written by an older shearjam; this program reads version 2 only: finish the run with the shearjam that started it, or start it again"
+            "run/checkpoint has checkpoint format version 2, written by an older shearjam; this program reads version 3 only: finish the run with the shearjam that started it, or start it again"
         );
     }
 

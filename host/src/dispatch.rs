@@ -123,6 +123,15 @@ dispatched! {
 }
 
 dispatched! {
+    /// [`System::step_tracking`] compiled for `isa`.
+    ///
+    /// # Errors
+    /// As [`System::step_tracking`].
+    step_tracking_at<S: Scalar, N: Neighbours<S>>(sys: &mut System<S, Vec<S>>, nb: &mut N, dt: S, method: Integrator, image_x: &mut [i32], image_y: &mut [i32])
+        -> Result<StepReport<S>, StepError> = sys.step_tracking(nb, dt, method, image_x, image_y)
+}
+
+dispatched! {
     /// [`System::measure`] compiled for `isa`.
     ///
     /// # Errors
@@ -152,6 +161,23 @@ pub fn step<S: Scalar, N: Neighbours<S>>(
     method: Integrator,
 ) -> Result<StepReport<S>, StepError> {
     step_at(level(), sys, nb, dt, method)
+}
+
+/// [`System::step_tracking`] (the step, counting periodic images) at
+/// [`level`].
+///
+/// # Errors
+/// As [`System::step_tracking`].
+#[inline]
+pub fn step_tracking<S: Scalar, N: Neighbours<S>>(
+    sys: &mut System<S, Vec<S>>,
+    nb: &mut N,
+    dt: S,
+    method: Integrator,
+    image_x: &mut [i32],
+    image_y: &mut [i32],
+) -> Result<StepReport<S>, StepError> {
+    step_tracking_at(level(), sys, nb, dt, method, image_x, image_y)
 }
 
 /// [`System::measure`] (one force evaluation with every observable) at

@@ -41,7 +41,7 @@
 //!   A ROS2 step with contacts under stress control costs two force
 //!   evaluations and that pass, Heun's two evaluations.
 
-use crate::error::StepError;
+use crate::error::{CapacityError, StepError};
 use crate::forces::{max_abs, Measurement};
 use crate::model::{strain_rate, Ensemble};
 use crate::neighbours::Neighbours;
@@ -137,6 +137,50 @@ impl<S: Scalar, B: AsRef<[S]> + AsMut<[S]>> System<S, B> {
         nb: &mut N,
         dt: S,
         method: Integrator,
+    ) -> Result<StepReport<S>, StepError> {
+        self.step_inner(nb, dt, method, None)
+    }
+
+    /// [`Self::step_with`], also counting each particle's periodic images:
+    /// `image_x[i]`, `image_y[i]` are updated so that the unwrapped reduced
+    /// coordinates `x_i + image_x[i] Lx`, `y_i + image_y[i] Ly` and the
+    /// unwrapped lab position `(x_u + gamma y_u, y_u)` change only by the
+    /// motion of the step: a wrap into the box counts one image, and a remap
+    /// of the strain by `k` periods adds `k image_y[i]` (and the wrap it
+    /// makes) to `image_x[i]`. The coordinates, the strain and the report
+    /// are exactly those of [`Self::step_with`] (the counters are only
+    /// read off them). Counters wrap around at the `i32` range.
+    ///
+    /// # Errors
+    /// As [`Self::step_with`], and [`CapacityError::TooManyParticles`] (in
+    /// [`StepError::Capacity`], nothing changed) when either counter slice
+    /// is shorter than the number of particles.
+    #[inline(always)]
+    pub fn step_tracking<N: Neighbours<S>>(
+        &mut self,
+        nb: &mut N,
+        dt: S,
+        method: Integrator,
+        image_x: &mut [i32],
+        image_y: &mut [i32],
+    ) -> Result<StepReport<S>, StepError> {
+        let short = image_x.len().min(image_y.len());
+        if short < self.n {
+            return Err(StepError::Capacity(CapacityError::TooManyParticles {
+                n: self.n,
+                capacity: short,
+            }));
+        }
+        self.step_inner(nb, dt, method, Some((image_x, image_y)))
+    }
+
+    #[inline(always)]
+    fn step_inner<N: Neighbours<S>>(
+        &mut self,
+        nb: &mut N,
+        dt: S,
+        method: Integrator,
+        mut images: Option<(&mut [i32], &mut [i32])>,
     ) -> Result<StepReport<S>, StepError> {
         let dtf = dt.to_f64();
         if !dt.is_finite() || !(dtf > 0.0) {
@@ -295,17 +339,67 @@ impl<S: Scalar, B: AsRef<[S]> + AsMut<[S]>> System<S, B> {
         let inside = |c: S, l: S| c >= S::zero() && c < l;
         let outside = |v: &[S], l: S| v.iter().fold(false, |o, &c| o | !inside(c, l));
         if outside(xs, lx) {
-            for v in xs.iter_mut().filter(|c| !inside(**c, lx)) {
-                *v = self.geom.wrap_x(*v);
+            match images.as_mut() {
+                None => {
+                    for v in xs.iter_mut().filter(|c| !inside(**c, lx)) {
+                        *v = self.geom.wrap_x(*v);
+                    }
+                }
+                Some((ix, _)) => {
+                    for (v, c) in xs.iter_mut().zip(ix.iter_mut()) {
+                        if !inside(*v, lx) {
+                            let before = *v;
+                            *v = self.geom.wrap_x(before);
+                            *c = c.wrapping_add(periods(before, *v, lx));
+                        }
+                    }
+                }
             }
         }
         if outside(ys, ly) {
-            for v in ys.iter_mut().filter(|c| !inside(**c, ly)) {
-                *v = self.geom.wrap_y(*v);
+            match images.as_mut() {
+                None => {
+                    for v in ys.iter_mut().filter(|c| !inside(**c, ly)) {
+                        *v = self.geom.wrap_y(*v);
+                    }
+                }
+                Some((_, iy)) => {
+                    for (v, c) in ys.iter_mut().zip(iy.iter_mut()) {
+                        if !inside(*v, ly) {
+                            let before = *v;
+                            *v = self.geom.wrap_y(before);
+                            *c = c.wrapping_add(periods(before, *v, ly));
+                        }
+                    }
+                }
             }
         }
         self.geom.advance(dt * gamma_dot);
-        let remaps = self.geom.remap(self.x.as_mut(), self.y.as_ref());
+        let remaps = match images {
+            None => self.geom.remap(self.x.as_mut(), self.y.as_ref()),
+            Some((ix, iy)) => {
+                let half = self.geom.gamma_window();
+                let g = self.geom.gamma();
+                if g >= -half && g < half {
+                    0
+                } else {
+                    // The coordinates before the remap, in the corrector's
+                    // buffer (free once the error is taken).
+                    let before = &mut self.work.as_mut()[4 * n..5 * n];
+                    before.copy_from_slice(self.x.as_ref());
+                    let k = self.geom.remap(self.x.as_mut(), self.y.as_ref());
+                    let shift = (lx * S::from_f64(k as f64) / ly).to_f64();
+                    let (xs, ys) = (self.x.as_ref(), self.y.as_ref());
+                    for i in 0..n {
+                        let moved = before[i].to_f64() + shift * ys[i].to_f64();
+                        let m = libm::round((moved - xs[i].to_f64()) / lx.to_f64());
+                        let m = m.clamp(i32::MIN as f64, i32::MAX as f64) as i32;
+                        ix[i] = ix[i].wrapping_add(k.wrapping_mul(iy[i])).wrapping_add(m);
+                    }
+                    k
+                }
+            }
+        };
 
         let area = self.geom.area();
         Ok(StepReport {
@@ -322,6 +416,14 @@ impl<S: Scalar, B: AsRef<[S]> + AsMut<[S]>> System<S, B> {
             remaps,
         })
     }
+}
+
+/// The whole periods a wrap removed from a coordinate: `(before - after) /
+/// L`, rounded (the wrap moves a coordinate by whole periods only).
+#[inline(always)]
+fn periods<S: Scalar>(before: S, after: S, l: S) -> i32 {
+    let k = libm::round((before.to_f64() - after.to_f64()) / l.to_f64());
+    k.clamp(i32::MIN as f64, i32::MAX as f64) as i32
 }
 
 /// The strain's entry `w = 1 + g dt c` of ROS2's `W`, with `c = D_gamma

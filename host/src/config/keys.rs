@@ -57,6 +57,8 @@ key_table! {
     sample_every: u64 = 100, where 1 <= x <= 1000000000;
     /// strain between trajectory frames; 0 = only the first and last frame
     frame_every: f64 = 0.5, where 0 <= x <= 1e7;
+    /// precision of trajectory.gsd positions and velocities: f32 (the HOOMD schema's) or f64
+    gsd_precision: GsdPrecision = GsdPrecision::F32;
     /// steps between g(x) samples
     gx_every: u64 = 200, where 1 <= x <= 1000000000;
     /// bin width of g(x) along the flow
@@ -113,6 +115,17 @@ choice_enum! {
         F64 = "f64",
         /// 32-bit floats.
         F32 = "f32",
+    }
+}
+
+choice_enum! {
+    /// Precision of the positions and velocities in `trajectory.gsd`.
+    pub enum GsdPrecision {
+        /// 32-bit floats, as the HOOMD schema has them (the default).
+        #[default]
+        F32 = "f32",
+        /// 64-bit floats (gsd, OVITO and freud read them too).
+        F64 = "f64",
     }
 }
 

@@ -60,7 +60,7 @@ use std::fmt::Write as _;
 use std::path::Path;
 
 pub use error::ConfigError;
-pub use keys::{EnsembleKind, InitFile, IntegratorKind, RunConfig, ScalarKind};
+pub use keys::{EnsembleKind, GsdPrecision, InitFile, IntegratorKind, RunConfig, ScalarKind};
 pub use shearjam_kernel::Potential;
 
 use keys::Given;

@@ -170,6 +170,10 @@ fn message_shapes() {
         "ensemble = \"foo\" is not accepted: expected \"stress\" or \"rate\""
     );
     assert_eq!(
+        err("gsd_precision = \"f16\"", &[]),
+        "gsd_precision = \"f16\" is not accepted: expected \"f32\" or \"f64\""
+    );
+    assert_eq!(
         err("alpha = 3", &[]),
         "alpha = 3 is not accepted: expected 2 or 2.5"
     );
@@ -497,6 +501,7 @@ fn unusual(ensemble: EnsembleKind, init: Option<String>) -> RunConfig {
         transient: 9_999_999.999_999_998,
         sample_every: 1_000_000_000,
         frame_every: 0.0,
+        gsd_precision: super::GsdPrecision::F64,
         gx_every: 1,
         gx_bin: 1.0 / 3.0,
         gx_slab: 9.999_999_999_999_998,
@@ -820,7 +825,10 @@ fn printed_ranges_are_what_is_checked() {
 #[test]
 fn text_keys_are_the_string_valued_ones() {
     let text: Vec<&str> = key_names().filter(|k| keys::is_text(k)).collect();
-    assert_eq!(text, ["ensemble", "init", "scalar", "integrator"]);
+    assert_eq!(
+        text,
+        ["ensemble", "init", "scalar", "integrator", "gsd_precision"]
+    );
     assert!(!keys::is_text("nope"));
     const { assert!(<Option<InitFile> as KeyType>::TEXT && !<Option<f64> as KeyType>::TEXT) };
 }
@@ -877,6 +885,7 @@ fn checkpoint_encoding_of_the_config_is_unchanged() {
     // postcard bytes of the defaults, as the config.rs before the key table
     // wrote them into a checkpoint (alpha as the f64 2.0, init as a string),
     // with the integrator key after scalar (variant 1, ros2, the default)
+    // and gsd_precision after frame_every (variant 0, f32, the default)
     let hex: String = encoded(&RunConfig::default())
         .iter()
         .map(|b| format!("{b:02x}"))
@@ -889,7 +898,7 @@ fn checkpoint_encoding_of_the_config_is_unchanged() {
 }
 
 /// See [`checkpoint_encoding_of_the_config_is_unchanged`].
-const DEFAULTS_POSTCARD: &str = "80028fc2f5285c8fea3f00fca9f1d24d62503f2d431cebe2361a3f00000001000000000000000040000000000000f03f000000000000f03f000000000000f03f0001000000000000f03f64000000000000e03fc801000000000000d03f000000000000f03f000000000000e03f8dedb5a0f7c6b03e0000000000004e40";
+const DEFAULTS_POSTCARD: &str = "80028fc2f5285c8fea3f00fca9f1d24d62503f2d431cebe2361a3f00000001000000000000000040000000000000f03f000000000000f03f000000000000f03f0001000000000000f03f64000000000000e03f00c801000000000000d03f000000000000f03f000000000000e03f8dedb5a0f7c6b03e0000000000004e40";
 
 #[test]
 fn defaults_are_valid_and_strain_target() {

@@ -16,7 +16,11 @@
 //! `x ∈ [0, Lx)`, `y ∈ [0, Ly)`; the lab position is `(x + γ y, y)`. GSD boxes are
 //! centred on the origin, so the file holds `configuration/box = [Lx, Ly, 0, γ, 0, 0]`
 //! (f32; `Lz = 0` marks 2D) and positions
-//! `((x − Lx/2) + γ (y − Ly/2), y − Ly/2, 0)` (f32).
+//! `((x' − Lx/2) + γ (y − Ly/2), y − Ly/2, 0)` (f32, or f64 with
+//! [`GsdWriter::set_f64`]), where `x' = x` after an even number of remaps and
+//! `x' = x − Lx/2` (wrapped) after an odd number: the frame is centred on the box
+//! centre moving with the total strain, so that positions unwrapped with
+//! `particles/image` are continuous across remaps (see [`FrameExtras`]).
 //!
 //! # File layer, in brief
 //!
@@ -515,20 +519,117 @@ struct StaticChunks {
     log_names: Vec<String>,
 }
 
-/// The centred lab position of a reduced coordinate pair, as f32, kept inside the
-/// half-open box in y (f32 rounding could otherwise land on `+Ly/2`).
-fn centred_position(s: &Snapshot, x: f64, y: f64) -> [f32; 3] {
-    let x = wrap_into(x, s.lx);
+/// The remaps of a snapshot, `(strain - gamma) Ly/Lx` rounded (0 when that is
+/// not finite), as the half-box shift of the file's frame and the whole boxes:
+/// `(remaps mod 2 == 1, floor(remaps / 2))`.
+///
+/// The file's frame is centred on the box centre moving with the *total*
+/// strain, `(Lx/2 + strain Ly/2, Ly/2)` in the lab frame of the reduced
+/// coordinates: a remap changes the working strain by `Lx/Ly`, which would
+/// move a centre taken at the working strain by `Lx/2`, half a box, and no
+/// image count could undo that jump. With the total strain the frame is
+/// continuous in time, so positions unwrapped with `particles/image` are.
+fn frame_shift(s: &Snapshot) -> (bool, i64) {
+    let r = ((s.strain - s.gamma) * s.ly / s.lx).round();
+    let r = if r.is_finite() && r.abs() < 9e15 {
+        r as i64
+    } else {
+        0
+    };
+    (r.rem_euclid(2) == 1, r.div_euclid(2))
+}
+
+/// The reduced x of the file's frame, in `[0, Lx)`: `x - Lx/2` when the remap
+/// count is odd (see [`frame_shift`]), with the boxes that wrap removed
+/// (1 or 0).
+fn frame_x(lx: f64, x: f64, half: bool) -> (f64, i32) {
+    let x = wrap_into(x, lx);
+    if !half {
+        return (x, 0);
+    }
+    let xs = x - 0.5 * lx;
+    if xs < 0.0 {
+        (wrap_into(xs + lx, lx), 1)
+    } else {
+        (xs, 0)
+    }
+}
+
+/// The centred lab position of a reduced coordinate pair in the file's frame
+/// (see [`frame_shift`]), kept inside the half-open box in y (f32 rounding could
+/// otherwise land on `+Ly/2`).
+fn centred_position(s: &Snapshot, x: f64, y: f64, half: bool) -> [f64; 3] {
+    let (x, _) = frame_x(s.lx, x, half);
     let y = wrap_into(y, s.ly);
     let yc = y - 0.5 * s.ly;
     let xc = (x - 0.5 * s.lx) + s.gamma * yc;
-    let half = (0.5 * s.ly) as f32;
+    [xc, yc, 0.0]
+}
+
+/// [`centred_position`] as f32, y kept below `+Ly/2`.
+fn centred_position_f32(s: &Snapshot, x: f64, y: f64, half: bool) -> [f32; 3] {
+    let [xc, yc, _] = centred_position(s, x, y, half);
+    let half_ly = (0.5 * s.ly) as f32;
     let mut yf = yc as f32;
-    if yf >= half {
-        // Largest f32 below `half` (half > 0, so decrementing the bits is exact).
-        yf = f32::from_bits(half.to_bits().saturating_sub(1));
+    if yf >= half_ly {
+        // Largest f32 below `half_ly` (positive, so decrementing the bits is exact).
+        yf = f32::from_bits(half_ly.to_bits().saturating_sub(1));
     }
     [xc as f32, yf, 0.0]
+}
+
+/// Per-particle data a frame may carry beyond the [`Snapshot`].
+#[derive(Clone, Copy, Debug, Default)]
+pub struct FrameExtras<'a> {
+    /// `particles/velocity`: each particle's velocity `(v_x, v_y)` in the lab
+    /// frame's axes (written as given; a run writes the non-affine velocity).
+    pub velocity: Option<&'a [[f64; 2]]>,
+    /// Image counts of the snapshot's reduced coordinates: the unwrapped
+    /// reduced coordinates are `x + image[i][0] Lx`, `y + image[i][1] Ly`, and
+    /// the unwrapped lab position `(x_u + gamma y_u, y_u)` is continuous in
+    /// time. Written as `particles/image`, converted to the file's frame so
+    /// that `position + image_x a1 + image_y a2` (`a1 = (Lx, 0)`,
+    /// `a2 = (gamma Ly, Ly)`) is that unwrapped position less the centre.
+    pub image: Option<&'a [[i32; 2]]>,
+}
+
+/// Arrays of one frame as the file holds them (see [`GsdReader::read_arrays`]).
+#[derive(Clone, Debug, PartialEq)]
+pub struct FrameArrays {
+    /// `configuration/box`: `[Lx, Ly, Lz, xy, xz, yz]`.
+    pub box_: [f64; 6],
+    /// `particles/position`, `N` rows.
+    pub position: Vec<[f64; 3]>,
+    /// `particles/velocity`, if present.
+    pub velocity: Option<Vec<[f64; 3]>>,
+    /// `particles/image`, if present.
+    pub image: Option<Vec<[i64; 3]>>,
+    /// `log/shear/strain_total`, if present.
+    pub strain_total: Option<f64>,
+    /// `log/time`, if present.
+    pub time: Option<f64>,
+    /// `configuration/step` (0 if absent).
+    pub step: u64,
+}
+
+impl FrameArrays {
+    /// The unwrapped positions `position + image_x a1 + image_y a2` with
+    /// `a1 = (Lx, 0)`, `a2 = (xy Ly, Ly)` of this frame's box (`None` without
+    /// `particles/image`).
+    pub fn unwrapped(&self) -> Option<Vec<[f64; 2]>> {
+        let img = self.image.as_ref()?;
+        let (lx, ly, xy) = (self.box_[0], self.box_[1], self.box_[3]);
+        Some(
+            self.position
+                .iter()
+                .zip(img)
+                .map(|(p, i)| {
+                    let (ix, iy) = (i[0] as f64, i[1] as f64);
+                    [p[0] + ix * lx + iy * xy * ly, p[1] + iy * ly]
+                })
+                .collect(),
+        )
+    }
 }
 
 // ---------------------------------------------------------------------------
@@ -601,6 +702,8 @@ pub struct GsdWriter {
     poisoned: bool,
     /// CRC32 of every committed chunk's data, in index order.
     data_crc: u32,
+    /// Positions and velocities as f64 (else f32).
+    f64: bool,
 }
 
 impl GsdWriter {
@@ -653,6 +756,7 @@ impl GsdWriter {
             frame0: None,
             poisoned: false,
             data_crc: 0,
+            f64: false,
         })
     }
 
@@ -699,6 +803,7 @@ impl GsdWriter {
             frame0: None,
             poisoned: false,
             data_crc: 0,
+            f64: false,
         };
         w.frame0 = w.load_frame0()?;
         w.data_crc = w.crc_of_data()?;
@@ -713,6 +818,12 @@ impl GsdWriter {
             crc.update(&read_at(&mut self.file, &self.path, e.location, len)?);
         }
         Ok(crc.finalize())
+    }
+
+    /// Writes positions and velocities of later frames as f64 (`true`) or
+    /// f32 (`false`, the default and the HOOMD schema's type).
+    pub fn set_f64(&mut self, f64: bool) {
+        self.f64 = f64;
     }
 
     /// Path of the file being written.
@@ -768,7 +879,11 @@ impl GsdWriter {
         }))
     }
 
-    fn build_chunks(&self, s: &Snapshot) -> Result<(Vec<Chunk>, StaticChunks)> {
+    fn build_chunks(
+        &self,
+        s: &Snapshot,
+        extras: &FrameExtras<'_>,
+    ) -> Result<(Vec<Chunk>, StaticChunks)> {
         let n = u32::try_from(s.x.len()).map_err(|_| {
             GsdError::InvalidSnapshot(format!("{} particles do not fit in u32", s.x.len()))
         })?;
@@ -810,18 +925,82 @@ impl GsdWriter {
                 data: n.to_le_bytes().to_vec(),
             },
         ];
+        let (half, boxes) = frame_shift(s);
         if n > 0 {
-            chunks.push(Chunk {
-                name: "particles/position".into(),
-                ty: ty::F32,
-                n: u64::from(n),
-                m: 3,
-                data: f32_bytes(
+            let data = if self.f64 {
+                s.x.iter()
+                    .zip(&s.y)
+                    .flat_map(|(&x, &y)| centred_position(s, x, y, half))
+                    .flat_map(f64::to_le_bytes)
+                    .collect()
+            } else {
+                f32_bytes(
                     s.x.iter()
                         .zip(&s.y)
-                        .flat_map(|(&x, &y)| centred_position(s, x, y)),
-                ),
+                        .flat_map(|(&x, &y)| centred_position_f32(s, x, y, half)),
+                )
+            };
+            chunks.push(Chunk {
+                name: "particles/position".into(),
+                ty: if self.f64 { ty::F64 } else { ty::F32 },
+                n: u64::from(n),
+                m: 3,
+                data,
             });
+            if let Some(v) = extras.velocity {
+                if v.len() != s.x.len() {
+                    return Err(GsdError::InvalidSnapshot(format!(
+                        "{} velocities for {} particles",
+                        v.len(),
+                        s.x.len()
+                    )));
+                }
+                if v.iter().flatten().any(|c| !c.is_finite()) {
+                    return Err(GsdError::InvalidSnapshot("a velocity is not finite".into()));
+                }
+                let rows = v.iter().map(|&[a, b]| [a, b, 0.0]);
+                let data = if self.f64 {
+                    rows.flatten().flat_map(f64::to_le_bytes).collect()
+                } else {
+                    f32_bytes(rows.flatten().map(|c| c as f32))
+                };
+                chunks.push(Chunk {
+                    name: "particles/velocity".into(),
+                    ty: if self.f64 { ty::F64 } else { ty::F32 },
+                    n: u64::from(n),
+                    m: 3,
+                    data,
+                });
+            }
+            if let Some(img) = extras.image {
+                if img.len() != s.x.len() {
+                    return Err(GsdError::InvalidSnapshot(format!(
+                        "{} image counts for {} particles",
+                        img.len(),
+                        s.x.len()
+                    )));
+                }
+                // Reduced images to the file's frame: x_u - (remaps Lx/2)
+                // = frame x + (image_x - wrap - boxes) Lx.
+                let data =
+                    s.x.iter()
+                        .zip(img)
+                        .flat_map(|(&x, &[ix, iy])| {
+                            let (_, w) = frame_x(s.lx, x, half);
+                            let gx = i64::from(ix) - i64::from(w) - boxes;
+                            let gx = gx.clamp(i64::from(i32::MIN), i64::from(i32::MAX)) as i32;
+                            [gx, iy, 0]
+                        })
+                        .flat_map(i32::to_le_bytes)
+                        .collect();
+                chunks.push(Chunk {
+                    name: "particles/image".into(),
+                    ty: ty::I32,
+                    n: u64::from(n),
+                    m: 3,
+                    data,
+                });
+            }
         }
         let now = StaticChunks {
             n,
@@ -903,13 +1082,19 @@ impl GsdWriter {
     /// Log names in `s.log` are written as `log/<name>`; `shear/strain_total`,
     /// `shear/strain_working` and `time` are reserved for the snapshot's own fields.
     pub fn write_frame(&mut self, s: &Snapshot) -> Result<()> {
+        self.write_frame_with(s, &FrameExtras::default())
+    }
+
+    /// [`Self::write_frame`] with `particles/velocity` and `particles/image`
+    /// from `extras` (each of the snapshot's length, or refused).
+    pub fn write_frame_with(&mut self, s: &Snapshot, extras: &FrameExtras<'_>) -> Result<()> {
         if self.poisoned {
             return Err(GsdError::Poisoned {
                 path: self.path.clone(),
             });
         }
         validate_snapshot(s).map_err(GsdError::InvalidSnapshot)?;
-        let (chunks, now) = self.build_chunks(s)?;
+        let (chunks, now) = self.build_chunks(s, extras)?;
         self.poisoned = true; // cleared once the commit succeeds
         self.commit(chunks)?;
         if self.frames == 0 {
@@ -1427,6 +1612,75 @@ impl GsdReader {
         Ok(())
     }
 
+    /// The arrays of `frame` as stored: the box, positions, and velocities,
+    /// image counts, total strain and time where the file has them (chunks
+    /// missing in `frame` come from frame 0 when `N` is unchanged).
+    pub fn read_arrays(&mut self, frame: u64) -> Result<FrameArrays> {
+        self.check_frame(frame)?;
+        let step = self.step(frame)?;
+        let nn = "particles/N";
+        let e0 = self.entry(0, nn);
+        let n0 = self.uint(0, nn, e0)?.unwrap_or(0);
+        let e = self.find(frame, nn, true);
+        let n = self.uint(frame, nn, e)?.unwrap_or(0);
+        let same_n = n == n0;
+        let bn = "configuration/box";
+        let e = self.find(frame, bn, true);
+        let bx = self
+            .floats(frame, bn, e, (6, 1))?
+            .ok_or_else(|| self.bad(frame, bn, "missing"))?;
+        let mut box_ = [0.0; 6];
+        box_.copy_from_slice(&bx);
+        let rows3 = |v: Vec<f64>| v.chunks_exact(3).map(|c| [c[0], c[1], c[2]]).collect();
+        let mut position = Vec::new();
+        let (mut velocity, mut image) = (None, None);
+        if n > 0 {
+            let pn = "particles/position";
+            let e = self.find(frame, pn, same_n);
+            position = rows3(
+                self.floats(frame, pn, e, (n, 3))?
+                    .ok_or_else(|| self.bad(frame, pn, "missing"))?,
+            );
+            let vn = "particles/velocity";
+            let e = self.find(frame, vn, same_n);
+            velocity = self.floats(frame, vn, e, (n, 3))?.map(rows3);
+            let iname = "particles/image";
+            if let Some(e) = self.find(frame, iname, same_n) {
+                match self.values(frame, iname, e)? {
+                    (nn, 3, Values::Int(v)) if nn == n => {
+                        image = Some(
+                            v.chunks_exact(3)
+                                .map(|c| {
+                                    let f =
+                                        |a: i128| a.clamp(i64::MIN.into(), i64::MAX.into()) as i64;
+                                    [f(c[0]), f(c[1]), f(c[2])]
+                                })
+                                .collect(),
+                        )
+                    }
+                    _ => return Err(self.bad(frame, iname, "expected N x 3 integers")),
+                }
+            }
+        }
+        let scalar = |this: &mut Self, name: &str| -> Result<Option<f64>> {
+            let e = this.find(frame, name, true);
+            Ok(this
+                .floats(frame, name, e, (1, 1))?
+                .and_then(|v| v.first().copied()))
+        };
+        let strain_total = scalar(self, LOG_STRAIN_TOTAL)?;
+        let time = scalar(self, LOG_TIME)?;
+        Ok(FrameArrays {
+            box_,
+            position,
+            velocity,
+            image,
+            strain_total,
+            time,
+            step,
+        })
+    }
+
     /// Reconstructs the [`Snapshot`] of `frame`: reduced coordinates from the f32 lab
     /// positions and box (`y = Y + Ly/2`, `x = X + Lx/2 − γ Y`, each wrapped into the
     /// box), radii from `particles/diameter`, `gamma` from `log/shear/strain_working`
@@ -1486,13 +1740,28 @@ impl GsdReader {
             let pos = self
                 .floats(frame, pn, e, (n, 3))?
                 .ok_or_else(|| self.bad(frame, pn, "missing"))?;
+            // The file's frame moves with the total strain (see `frame_shift`).
+            let probe = Snapshot {
+                lx,
+                ly,
+                gamma,
+                strain,
+                time,
+                step,
+                x: Vec::new(),
+                y: Vec::new(),
+                radius: Vec::new(),
+                log: Vec::new(),
+            };
+            let (half, _) = frame_shift(&probe);
+            let shift = if half { 0.5 * lx } else { 0.0 };
             for p in pos.chunks_exact(3) {
                 let (px, py) = (p[0], p[1]);
                 if !(px.is_finite() && py.is_finite()) {
                     return Err(self.bad(frame, pn, "non-finite position"));
                 }
                 y.push(wrap_into(py + 0.5 * ly, ly));
-                x.push(wrap_into(px + 0.5 * lx - gamma * py, lx));
+                x.push(wrap_into(px + 0.5 * lx - gamma * py + shift, lx));
             }
             // HOOMD's default diameter is 1.
             radius = vec![0.5; x.len()];

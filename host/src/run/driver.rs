@@ -9,7 +9,7 @@ use super::outputs::{log_session, Outputs};
 use super::state::{RunState, Window};
 use super::summary::summarize;
 use super::timestep::{self, RECHECK_STEPS};
-use super::{create_run_dir, kernel_input, kind, params, RunOptions, Status};
+use super::{create_run_dir, kernel_input, kind, params, RunError, RunOptions, Status};
 use crate::checkpoint;
 use crate::config::EnsembleKind;
 use crate::progress::Progress;
@@ -39,6 +39,10 @@ pub(super) fn run_loop<S: Scalar, N: Neighbours<S>>(
     } else {
         // The last check of the input (the time step's stability) comes
         // before the folder is made: bad input writes nothing.
+        // The first frame's velocities: the equation of motion's at the start
+        // (taken before the time step's checks reuse the work buffers).
+        crate::dispatch::measure(&mut sys, cells).map_err(|e| RunError::Input(e.to_string()))?;
+        let v0 = force_velocities(&sys, st.config.d);
         let m = timestep::choose(&mut st, &mut sys, cells, opts)?;
         let step = if st.kin.dt_auto {
             let stress = st.config.ensemble == EnsembleKind::Stress;
@@ -53,7 +57,7 @@ pub(super) fn run_loop<S: Scalar, N: Neighbours<S>>(
         st.kin.time_start = st.kin.time;
         st.avg.last_energy = m.energy.to_f64();
         // The first frame is the starting configuration.
-        outputs.frame(&mut st)?;
+        outputs.frame(&mut st, &v0)?;
         st.cursor.next_frame_strain = st.kin.strain_start + st.config.frame_every;
         outputs
     };
@@ -70,8 +74,16 @@ pub(super) fn run_loop<S: Scalar, N: Neighbours<S>>(
         }
         // The step's start: absolute time, strain of this run.
         let (time0, strain0) = (st.kin.time, strain_of_run(&st, &sys));
-        let rep = crate::dispatch::step(&mut sys, cells, dt, st.config.integrator.kernel())
-            .with_context(|| format!("{} step", st.config.integrator.kernel().name()))?;
+        let gamma0 = sys.geometry().gamma().to_f64();
+        let rep = crate::dispatch::step_tracking(
+            &mut sys,
+            cells,
+            dt,
+            st.config.integrator.kernel(),
+            &mut st.kin.image_x,
+            &mut st.kin.image_y,
+        )
+        .with_context(|| format!("{} step", st.config.integrator.kernel().name()))?;
         st.kin.step += 1;
         st.kin.time += st.kin.dt;
         st.avg.last_energy = rep.energy.to_f64();
@@ -79,7 +91,7 @@ pub(super) fn run_loop<S: Scalar, N: Neighbours<S>>(
             break Status::Jammed;
         }
         record(&mut st, &sys, &rep, time0, strain0);
-        write(&mut st, &sys, &mut outputs, &rep, time0, strain0)?;
+        write(&mut st, &sys, &mut outputs, &rep, time0, strain0, gamma0)?;
         if let Some(p) = progress.as_mut() {
             show(p, &st, &sys, &rep);
         }
@@ -232,6 +244,7 @@ fn record<S: Scalar>(
 }
 
 /// The time-series row and the trajectory frame, when they are due.
+#[allow(clippy::too_many_arguments)]
 fn write<S: Scalar>(
     st: &mut RunState,
     sys: &System<S, Vec<S>>,
@@ -239,6 +252,7 @@ fn write<S: Scalar>(
     rep: &StepReport<S>,
     time0: f64,
     strain0: f64,
+    gamma0: f64,
 ) -> Result<()> {
     if st.kin.step % st.config.sample_every == 0 {
         let time = time0 - st.kin.time_start;
@@ -247,10 +261,34 @@ fn write<S: Scalar>(
     let strain = sys.geometry().total_strain();
     if st.config.frame_every > 0.0 && strain >= st.cursor.next_frame_strain {
         st.sync_from(sys);
-        outputs.frame(st)?;
+        outputs.frame(st, &step_velocities(sys, gamma0))?;
         st.cursor.next_frame_strain = strain + st.config.frame_every;
     }
     Ok(())
+}
+
+/// The non-affine lab velocities `(dx/dt + gamma0 dy/dt, dy/dt)` the last
+/// step applied (the mean over its two stages, the velocities g(x) samples),
+/// `gamma0` the working strain at the step's start.
+fn step_velocities<S: Scalar>(sys: &System<S, Vec<S>>, gamma0: f64) -> Vec<[f64; 2]> {
+    let (vx, vy) = sys.buffers();
+    vx.iter()
+        .zip(vy)
+        .map(|(a, b)| {
+            let (a, b) = (a.to_f64(), b.to_f64());
+            [a + gamma0 * b, b]
+        })
+        .collect()
+}
+
+/// The non-affine lab velocities `D F` of the equation of motion at the
+/// state, from the forces a measurement left in the buffers.
+fn force_velocities<S: Scalar>(sys: &System<S, Vec<S>>, d: f64) -> Vec<[f64; 2]> {
+    let (fx, fy) = sys.buffers();
+    fx.iter()
+        .zip(fy)
+        .map(|(a, b)| [d * a.to_f64(), d * b.to_f64()])
+        .collect()
 }
 
 /// The progress display of a run.
@@ -301,7 +339,8 @@ fn finish<S: Scalar, N: Neighbours<S>>(
 ) -> Result<Status> {
     let final_energy = crate::dispatch::measure(sys, cells)?.energy.to_f64();
     let summary = summarize(&st, status, final_energy);
-    outputs.finish(out, &mut st, &summary)?;
+    let velocity = force_velocities(sys, st.config.d);
+    outputs.finish(out, &mut st, &summary, &velocity)?;
     st.cursor.final_energy = Some(final_energy);
     st.cursor.done = true;
     checkpoint::save(out, &kind(st.scalar_name()), &st)?;

@@ -7,7 +7,8 @@ use super::state::RunState;
 use super::summary::Summary;
 use super::RunError;
 use crate::checkpoint;
-use crate::io::gsd::GsdWriter;
+use crate::config::GsdPrecision;
+use crate::io::gsd::{FrameExtras, GsdWriter};
 use crate::io::{self, xyz};
 use anyhow::{Context, Result};
 use shearjam_kernel::{Scalar, StepReport};
@@ -36,7 +37,9 @@ impl Outputs {
             .with_context(|| format!("cannot create {}", ts_path.display()))?;
         f.write_all(TIMESERIES_HEADER.as_bytes())?;
         debug_assert_eq!(st.cursor.timeseries_bytes, TIMESERIES_HEADER.len() as u64);
-        let gsd = GsdWriter::create(&gsd_path, concat!("shearjam ", env!("CARGO_PKG_VERSION")))?;
+        let mut gsd =
+            GsdWriter::create(&gsd_path, concat!("shearjam ", env!("CARGO_PKG_VERSION")))?;
+        gsd.set_f64(st.config.gsd_precision == GsdPrecision::F64);
         Ok(Self {
             timeseries: BufWriter::new(f),
             gsd,
@@ -70,11 +73,12 @@ impl Outputs {
             .with_context(|| format!("cannot open {}", ts_path.display()))?;
         f.set_len(st.cursor.timeseries_bytes)?;
         drop(f);
-        let gsd = match &st.cursor.gsd {
+        let mut gsd = match &st.cursor.gsd {
             Some(mark) => GsdWriter::restore(&gsd_path, mark)
                 .map_err(|e| RunError::Input(format!("cannot resume: {e}")))?,
             None => GsdWriter::create(&gsd_path, concat!("shearjam ", env!("CARGO_PKG_VERSION")))?,
         };
+        gsd.set_f64(st.config.gsd_precision == GsdPrecision::F64);
         if gsd.frames() != st.cursor.frames {
             return Err(RunError::Input(format!(
                 "cannot resume: {} has {} frames at the checkpoint's length, the checkpoint says {}",
@@ -131,8 +135,9 @@ impl Outputs {
         Ok(())
     }
 
-    /// Appends the state as a trajectory frame.
-    pub fn frame(&mut self, st: &mut RunState) -> Result<()> {
+    /// Appends the state as a trajectory frame, with the particles' velocities
+    /// (non-affine, lab axes) and their image counts.
+    pub fn frame(&mut self, st: &mut RunState, velocity: &[[f64; 2]]) -> Result<()> {
         let mut s = st.snapshot();
         // GSD stores the box in f32: keep the exact sides for restarts.
         s.log = vec![
@@ -140,7 +145,18 @@ impl Outputs {
             ("box/lx".to_string(), st.kin.lx),
             ("box/ly".to_string(), st.kin.ly),
         ];
-        self.gsd.write_frame(&s)?;
+        let image: Vec<[i32; 2]> = st
+            .kin
+            .image_x
+            .iter()
+            .zip(&st.kin.image_y)
+            .map(|(&a, &b)| [a, b])
+            .collect();
+        let extras = FrameExtras {
+            velocity: Some(velocity),
+            image: Some(&image),
+        };
+        self.gsd.write_frame_with(&s, &extras)?;
         st.cursor.gsd = Some(self.gsd.mark());
         st.cursor.frames += 1;
         st.cursor.last_frame_step = Some(st.kin.step);
@@ -163,9 +179,15 @@ impl Outputs {
 
     /// The final products of a finished run: the last frame (unless the
     /// last step wrote one), `final.xyz`, `gx.csv` and `summary.json` (last).
-    pub fn finish(&mut self, out: &Path, st: &mut RunState, summary: &Summary) -> Result<()> {
+    pub fn finish(
+        &mut self,
+        out: &Path,
+        st: &mut RunState,
+        summary: &Summary,
+        velocity: &[[f64; 2]],
+    ) -> Result<()> {
         if st.cursor.last_frame_step != Some(st.kin.step) {
-            self.frame(st)?;
+            self.frame(st, velocity)?;
         }
         for (name, bytes) in final_products(st, summary)? {
             let path = out.join(name);

@@ -95,6 +95,11 @@ pub(super) struct Kinematics {
     /// carry strain and time of its own).
     pub strain_start: f64,
     pub time_start: f64,
+    /// Periodic images crossed by each particle (the kernel counts them as
+    /// it wraps and remaps): the unwrapped reduced coordinates are
+    /// `x + image_x Lx`, `y + image_y Ly`.
+    pub image_x: Vec<i32>,
+    pub image_y: Vec<i32>,
 }
 
 /// Sums over the averaging window (after the transient).
@@ -289,6 +294,7 @@ pub(super) fn initial_state(cfg: &RunConfig) -> Result<RunState> {
     let remaps = ((snap.strain - snap.gamma) / ratio).round();
     let remaps = if remaps.is_finite() { remaps as i64 } else { 0 };
     let lx = snap.lx;
+    let n_particles = snap.x.len();
     Ok(RunState {
         config: cfg.clone(),
         kin: Kinematics {
@@ -307,6 +313,8 @@ pub(super) fn initial_state(cfg: &RunConfig) -> Result<RunState> {
             lambda_max: 0.0,
             strain_start: f64::NAN,
             time_start: 0.0,
+            image_x: vec![0; n_particles],
+            image_y: vec![0; n_particles],
         },
         avg: Averages {
             averaging: false,
