@@ -471,3 +471,112 @@ fn the_binary_links_no_system_font_library() {
         assert!(!libs.contains(lib), "the binary links {lib}:\n{libs}");
     }
 }
+
+/// `shearjam plot run DIR`: a run's time series with the transient marked and
+/// the blocking curve of its error bar, as SVG and PNG with the CSVs of the
+/// plotted numbers: one plotted row per time-series row, one blocking row per
+/// level with the chosen one marked, the transient's legend entry and
+/// vertical line at its strain in the SVG. A bad DIR gives one line, exit 2,
+/// and writes nothing.
+#[test]
+fn plot_run_draws_the_time_series_and_the_blocking_curve() {
+    let tmp = tempfile::tempdir().unwrap();
+    let dir = tmp.path().join("run");
+    let o = run(&[
+        "run",
+        "--quiet",
+        "--out",
+        dir.to_str().unwrap(),
+        "--set",
+        "n=32",
+        "--set",
+        "rho=0.8",
+        "--set",
+        "strain=0.6",
+        "--set",
+        "transient=0.25",
+        "--set",
+        "sample_every=25",
+    ]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let figs = tmp.path().join("figs");
+    let o = run(&[
+        "plot",
+        "run",
+        dir.to_str().unwrap(),
+        "--out",
+        figs.to_str().unwrap(),
+    ]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let ts = std::fs::read_to_string(dir.join("timeseries.csv")).unwrap();
+    let rows = ts.lines().count() - 1;
+    assert!(rows > 10);
+    let plotted = std::fs::read_to_string(figs.join("run_timeseries.csv")).unwrap();
+    let data: Vec<&str> = plotted
+        .lines()
+        .skip(1)
+        .filter(|l| !l.starts_with('#'))
+        .collect();
+    assert_eq!(data.len(), rows);
+    // The plotted gamma-dot is the time series' column (stress control).
+    let first_ts: Vec<&str> = ts.lines().nth(1).unwrap().split(',').collect();
+    let first: Vec<&str> = data[0].split(',').collect();
+    assert_eq!(
+        first[0].parse::<f64>().unwrap(),
+        first_ts[1].parse::<f64>().unwrap()
+    );
+    assert_eq!(
+        first[1].parse::<f64>().unwrap(),
+        first_ts[2].parse::<f64>().unwrap()
+    );
+    assert!(plotted.contains("# transient,2.5e-1"), "{plotted}");
+    let stdout = String::from_utf8_lossy(&o.stdout);
+    assert!(
+        stdout.contains(&format!("plotted {rows} time-series rows")),
+        "{stdout}"
+    );
+    let blocking = std::fs::read_to_string(figs.join("run_blocking.csv")).unwrap();
+    let levels: Vec<&str> = blocking.lines().skip(1).collect();
+    assert!(levels.len() >= 4, "{blocking}");
+    assert_eq!(
+        levels.iter().filter(|l| l.ends_with(",true")).count(),
+        1,
+        "{blocking}"
+    );
+    for (k, l) in levels.iter().enumerate() {
+        assert!(l.starts_with(&format!("{k},{},", 1u64 << k)), "{l}");
+    }
+    let svg = std::fs::read_to_string(figs.join("run.svg")).unwrap();
+    assert!(svg.starts_with("<svg") && svg.trim_end().ends_with("</svg>"));
+    for want in [
+        "transient (strain 2.5",
+        "blocking error of",
+        "chosen: k = ",
+        "energy per particle",
+        "contact number",
+    ] {
+        assert!(svg.contains(want), "run.svg has no {want:?}");
+    }
+    let png = std::fs::read(figs.join("run.png")).unwrap();
+    assert_eq!(&png[..8], b"\x89PNG\r\n\x1a\n");
+
+    // Bad folders: one line, exit 2, nothing written.
+    let empty = tmp.path().join("empty");
+    std::fs::create_dir_all(&empty).unwrap();
+    for bad in [tmp.path().join("missing"), empty.clone()] {
+        let out = tmp.path().join("nothing");
+        let o = run(&[
+            "plot",
+            "run",
+            bad.to_str().unwrap(),
+            "--out",
+            out.to_str().unwrap(),
+        ]);
+        assert_eq!(o.status.code(), Some(2));
+        let err = String::from_utf8_lossy(&o.stderr);
+        assert_eq!(err.trim().lines().count(), 1, "{err}");
+        assert!(err.contains(bad.to_str().unwrap()), "{err}");
+        assert!(!out.exists());
+    }
+    assert_eq!(std::fs::read_dir(&empty).unwrap().count(), 0);
+}

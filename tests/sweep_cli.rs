@@ -937,3 +937,263 @@ fn a_real_slurm_array_runs_the_sweep_to_the_local_table() {
         t0.elapsed().as_secs_f64()
     );
 }
+
+// ---------------------------------------------------------------------------
+// sweep status in detail, and the typed table
+// ---------------------------------------------------------------------------
+
+/// Three points: rho 0.76 (strain 3) runs to the end, rho 0.78 (strain 20)
+/// is killed after its first checkpoint, rho 0.80 never starts.
+const THREE: &str =
+    "[run]\nn = 24\nsigma = 1e-4\nstrain = 3\ntransient = 0.05\ncheckpoint_every = 1\n\
+                     [grid]\nrho = [0.76, 0.78, 0.80]\n\
+                     [[rule]]\nwhen = \"rho >= 0.78\"\nset = { strain = 20 }\n";
+
+/// `sweep status` on a sweep with a done, a checkpointed (killed) and a
+/// pending point: each point's state, strain done of its target, inv_eta and
+/// ETA, and the sweep's totals; `--watch` on a finished sweep prints once and
+/// stops; a bad interval is refused in one line. Then `sweep collect`'s table
+/// is typed: its header is the documented column list, in order, and every
+/// cell parses as its column's type or is empty (no `null`, no `NaN`).
+#[test]
+fn status_shows_each_point_and_the_table_is_typed() {
+    let tmp = tempfile::tempdir().unwrap();
+    let file = write(tmp.path(), "three.toml", THREE);
+    let dir = tmp.path().join("three");
+    ok(&["sweep", "plan", s(&file), "--out", s(&dir)]);
+    let ids: Vec<String> = manifest(&dir).into_iter().map(|(_, id)| id).collect();
+    ok(&["sweep", "run", s(&dir), "--index", "0"]);
+    // Point 1: killed once its first checkpoint (and progress.json) is written.
+    let mut child = cli()
+        .args(["sweep", "run", s(&dir), "--index", "1"])
+        .stdout(Stdio::null())
+        .spawn()
+        .unwrap();
+    let t0 = Instant::now();
+    while !point(&dir, &ids[1]).join("progress.json").exists() {
+        assert!(
+            child.try_wait().unwrap().is_none(),
+            "point 1 ended before its first checkpoint"
+        );
+        assert!(t0.elapsed() < Duration::from_secs(300), "hung");
+        std::thread::sleep(Duration::from_millis(20));
+    }
+    child.kill().unwrap();
+    child.wait().unwrap();
+
+    let st = ok(&["sweep", "status", s(&dir)]);
+    // The short counts stay as they were.
+    assert!(st.contains("  done         1"), "{st}");
+    assert!(st.contains("  checkpointed 1"), "{st}");
+    assert!(st.contains("  not started  1"), "{st}");
+    let line = |i: usize| {
+        st.lines()
+            .find(|l| {
+                l.split_whitespace()
+                    .take(2)
+                    .eq([i.to_string().as_str(), ids[i].as_str()])
+            })
+            .unwrap_or_else(|| panic!("no line for point {i}:\n{st}"))
+            .to_string()
+    };
+    let (l0, l1, l2) = (line(0), line(1), line(2));
+    let cols = |l: &str| l.split_whitespace().map(str::to_owned).collect::<Vec<_>>();
+    let (c0, c1, c2) = (cols(&l0), cols(&l1), cols(&l2));
+    assert_eq!(c0[2], "done", "{l0}");
+    assert_eq!(c0[3], "3/3", "{l0}");
+    assert!(c0[5].parse::<f64>().unwrap() > 0.0, "{l0}");
+    assert_eq!(c1[2], "checkpointed", "{l1}");
+    let (done1, target1) = c1[3].split_once('/').unwrap();
+    let done1: f64 = done1.parse().unwrap();
+    assert!(done1 > 0.0 && done1 < 20.0 && target1 == "20", "{l1}");
+    assert!(
+        c1[5].parse::<f64>().unwrap() > 0.0,
+        "inv_eta estimate: {l1}"
+    );
+    assert!(c1[6] != "?" && c1[6] != "-", "an ETA: {l1}");
+    assert_eq!(c2[2], "pending", "{l2}");
+    assert_eq!(c2[3], "0/20", "{l2}");
+    assert!(c2[6].starts_with('~') && l2.contains("(mean pace)"), "{l2}");
+    let total = st
+        .lines()
+        .find(|l| l.starts_with("sweep: "))
+        .expect("totals");
+    assert!(
+        total.starts_with("sweep: 1 done, 2 remaining, 0 failed of 3;"),
+        "{total}"
+    );
+    assert!(total.contains("no point is running"), "{total}");
+
+    // --watch: a bad interval, and a finished sweep printed once.
+    let o = run(&["sweep", "status", s(&dir), "--watch", "0"]);
+    assert_eq!(o.status.code(), Some(2));
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(
+        err.contains("--watch 0") && err.contains("0.1 to 86400"),
+        "{err}"
+    );
+    assert_eq!(err.trim().lines().count(), 1, "{err}");
+    let one = write(
+        tmp.path(),
+        "one.toml",
+        "[run]\nn = 16\nrho = 0.5\nstrain = 0.05\ntransient = 0\n[grid]\nseed = 1\n",
+    );
+    let odir = tmp.path().join("one");
+    ok(&["sweep", "plan", s(&one), "--out", s(&odir)]);
+    ok(&["sweep", "run", s(&odir)]);
+    let w = ok(&["sweep", "status", s(&odir), "--watch", "0.2"]);
+    assert_eq!(w.matches("sweep: 1 done, 0 remaining").count(), 1, "{w}");
+
+    // The table: documented columns, typed cells.
+    ok(&["sweep", "collect", s(&dir)]);
+    let text = std::fs::read_to_string(dir.join("summary.csv")).unwrap();
+    let mut lines = text.lines();
+    let header: Vec<&str> = lines.next().unwrap().split(',').collect();
+    let documented: Vec<&str> = shearjam::sweep::COLUMNS.iter().map(|c| c.0).collect();
+    assert_eq!(header, documented);
+    // summary.json has exactly the documented keys, in the same order.
+    let sj: serde_json::Map<String, serde_json::Value> = serde_json::from_str(
+        &std::fs::read_to_string(point(&dir, &ids[0]).join("summary.json")).unwrap(),
+    )
+    .unwrap();
+    assert_eq!(
+        sj.keys().map(String::as_str).collect::<Vec<_>>(),
+        documented[3..]
+    );
+    let rows: Vec<&str> = lines.collect();
+    assert_eq!(rows.len(), 1);
+    let mut empty = 0;
+    for row in rows {
+        assert!(
+            !row.contains("null") && !row.contains("NaN") && !row.contains("inf"),
+            "{row}"
+        );
+        let cells: Vec<&str> = row.split(',').collect();
+        assert_eq!(cells.len(), header.len(), "{row}");
+        for (name, cell) in header.iter().zip(cells) {
+            let ty = shearjam::sweep::column_type(name).unwrap();
+            assert!(ty.accepts(cell), "{name} = {cell:?} is not a {}", ty.name());
+            match ty {
+                shearjam::sweep::ColumnType::Bool => assert!(cell == "true" || cell == "false"),
+                shearjam::sweep::ColumnType::Float if !cell.is_empty() => {
+                    assert!(cell.parse::<f64>().unwrap().is_finite())
+                }
+                shearjam::sweep::ColumnType::Int if !cell.is_empty() => {
+                    cell.parse::<u64>().unwrap();
+                }
+                _ => {}
+            }
+            empty += cell.is_empty() as usize;
+        }
+    }
+    // `rate` is missing under stress control: an empty cell.
+    assert!(empty >= 1);
+}
+
+/// A Slurm task stopped by its time limit (SIGUSR1 under
+/// `SLURM_ARRAY_TASK_ID`) says and writes exactly the command that continues
+/// it, `sbatch --array=<task> 'DIR/sweep.sbatch'` (the script `sweep slurm`
+/// also wrote there); with `--resubmit` the script sets SHEARJAM_RESUBMIT and
+/// the task runs that command itself (here a stand-in `sbatch` on PATH that
+/// records its arguments).
+#[test]
+fn a_slurm_task_at_its_time_limit_resubmits_or_says_how_to_continue() {
+    let tmp = tempfile::tempdir().unwrap();
+    let file = write(
+        tmp.path(),
+        "long.toml",
+        "[run]\nn = 24\nsigma = 1e-4\nstrain = 40\ntransient = 0.05\ncheckpoint_every = 1\n[grid]\nrho = 0.78\n",
+    );
+    let dir = tmp.path().join("long");
+    ok(&["sweep", "plan", s(&file), "--out", s(&dir)]);
+    let abs = std::fs::canonicalize(&dir).unwrap();
+    let script_path = abs.join("sweep.sbatch");
+    let plain = ok(&["sweep", "slurm", s(&dir)]);
+    assert!(!plain.contains("SHEARJAM_RESUBMIT"), "{plain}");
+    assert!(plain.contains("/logs/continue.sh"), "{plain}");
+    assert_eq!(std::fs::read_to_string(&script_path).unwrap(), plain);
+    let script = ok(&["sweep", "slurm", s(&dir), "--resubmit"]);
+    assert!(script.contains("export SHEARJAM_RESUBMIT=1\n"), "{script}");
+    assert!(
+        script.contains(&format!(
+            "sbatch --array=$SLURM_ARRAY_TASK_ID '{}'",
+            script_path.display()
+        )),
+        "{script}"
+    );
+    assert_eq!(std::fs::read_to_string(&script_path).unwrap(), script);
+
+    // A stand-in sbatch that records its arguments.
+    let bin = tmp.path().join("bin");
+    std::fs::create_dir_all(&bin).unwrap();
+    let record = tmp.path().join("sbatch.args");
+    let fake = bin.join("sbatch");
+    std::fs::write(
+        &fake,
+        format!("#!/bin/sh\necho \"$@\" >> '{}'\n", record.display()),
+    )
+    .unwrap();
+    use std::os::unix::fs::PermissionsExt;
+    std::fs::set_permissions(&fake, std::fs::Permissions::from_mode(0o755)).unwrap();
+    let path = format!(
+        "{}:{}",
+        bin.display(),
+        std::env::var("PATH").unwrap_or_default()
+    );
+    let id = manifest(&dir).swap_remove(0).1;
+    let expected = format!("sbatch --array=0 '{}'", script_path.display());
+    let continuation = abs.join("logs").join("continue.sh");
+    for (k, resubmit) in [(1, true), (2, false)] {
+        let _ = std::fs::remove_file(point(&dir, &id).join("progress.json"));
+        let mut c = cli();
+        c.args(["sweep", "run", s(&dir)])
+            .env("SLURM_ARRAY_TASK_ID", "0")
+            .env("PATH", &path)
+            .stdout(Stdio::null())
+            .stderr(Stdio::piped());
+        if resubmit {
+            c.env("SHEARJAM_RESUBMIT", "1");
+        } else {
+            c.env_remove("SHEARJAM_RESUBMIT");
+        }
+        let mut child = c.spawn().unwrap();
+        let t0 = Instant::now();
+        while !point(&dir, &id).join("progress.json").exists() {
+            assert!(
+                child.try_wait().unwrap().is_none(),
+                "the point ended before a checkpoint"
+            );
+            assert!(t0.elapsed() < Duration::from_secs(300), "hung");
+            std::thread::sleep(Duration::from_millis(20));
+        }
+        assert!(Command::new("kill")
+            .args(["-USR1", &child.id().to_string()])
+            .status()
+            .unwrap()
+            .success());
+        let o = child.wait_with_output().unwrap();
+        assert_eq!(o.status.code(), Some(3));
+        let err = String::from_utf8_lossy(&o.stderr);
+        let line = err
+            .lines()
+            .find(|l| l.contains("time limit"))
+            .unwrap_or_else(|| panic!("{err}"));
+        if resubmit {
+            assert!(line.contains(&format!("resubmitted: {expected}")), "{line}");
+            let args = std::fs::read_to_string(&record).unwrap();
+            assert_eq!(args, format!("--array=0 {}\n", script_path.display()));
+        } else {
+            assert!(
+                line.contains(&format!("continue this task with: {expected}")),
+                "{line}"
+            );
+            // Not resubmitted this time: the stand-in ran once only.
+            assert_eq!(std::fs::read_to_string(&record).unwrap().lines().count(), 1);
+        }
+        let written = std::fs::read_to_string(&continuation).unwrap();
+        assert_eq!(written.lines().count(), k);
+        assert!(written.lines().all(|l| l == expected), "{written}");
+    }
+    let st = ok(&["sweep", "status", s(&dir)]);
+    assert!(st.contains("  checkpointed 1"), "{st}");
+}

@@ -61,9 +61,14 @@ enum Command {
 }
 
 #[derive(Args, Debug)]
+#[command(args_conflicts_with_subcommands = true, subcommand_negates_reqs = true)]
 struct PlotArgs {
+    /// `plot run DIR`: one run's time series and blocking curve.
+    #[command(subcommand)]
+    what: Option<PlotCommand>,
     /// The sweep directory (point directories with gx.csv; summary.csv).
-    sweep_dir: PathBuf,
+    #[arg(required = true)]
+    sweep_dir: Option<PathBuf>,
     /// The sweep table [default: SWEEP_DIR/summary.csv]; a relative path not
     /// found from here is looked up in SWEEP_DIR.
     #[arg(long, value_name = "CSV")]
@@ -73,8 +78,29 @@ struct PlotArgs {
     #[arg(long, value_name = "FIT.json")]
     fit: Option<PathBuf>,
     /// Where the figures go (created).
-    #[arg(long, value_name = "FIGDIR")]
+    #[arg(long, value_name = "FIGDIR", required = true)]
+    out: Option<PathBuf>,
+}
+
+/// `plot SWEEP_DIR` with its arguments given.
+struct PlotSweep {
+    sweep_dir: PathBuf,
+    table: Option<PathBuf>,
+    fit: Option<PathBuf>,
     out: PathBuf,
+}
+
+#[derive(Subcommand, Debug)]
+enum PlotCommand {
+    /// One run's time series (gamma-dot or p_xy, energy, contact number, the
+    /// transient marked) and the blocking curve of its error bar: run.svg/png.
+    Run {
+        /// The run folder.
+        dir: PathBuf,
+        /// Where the figure goes [default: DIR].
+        #[arg(long, value_name = "FIGDIR")]
+        out: Option<PathBuf>,
+    },
 }
 
 #[derive(Subcommand, Debug)]
@@ -105,11 +131,20 @@ enum SweepCommand {
         /// Slurm partition.
         #[arg(long)]
         partition: Option<String>,
+        /// A task stopped by its time limit resubmits itself (else it writes
+        /// the command that continues it to DIR/logs/continue.sh).
+        #[arg(long)]
+        resubmit: bool,
     },
-    /// Count the points done, jammed, running, checkpointed, failed, not started.
+    /// Count the points done, jammed, running, checkpointed, failed, not started;
+    /// then per point its state, strain done/target, inv_eta and ETA, and the sweep's ETA.
     Status {
         /// The sweep folder.
         dir: PathBuf,
+        /// Refresh every SECONDS (default 10) until nothing is left to run
+        /// (or Ctrl-C); on a terminal the screen is redrawn.
+        #[arg(long, value_name = "SECONDS", num_args = 0..=1, default_missing_value = "10")]
+        watch: Option<f64>,
     },
     /// Write DIR/summary.csv: one row per complete point (index, id, dir, summary.json keys).
     Collect {
@@ -240,6 +275,14 @@ fn sweep_command(cmd: SweepCommand) -> anyhow::Result<u8> {
                 None => std::thread::available_parallelism().map_or(1, |n| n.get()),
             };
             let r = sweep::run(&args.dir, args.selection(), jobs, &stop)?;
+            if r.outcome() == sweep::SweepOutcome::Interrupted {
+                // In a Slurm array task (the time limit's SIGUSR1): say, and
+                // write, exactly how to continue, or resubmit.
+                if let Ok(task) = std::env::var("SLURM_ARRAY_TASK_ID") {
+                    let resubmit = std::env::var(sweep::slurm::RESUBMIT_ENV).as_deref() == Ok("1");
+                    eprintln!("{}", sweep::slurm::after_stop(&args.dir, &task, resubmit));
+                }
+            }
             Ok(match r.outcome() {
                 sweep::SweepOutcome::Failed => EXIT_FAILURE,
                 sweep::SweepOutcome::Interrupted => EXIT_INTERRUPTED,
@@ -255,19 +298,49 @@ fn sweep_command(cmd: SweepCommand) -> anyhow::Result<u8> {
             throttle,
             points_per_task,
             partition,
+            resubmit,
         } => {
             let opts = sweep::SlurmOptions {
                 time,
                 throttle,
                 points_per_task,
                 partition,
+                resubmit,
             };
             print!("{}", sweep::slurm_script(&dir, &opts)?);
             Ok(0)
         }
-        SweepCommand::Status { dir } => {
-            print!("{}", sweep::status(&dir)?.render(&dir));
-            Ok(0)
+        SweepCommand::Status { dir, watch } => {
+            let Some(every) = watch else {
+                print!("{}", sweep::sweep_status(&dir)?.render(&dir));
+                return Ok(0);
+            };
+            if !(every.is_finite() && (0.1..=86400.0).contains(&every)) {
+                return Err(RunError::Input(format!(
+                    "--watch {every}: accepted 0.1 to 86400 seconds"
+                ))
+                .into());
+            }
+            use std::io::{IsTerminal, Write};
+            let tty = std::io::stdout().is_terminal();
+            loop {
+                let st = sweep::sweep_status(&dir)?;
+                let mut out = std::io::stdout().lock();
+                if tty {
+                    // Clear the screen and home the cursor: redraw in place.
+                    let _ = write!(out, "\x1b[2J\x1b[H");
+                }
+                let _ = write!(out, "{}", st.render(&dir));
+                if !tty {
+                    let _ = writeln!(out);
+                }
+                let _ = out.flush();
+                drop(out);
+                if st.finished() {
+                    return Ok(0);
+                }
+                std::thread::sleep(std::time::Duration::from_secs_f64(every));
+            }
         }
         SweepCommand::Collect { dir } => {
             let r = sweep::collect(&dir)?;
@@ -288,6 +361,35 @@ fn sweep_command(cmd: SweepCommand) -> anyhow::Result<u8> {
 
 fn plot_command(args: PlotArgs) -> anyhow::Result<()> {
     let input = |msg: String| anyhow::Error::from(RunError::Input(msg));
+    if let Some(PlotCommand::Run { dir, out }) = args.what {
+        let out = out.unwrap_or_else(|| dir.clone());
+        let r = crate::plot::plot_run(&dir, &out)?;
+        for f in &r.files {
+            println!("wrote {}", f.display());
+        }
+        println!(
+            "plotted {} time-series rows and {} blocking levels ({})",
+            r.rows,
+            r.levels,
+            match r.converged {
+                Some(true) => "the error bar reached a plateau",
+                Some(false) => "no plateau: the error bar is a lower bound",
+                None => "too few samples for an error bar",
+            }
+        );
+        return Ok(());
+    }
+    let (Some(sweep_dir), Some(out)) = (args.sweep_dir, args.out) else {
+        return Err(input(
+            "plot: give SWEEP_DIR and --out FIGDIR, or `plot run DIR`".into(),
+        ));
+    };
+    let args = PlotSweep {
+        sweep_dir,
+        table: args.table,
+        fit: args.fit,
+        out,
+    };
     if !args.sweep_dir.is_dir() {
         return Err(input(format!(
             "{}: no such sweep directory",

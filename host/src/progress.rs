@@ -656,6 +656,24 @@ pub fn fmt_duration(d: Duration) -> String {
     }
 }
 
+/// A bar counting `len` items (the points of `sweep run`), on stderr when it
+/// is a terminal (indicatif's own judgement, as for [`Progress`]); `None`
+/// otherwise, where the per-item lines are the progress.
+pub fn count_bar(label: &str, len: u64) -> Option<ProgressBar> {
+    let target = ProgressDrawTarget::stderr();
+    if target.is_hidden() {
+        return None;
+    }
+    let bar = ProgressBar::with_draw_target(Some(len), target);
+    let style = ProgressStyle::with_template(
+        "{prefix} [{elapsed_precise}] {wide_bar} {pos}/{len} points ETA {eta} | {msg}",
+    )
+    .unwrap_or_else(|_| ProgressStyle::default_bar());
+    bar.set_style(style);
+    bar.set_prefix(label.to_string());
+    Some(bar)
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

@@ -10,8 +10,10 @@
 
 mod chart;
 mod figures;
+mod run;
 mod throughput;
 
 pub use chart::FONT_FAMILY;
 pub use figures::{plot_all, plot_figures, PlotReport, FIGURES};
+pub use run::{plot_run, RunPlotReport};
 pub use throughput::{plot_throughput, Curve};

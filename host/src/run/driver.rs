@@ -63,6 +63,11 @@ pub(super) fn run_loop<S: Scalar, N: Neighbours<S>>(
     };
     let mut progress = (!opts.quiet).then(|| progress_bar(&st));
     let (mut last_checkpoint, started) = (Instant::now(), Instant::now());
+    let wall_before = if resumed {
+        super::progress_file::read(out).map_or(0.0, |p| p.wall_seconds)
+    } else {
+        0.0
+    };
     let mut dt = S::from_f64(st.kin.dt);
 
     let status = loop {
@@ -99,13 +104,18 @@ pub(super) fn run_loop<S: Scalar, N: Neighbours<S>>(
             outputs.flush()?;
             st.sync_from(&sys);
             checkpoint::save(out, &kind(st.scalar_name()), &st)?;
+            let wall = wall_before + started.elapsed().as_secs_f64();
+            super::progress_file::write(out, &st, strain_of_run(&st, &sys), wall, false);
             last_checkpoint = Instant::now();
         }
     };
     st.sync_from(&sys);
     outputs.close()?;
+    let wall = wall_before + started.elapsed().as_secs_f64();
+    let strain_done = strain_of_run(&st, &sys);
     if status == Status::Interrupted {
         checkpoint::save(out, &kind(st.scalar_name()), &st)?;
+        super::progress_file::write(out, &st, strain_done, wall, false);
         if let Some(p) = progress.as_mut() {
             p.finish(&format!(
                 "interrupted by {}: checkpoint written; continue with `shearjam run --resume {}`",
@@ -115,6 +125,7 @@ pub(super) fn run_loop<S: Scalar, N: Neighbours<S>>(
         }
         return Ok(status);
     }
+    super::progress_file::write(out, &st, strain_done, wall, true);
     finish(
         st,
         &mut sys,

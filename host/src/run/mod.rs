@@ -11,6 +11,7 @@ mod driver;
 mod feasible;
 mod limits;
 mod outputs;
+pub mod progress_file;
 mod state;
 mod summary;
 mod timestep;
@@ -133,6 +134,60 @@ pub fn resume(dir: &Path, opts: &RunOptions, stop: &StopFlag) -> Result<Status> 
         return refinish(dir, &state);
     }
     dispatch(state, dir, opts, stop, true)
+}
+
+/// What `shearjam plot run` needs of a run beyond its time series: the
+/// blocking levels of the series its error bar comes from (the per-step
+/// strain rate under stress control, `p_xy` under rate control), the
+/// estimate chosen from them, and the configuration's ensemble and transient.
+#[derive(Clone, Debug)]
+pub struct RunBlocking {
+    /// Stress control (else rate control).
+    pub stress: bool,
+    /// Strain discarded before averaging.
+    pub transient: f64,
+    /// Particles.
+    pub n: usize,
+    /// The blocked series' name ("gamma_dot" or "p_xy").
+    pub quantity: &'static str,
+    /// Every level with at least two blocks.
+    pub levels: Vec<crate::stats::BlockLevel>,
+    /// The level chosen and whether it is a plateau (`None`: too few samples).
+    pub estimate: Option<crate::stats::BlockingEstimate>,
+}
+
+/// Reads the blocking state of the run in `dir` from its checkpoint (a
+/// finished run keeps its last one); an input error naming the folder when
+/// it has none or it does not read.
+pub fn run_blocking(dir: &Path) -> Result<RunBlocking> {
+    let bad = |why: String| -> anyhow::Error {
+        RunError::Input(format!("{}: {why}", dir.display())).into()
+    };
+    if !dir.is_dir() {
+        return Err(bad("no such run folder".into()));
+    }
+    if !checkpoint::exists(dir) {
+        return Err(bad(
+            "no checkpoint (not a run folder, or killed before its first checkpoint): the blocking curve needs one".into(),
+        ));
+    }
+    let loaded = checkpoint::load_any::<RunState>(dir, &["run/f64", "run/f32"])
+        .map_err(|e| bad(crate::error::one_line(&anyhow::Error::from(e))))?;
+    let st = loaded.payload;
+    let stress = st.config.ensemble == crate::config::EnsembleKind::Stress;
+    let b = if stress {
+        &st.avg.gamma_dot
+    } else {
+        &st.avg.p_xy
+    };
+    Ok(RunBlocking {
+        stress,
+        transient: st.config.transient,
+        n: st.kin.x.len(),
+        quantity: if stress { "gamma_dot" } else { "p_xy" },
+        levels: b.levels(),
+        estimate: b.error(),
+    })
 }
 
 /// Refuses a checkpoint that is not the run of `dir`: its configuration

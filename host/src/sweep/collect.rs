@@ -1,9 +1,11 @@
 //! The collected table: `shearjam sweep collect`.
 //!
-//! This module owns `DIR/summary.csv`: `index,id,dir`, then every key of the
-//! complete points' `summary.json`, one row per complete point in index
-//! order, with JSON values written as table cells (null empty, integers as
-//! integers, other numbers with Rust `{:e}`). [`crate::table`] reads it back.
+//! This module owns `DIR/summary.csv`: `index,id,dir`, then the keys of the
+//! complete points' `summary.json` in the fixed order of [`COLUMNS`] (each
+//! with its type and unit), one row per complete point in index order, each
+//! cell of its column's type: integers as integers, floats with Rust `{:e}`,
+//! booleans `true`/`false`, a missing value (JSON null) empty in every type.
+//! [`crate::table`] reads it back.
 
 use super::manifest::{names, point_dir, read_manifest};
 use crate::checkpoint::write_atomic;
@@ -36,6 +38,141 @@ fn json_cell(v: &serde_json::Value) -> String {
     }
 }
 
+/// The type of a `summary.csv` column, as a typed reader (pandas with
+/// `dtype`, polars) should read it; an empty cell is a missing value in every
+/// type.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum ColumnType {
+    /// A decimal integer (`u64` range; `seed` up to `2^63 - 1`).
+    Int,
+    /// A float in Rust `{:e}` form (`2.5e-1`), never `NaN` or `inf`.
+    Float,
+    /// `true` or `false`.
+    Bool,
+    /// Text (CSV-quoted where needed).
+    Text,
+}
+
+impl ColumnType {
+    /// Its name in the README's table.
+    pub fn name(self) -> &'static str {
+        match self {
+            ColumnType::Int => "int",
+            ColumnType::Float => "float",
+            ColumnType::Bool => "bool",
+            ColumnType::Text => "string",
+        }
+    }
+
+    /// Whether `cell` is a value of this type or empty (missing).
+    pub fn accepts(self, cell: &str) -> bool {
+        if cell.is_empty() {
+            return true;
+        }
+        match self {
+            ColumnType::Int => cell.parse::<u64>().is_ok() || cell.parse::<i64>().is_ok(),
+            ColumnType::Float => cell.parse::<f64>().is_ok_and(f64::is_finite),
+            ColumnType::Bool => cell == "true" || cell == "false",
+            ColumnType::Text => true,
+        }
+    }
+}
+
+/// The columns of `summary.csv`, in their order: name, type, unit
+/// (simulation units: lengths in small-particle diameters, energies in eps,
+/// time in d^2/(D eps); "1" dimensionless, "" none). Keys a summary has
+/// beyond these (from another shearjam version) follow, alphabetically.
+pub const COLUMNS: &[(&str, ColumnType, &str)] = {
+    use ColumnType::{Bool, Float, Int, Text};
+    &[
+        ("index", Int, ""),
+        ("id", Text, ""),
+        ("dir", Text, ""),
+        ("n", Int, ""),
+        ("rho", Float, "1"),
+        ("phi", Float, "1"),
+        ("ensemble", Text, ""),
+        ("sigma", Float, "eps/d^2"),
+        ("rate", Float, "1/time"),
+        ("dt", Float, "time"),
+        ("dt_auto", Bool, ""),
+        ("lambda_max", Float, "1/time"),
+        ("unstable_dt", Bool, ""),
+        ("steps", Int, ""),
+        ("time", Float, "time"),
+        ("strain", Float, "1"),
+        ("transient", Float, "1"),
+        ("averaged_strain", Float, "1"),
+        ("averaged_time", Float, "time"),
+        ("averaged_steps", Int, ""),
+        ("inv_eta", Float, "d^2/(eps time)"),
+        ("inv_eta_err", Float, "d^2/(eps time)"),
+        ("eta", Float, "eps time/d^2"),
+        ("gamma_dot", Float, "1/time"),
+        ("gamma_dot_err", Float, "1/time"),
+        ("p_xy", Float, "eps/d^2"),
+        ("p_xy_err", Float, "eps/d^2"),
+        ("tau_int_steps", Float, "steps"),
+        ("error_converged", Bool, ""),
+        ("pressure", Float, "eps/d^2"),
+        ("energy", Float, "eps"),
+        ("contacts", Float, "1"),
+        ("power_in", Float, "eps/time"),
+        ("power_dissipated", Float, "eps/time"),
+        ("power_balance_rel", Float, "1"),
+        ("drift_sigma", Float, "1"),
+        ("stationary", Bool, ""),
+        ("jammed", Bool, ""),
+        ("jammed_at_strain", Float, "1"),
+        ("xi", Float, "d"),
+        ("xi_err", Float, "d"),
+        ("gx_samples", Int, ""),
+        ("lx", Float, "d"),
+        ("ly", Float, "d"),
+        ("alpha", Float, "1"),
+        ("d", Float, "d^2/(eps time)"),
+        ("d_gamma", Float, "1/(eps time)"),
+        ("seed", Int, ""),
+        ("scalar", Text, ""),
+        ("integrator", Text, ""),
+        ("status", Text, ""),
+        ("version", Text, ""),
+    ]
+};
+
+/// The type of column `name` (`None` for a column not in [`COLUMNS`]).
+pub fn column_type(name: &str) -> Option<ColumnType> {
+    COLUMNS.iter().find(|c| c.0 == name).map(|c| c.1)
+}
+
+/// A JSON value as a cell of a column of type `ty`: null (and anything that
+/// is not of the type: a number where a boolean belongs) empty; floats always
+/// in `{:e}` form, integers as integers.
+fn typed_cell(v: &serde_json::Value, ty: ColumnType) -> String {
+    use serde_json::Value as J;
+    let cell = match (ty, v) {
+        (_, J::Null) => String::new(),
+        (ColumnType::Float, J::Number(n)) => n
+            .as_f64()
+            .filter(|x| x.is_finite())
+            .map_or(String::new(), |x| format!("{x:e}")),
+        (ColumnType::Int, J::Number(n)) => n
+            .as_u64()
+            .map(|u| u.to_string())
+            .or_else(|| n.as_i64().map(|i| i.to_string()))
+            .unwrap_or_default(),
+        (ColumnType::Bool, J::Bool(b)) => b.to_string(),
+        (ColumnType::Text, J::String(s)) => s.clone(),
+        (ColumnType::Text, other) => json_cell(other),
+        _ => String::new(),
+    };
+    if ty.accepts(&cell) {
+        cell
+    } else {
+        String::new()
+    }
+}
+
 /// What `collect` wrote.
 #[derive(Clone, Debug, PartialEq, Eq)]
 pub struct CollectReport {
@@ -47,10 +184,9 @@ pub struct CollectReport {
     pub missing: usize,
 }
 
-/// Writes `DIR/summary.csv` atomically: `index,id,dir`, then every key of
-/// the points' `summary.json` (in their order; keys only some points have
-/// come after, in order of first appearance), one row per complete point in
-/// index order.
+/// Writes `DIR/summary.csv` atomically: the columns of [`COLUMNS`] in their
+/// order (then keys of another version's summaries, alphabetically, as
+/// text), one row per complete point in index order.
 pub fn collect(dir: &Path) -> Result<CollectReport> {
     let entries = read_manifest(dir)?;
     let mut rows = Vec::new();
@@ -76,17 +212,24 @@ pub fn collect(dir: &Path) -> Result<CollectReport> {
         let fields: serde_json::Map<String, serde_json::Value> = serde_json::from_str(&text)
             .with_context(|| format!("{} is not a JSON object", path.display()))?;
         for k in fields.keys() {
-            if !columns.contains(k) {
+            if column_type(k).is_none() && !columns.contains(k) {
                 columns.push(k.clone());
             }
         }
         rows.push((e, fields));
     }
+    // The documented columns in their order, then any others alphabetically.
+    columns.sort();
+    let columns: Vec<(String, ColumnType)> = COLUMNS[3..]
+        .iter()
+        .map(|c| (c.0.to_string(), c.1))
+        .chain(columns.into_iter().map(|c| (c, ColumnType::Text)))
+        .collect();
     let mut w = table::csv_writer(Vec::new());
     let header = ["index", "id", "dir"]
         .into_iter()
         .map(str::to_owned)
-        .chain(columns.iter().cloned());
+        .chain(columns.iter().map(|c| c.0.clone()));
     w.write_record(header)?;
     for (e, fields) in &rows {
         let mut row = vec![
@@ -97,7 +240,7 @@ pub fn collect(dir: &Path) -> Result<CollectReport> {
         row.extend(
             columns
                 .iter()
-                .map(|c| fields.get(c).map_or(String::new(), json_cell)),
+                .map(|(c, ty)| fields.get(c).map_or(String::new(), |v| typed_cell(v, *ty))),
         );
         w.write_record(&row)?;
     }
@@ -128,6 +271,23 @@ mod tests {
         w.write_record(&cells).unwrap();
         let line = String::from_utf8(w.into_inner().unwrap()).unwrap();
         assert_eq!(line, ",true,3,-2,2.5e-1,1e0,\"a,b\",1e-300\n");
+    }
+
+    #[test]
+    fn typed_cells() {
+        let v: serde_json::Value =
+            serde_json::from_str(r#"[null, true, 3, 0.25, 1.0, "x"]"#).unwrap();
+        let a = v.as_array().unwrap();
+        assert_eq!(typed_cell(&a[0], ColumnType::Float), "");
+        assert_eq!(typed_cell(&a[0], ColumnType::Bool), "");
+        assert_eq!(typed_cell(&a[1], ColumnType::Bool), "true");
+        assert_eq!(typed_cell(&a[2], ColumnType::Float), "3e0");
+        assert_eq!(typed_cell(&a[2], ColumnType::Int), "3");
+        assert_eq!(typed_cell(&a[4], ColumnType::Float), "1e0");
+        assert_eq!(typed_cell(&a[3], ColumnType::Int), "");
+        assert_eq!(typed_cell(&a[5], ColumnType::Bool), "");
+        assert!(!ColumnType::Float.accepts("NaN") && !ColumnType::Float.accepts("null"));
+        assert!(!ColumnType::Bool.accepts("True") && ColumnType::Bool.accepts(""));
     }
 
     #[test]

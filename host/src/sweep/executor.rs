@@ -385,6 +385,21 @@ pub fn run(dir: &Path, selection: Selection, jobs: usize, stop: &StopFlag) -> Re
         .context("cannot start the worker threads")?;
     let next = AtomicUsize::new(0);
     let shared = Mutex::new(report);
+    // One overall bar on a terminal; the lines go above it.
+    let bar = crate::progress::count_bar("sweep", queue.len() as u64);
+    let say = |line: String| match &bar {
+        Some(b) => b.suspend(|| println!("{line}")),
+        None => println!("{line}"),
+    };
+    let tick = |r: &RunReport| {
+        if let Some(b) = &bar {
+            b.inc(1);
+            b.set_message(format!(
+                "finished {}, failed {}, stopped {}",
+                r.finished, r.failed, r.interrupted
+            ));
+        }
+    };
     pool.scope(|s| {
         for _ in 0..threads {
             s.spawn(|_| loop {
@@ -397,14 +412,14 @@ pub fn run(dir: &Path, selection: Selection, jobs: usize, stop: &StopFlag) -> Re
                 let t0 = Instant::now();
                 let tag = format!("{:>width$} {}", e.index, e.id, width = digits(m));
                 let outcome = run_point(&pdir, stop, &|resume| {
-                    println!(
+                    say(format!(
                         "[sweep] start   {tag}{}",
                         if resume {
                             " (resuming its checkpoint)"
                         } else {
                             ""
                         }
-                    );
+                    ));
                 });
                 let secs = t0.elapsed().as_secs_f64();
                 let mut r = shared.lock().unwrap_or_else(|p| p.into_inner());
@@ -431,31 +446,41 @@ pub fn run(dir: &Path, selection: Selection, jobs: usize, stop: &StopFlag) -> Re
                             r.failed_checks += 1;
                             format!("; CHECKS FAILED: {}", checks.join("; "))
                         };
-                        println!("[sweep] {word} {tag} inv_eta={inv} ({secs:.1} s){warn}");
+                        say(format!(
+                            "[sweep] {word} {tag} inv_eta={inv} ({secs:.1} s){warn}"
+                        ));
                     }
                     Outcome::Interrupted => {
                         r.interrupted += 1;
-                        println!(
+                        say(format!(
                             "[sweep] stopped {tag}: checkpointed by {} ({secs:.1} s)",
                             stop.signal_name().unwrap_or("a stop request")
-                        );
+                        ));
                     }
                     Outcome::Failed(msg) => {
                         r.failed += 1;
-                        println!("[sweep] failed  {tag}: {msg}");
+                        say(format!("[sweep] failed  {tag}: {msg}"));
                     }
                     Outcome::AlreadyComplete => {
                         r.already += 1;
-                        println!("[sweep] skip    {tag}: completed by another process");
+                        say(format!(
+                            "[sweep] skip    {tag}: completed by another process"
+                        ));
                     }
                     Outcome::Busy => {
                         r.busy += 1;
-                        println!("[sweep] skip    {tag}: another process is running it");
+                        say(format!(
+                            "[sweep] skip    {tag}: another process is running it"
+                        ));
                     }
                 }
+                tick(&r);
             });
         }
     });
+    if let Some(b) = &bar {
+        b.finish_and_clear();
+    }
     let mut report = shared.into_inner().unwrap_or_else(|p| p.into_inner());
     let taken = next.load(Ordering::SeqCst).min(queue.len());
     report.not_started = queue.len() - taken;

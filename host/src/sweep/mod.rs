@@ -46,8 +46,9 @@ pub mod executor;
 pub mod language;
 pub mod manifest;
 pub mod slurm;
+pub mod status;
 
-pub use collect::{collect, CollectReport};
+pub use collect::{collect, column_type, CollectReport, ColumnType, COLUMNS};
 pub use executor::{
     parse_shard, point_state, run, status, PointState, RunReport, Selection, StatusCounts,
     SweepOutcome,
@@ -55,3 +56,4 @@ pub use executor::{
 pub use language::{expand, parse, Plan, PlannedPoint, Sweep, MAX_POINTS};
 pub use manifest::{names, plan, read_manifest, Entry, PlanReport};
 pub use slurm::{slurm_script, SlurmOptions, SIGNAL_LEAD_S};
+pub use status::{sweep_status, PointStatus, SweepStatus};

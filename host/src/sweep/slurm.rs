@@ -23,6 +23,81 @@ pub struct SlurmOptions {
     pub points_per_task: usize,
     /// Partition, if any.
     pub partition: Option<String>,
+    /// A task stopped by its time limit resubmits itself (the same script,
+    /// its own array index) instead of only saying how to continue.
+    pub resubmit: bool,
+}
+
+/// The name of the script `sweep slurm` also writes into the sweep folder:
+/// the continuation command resubmits it.
+pub const SCRIPT: &str = "sweep.sbatch";
+
+/// The file in `DIR/logs` where a task stopped by its time limit writes the
+/// command that continues it (one line per stopped task).
+pub const CONTINUE: &str = "continue.sh";
+
+/// Set in the script's environment by `sweep slurm --resubmit`.
+pub const RESUBMIT_ENV: &str = "SHEARJAM_RESUBMIT";
+
+/// The exact command that continues array task `task` of the sweep in `dir`
+/// (absolute): the same script, submitted for that index alone (`--array` on
+/// the command line overrides the script's own).
+pub fn continue_command(dir: &Path, task: &str) -> String {
+    format!(
+        "sbatch --array={task} '{}'",
+        dir.join(SCRIPT).to_string_lossy()
+    )
+}
+
+/// After a `sweep run` inside Slurm array task `task` stopped on a signal
+/// (the time limit's SIGUSR1) with points checkpointed: appends the command
+/// that continues the task to `DIR/logs/continue.sh`, and, when the script
+/// was made with `--resubmit`, runs it. Returns a line for stderr: the
+/// command, and whether it was submitted.
+pub fn after_stop(dir: &Path, task: &str, resubmit: bool) -> String {
+    let abs = fs::canonicalize(dir).unwrap_or_else(|_| dir.to_path_buf());
+    let cmd = continue_command(&abs, task);
+    let path = abs.join(names::LOGS).join(CONTINUE);
+    let wrote = fs::create_dir_all(abs.join(names::LOGS))
+        .and_then(|()| {
+            use std::io::Write;
+            fs::OpenOptions::new()
+                .create(true)
+                .append(true)
+                .open(&path)?
+                .write_all(format!("{cmd}\n").as_bytes())
+        })
+        .is_ok();
+    let wrote = if wrote {
+        format!(" (also in {})", path.display())
+    } else {
+        String::new()
+    };
+    if !resubmit {
+        return format!(
+            "[sweep] stopped before the time limit; continue this task with: {cmd}{wrote}"
+        );
+    }
+    let task_ok = task.chars().all(|c| c.is_ascii_digit());
+    let status = task_ok.then(|| {
+        std::process::Command::new("sbatch")
+            .arg(format!("--array={task}"))
+            .arg(abs.join(SCRIPT))
+            .stdin(std::process::Stdio::null())
+            .status()
+    });
+    match status {
+        Some(Ok(st)) if st.success() => {
+            format!("[sweep] stopped before the time limit; resubmitted: {cmd}{wrote}")
+        }
+        Some(Ok(st)) => format!(
+            "[sweep] stopped before the time limit; resubmitting failed ({st}): continue with: {cmd}{wrote}"
+        ),
+        Some(Err(e)) => format!(
+            "[sweep] stopped before the time limit; cannot run sbatch ({e}): continue with: {cmd}{wrote}"
+        ),
+        None => format!("[sweep] SLURM_ARRAY_TASK_ID {task:?} is not an index: continue with: {cmd}{wrote}"),
+    }
 }
 
 /// Seconds before the time limit at which Slurm sends SIGUSR1.
@@ -30,7 +105,8 @@ pub const SIGNAL_LEAD_S: u32 = 300;
 
 /// The sbatch script that runs the plan in `dir` as a job array. Creates
 /// `dir/logs` (Slurm does not create the output folder, and a job whose
-/// output folder is missing fails without a word).
+/// output folder is missing fails without a word) and writes the script to
+/// `dir/sweep.sbatch` too (what a continuation resubmits).
 pub fn slurm_script(dir: &Path, opts: &SlurmOptions) -> Result<String> {
     let entries = read_manifest(dir)?;
     let m = entries.len();
@@ -121,6 +197,20 @@ pub fn slurm_script(dir: &Path, opts: &SlurmOptions) -> Result<String> {
         let _ = writeln!(s, "#SBATCH --partition={p}");
     }
     let _ = writeln!(s, "cd '{d}' || exit 1");
+    if opts.resubmit {
+        let _ = writeln!(
+            s,
+            "# A task stopped by the time limit resubmits itself: {}",
+            continue_command(&abs, "$SLURM_ARRAY_TASK_ID")
+        );
+        let _ = writeln!(s, "export {RESUBMIT_ENV}=1");
+    } else {
+        let _ = writeln!(
+            s,
+            "# A task stopped by the time limit writes the command that continues it to {d}/{}/{CONTINUE}",
+            names::LOGS
+        );
+    }
     let _ = writeln!(
         s,
         "# exec: the program itself must be the batch step's process to get SIGUSR1."
@@ -136,5 +226,6 @@ pub fn slurm_script(dir: &Path, opts: &SlurmOptions) -> Result<String> {
             "exec '{exe}' sweep run '{d}' --shard \"$SLURM_ARRAY_TASK_ID/{tasks}\" --jobs {ppt}"
         );
     }
+    fs::write(abs.join(SCRIPT), &s).with_context(|| format!("cannot write {}/{SCRIPT}", d))?;
     Ok(s)
 }

@@ -1,0 +1,309 @@
+//! `shearjam plot run DIR`: one run's time series and the blocking curve of
+//! its error bar, on the chart toolkit (SVG, PNG and the CSVs of the plotted
+//! numbers).
+//!
+//! Four panels side by side: the driven quantity against strain (gamma-dot
+//! under stress control, p_xy under rate control), the energy per particle
+//! and the contact number, each with the transient marked by a vertical line
+//! at the strain where averaging begins; and the Flyvbjerg–Petersen blocking
+//! error of the mean against the block level (error bars: the error's own
+//! Gaussian uncertainty), with the level the run chose marked, so a user sees
+//! whether the error reached a plateau.
+
+use super::chart::{
+    num, register_font, write_figure, Axis, Csv, Figure, Fill, Mode, Panel, Plotted, Series, Style,
+    BASE,
+};
+use crate::error::RunError;
+use anyhow::Result;
+use std::fmt::Write as _;
+use std::path::{Path, PathBuf};
+
+/// One plotted point.
+struct Pt {
+    x: f64,
+    y: f64,
+    err: Option<f64>,
+}
+
+impl Plotted for Pt {
+    fn x(&self) -> f64 {
+        self.x
+    }
+    fn y(&self) -> f64 {
+        self.y
+    }
+    fn y_err(&self) -> Option<f64> {
+        self.err
+    }
+    fn filled(&self) -> bool {
+        true
+    }
+    fn faded(&self) -> bool {
+        false
+    }
+}
+
+/// What `plot_run` drew.
+#[derive(Clone, Debug, PartialEq)]
+pub struct RunPlotReport {
+    /// The files written (SVG, PNG, CSVs).
+    pub files: Vec<PathBuf>,
+    /// Time-series rows plotted.
+    pub rows: usize,
+    /// Blocking levels plotted.
+    pub levels: usize,
+    /// Whether the run's blocking reached a plateau.
+    pub converged: Option<bool>,
+}
+
+fn input(msg: String) -> anyhow::Error {
+    RunError::Input(msg).into()
+}
+
+/// The columns of `timeseries.csv` (`time,strain,gamma_dot,...`) as rows of
+/// numbers; an input error naming the file and line for anything else.
+fn read_timeseries(path: &Path) -> Result<(Vec<String>, Vec<Vec<f64>>)> {
+    let text = crate::io::bounded::read_regular_text(path, 4 << 30)
+        .map_err(|e| input(format!("{}: {e}", path.display())))?;
+    let mut lines = text.lines();
+    let header: Vec<String> = lines
+        .next()
+        .unwrap_or("")
+        .split(',')
+        .map(str::to_owned)
+        .collect();
+    for need in [
+        "strain",
+        "gamma_dot",
+        "energy_per_particle",
+        "p_xy",
+        "contact_number",
+    ] {
+        if !header.iter().any(|h| h == need) {
+            return Err(input(format!(
+                "{}: no {need} column: not a shearjam time series",
+                path.display()
+            )));
+        }
+    }
+    let mut rows = Vec::new();
+    for (k, line) in lines.enumerate() {
+        let row: Option<Vec<f64>> = line.split(',').map(|c| c.parse().ok()).collect();
+        match row {
+            Some(r) if r.len() == header.len() => rows.push(r),
+            _ => {
+                return Err(input(format!(
+                    "{} line {}: not {} numbers",
+                    path.display(),
+                    k + 2,
+                    header.len()
+                )))
+            }
+        }
+    }
+    if rows.is_empty() {
+        return Err(input(format!("{}: no rows yet", path.display())));
+    }
+    Ok((header, rows))
+}
+
+/// Draws `run.svg` and `run.png` (with `run_timeseries.csv` and
+/// `run_blocking.csv`) for the run in `dir` into `out`. A folder that is not
+/// a run (no `timeseries.csv`, no checkpoint) is an input error, and nothing
+/// is written.
+pub fn plot_run(dir: &Path, out: &Path) -> Result<RunPlotReport> {
+    if !dir.is_dir() {
+        return Err(input(format!("{}: no such run folder", dir.display())));
+    }
+    let ts = dir.join(crate::run::files::TIMESERIES);
+    if !ts.is_file() {
+        return Err(input(format!(
+            "{}: no {} (not a run folder)",
+            dir.display(),
+            crate::run::files::TIMESERIES
+        )));
+    }
+    let (header, rows) = read_timeseries(&ts)?;
+    let blocking = crate::run::run_blocking(dir)?;
+    let col = |name: &str| header.iter().position(|h| h == name).unwrap_or(0);
+    let strain = col("strain");
+    let driven = if blocking.stress {
+        ("gamma_dot", "γ̇ (stress control)")
+    } else {
+        ("p_xy", "p_{xy} (rate control)")
+    };
+    register_font()?;
+    std::fs::create_dir_all(out)
+        .map_err(|e| input(format!("cannot create {}: {e}", out.display())))?;
+
+    let mut panels = Vec::new();
+    for (k, (name, label)) in [
+        driven,
+        ("energy_per_particle", "energy per particle"),
+        ("contact_number", "contact number z"),
+    ]
+    .into_iter()
+    .enumerate()
+    {
+        let c = col(name);
+        let pts: Vec<Pt> = rows
+            .iter()
+            .map(|r| Pt {
+                x: r[strain],
+                y: r[c],
+                err: None,
+            })
+            .collect();
+        let (lo, hi) = pts
+            .iter()
+            .fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), p| {
+                (a.min(p.y), b.max(p.y))
+            });
+        let mut panel = Panel::new(label.to_string(), Axis::lin("strain"), Axis::lin(label));
+        panel.series.push(Series {
+            label: name.to_string(),
+            style: Style::nth(k),
+            fill: Fill::Always,
+            mode: Mode::Curve,
+            points: pts,
+            in_legend: false,
+            join: true,
+        });
+        if lo.is_finite() && hi.is_finite() {
+            panel.series.push(Series {
+                label: format!(
+                    "transient (strain {})",
+                    super::chart::fmt_sci(blocking.transient)
+                ),
+                style: Style::nth(6),
+                fill: Fill::Always,
+                mode: Mode::Curve,
+                points: vec![
+                    Pt {
+                        x: blocking.transient,
+                        y: lo,
+                        err: None,
+                    },
+                    Pt {
+                        x: blocking.transient,
+                        y: hi,
+                        err: None,
+                    },
+                ],
+                in_legend: true,
+                join: true,
+            });
+        }
+        panel.legend = super::chart::LegendAt::InsideTopRight;
+        panels.push((panel, 0.25));
+    }
+
+    let mut bpanel = Panel::new(
+        format!("blocking error of ⟨{}⟩", blocking.quantity),
+        Axis::lin("block level k (blocks of 2^{k} steps)"),
+        Axis::log("error of the mean"),
+    );
+    let levels: Vec<&crate::stats::BlockLevel> = blocking
+        .levels
+        .iter()
+        .filter(|l| l.error.is_finite() && l.error > 0.0)
+        .collect();
+    bpanel.series.push(Series {
+        label: "blocking".into(),
+        style: Style::nth(0),
+        fill: Fill::Always,
+        mode: Mode::Points,
+        points: levels
+            .iter()
+            .map(|l| Pt {
+                x: f64::from(l.level),
+                y: l.error,
+                err: Some(l.error_of_error).filter(|e| e.is_finite() && *e < l.error),
+            })
+            .collect(),
+        in_legend: true,
+        join: true,
+    });
+    let converged = blocking.estimate.map(|e| e.converged);
+    if let Some(e) = blocking.estimate {
+        if e.error.is_finite() && e.error > 0.0 {
+            bpanel.series.push(Series {
+                label: format!(
+                    "chosen: k = {} ({})",
+                    e.level,
+                    if e.converged {
+                        "plateau"
+                    } else {
+                        "no plateau: a lower bound"
+                    }
+                ),
+                style: Style::nth(1),
+                fill: Fill::Always,
+                mode: Mode::Points,
+                points: vec![Pt {
+                    x: f64::from(e.level),
+                    y: e.error,
+                    err: None,
+                }],
+                in_legend: true,
+                join: false,
+            });
+        }
+    }
+    if levels.is_empty() {
+        bpanel.message = Some("no blocks yet (the run is in its transient)".into());
+    }
+    bpanel.legend = super::chart::LegendAt::InsideTopRight;
+    panels.push((bpanel, 0.25));
+
+    let mut ts_csv = format!("strain,{},energy_per_particle,contact_number\n", driven.0);
+    for r in &rows {
+        let _ = writeln!(
+            ts_csv,
+            "{},{},{},{}",
+            num(r[strain]),
+            num(r[col(driven.0)]),
+            num(r[col("energy_per_particle")]),
+            num(r[col("contact_number")])
+        );
+    }
+    let _ = writeln!(ts_csv, "# transient,{}", num(blocking.transient));
+    let mut b_csv = String::from("level,block_size,n_blocks,error,error_of_error,chosen\n");
+    for l in &blocking.levels {
+        let chosen = blocking.estimate.is_some_and(|e| e.level == l.level);
+        let _ = writeln!(
+            b_csv,
+            "{},{},{},{},{},{}",
+            l.level,
+            l.block_size,
+            l.n_blocks,
+            num(l.error),
+            num(l.error_of_error),
+            chosen
+        );
+    }
+    let fig = Figure {
+        name: "run",
+        size: (BASE.0 * 2.0, BASE.1 * 0.75),
+        panels,
+        csvs: vec![
+            Csv {
+                name: "run_timeseries.csv".into(),
+                text: ts_csv,
+            },
+            Csv {
+                name: "run_blocking.csv".into(),
+                text: b_csv,
+            },
+        ],
+        notes: Vec::new(),
+    };
+    let files = write_figure(&fig, out)?;
+    Ok(RunPlotReport {
+        files,
+        rows: rows.len(),
+        levels: blocking.levels.len(),
+        converged,
+    })
+}
