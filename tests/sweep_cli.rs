@@ -928,6 +928,18 @@ fn a_real_slurm_array_runs_the_sweep_to_the_local_table() {
             "{id} redone:\n{all}"
         );
     }
+    // Each task the time limit's signal stopped wrote the command that
+    // continues it (the script resubmitted for that index alone).
+    let script_at = std::fs::canonicalize(&slurm).unwrap().join("sweep.sbatch");
+    let cont = std::fs::read_to_string(slurm.join("continue.sh")).unwrap();
+    assert!(!cont.is_empty());
+    for l in cont.lines() {
+        let task = l
+            .strip_prefix("sbatch --array=")
+            .and_then(|r| r.strip_suffix(&format!(" '{}'", script_at.display())))
+            .unwrap_or_else(|| panic!("not a continuation: {l}"));
+        assert!(task.parse::<usize>().unwrap() < 4, "{l}");
+    }
     ok(&["sweep", "collect", s(&slurm)]);
     let a = std::fs::read(local.join("summary.csv")).unwrap();
     let b = std::fs::read(slurm.join("summary.csv")).unwrap();
@@ -1110,7 +1122,7 @@ fn a_slurm_task_at_its_time_limit_resubmits_or_says_how_to_continue() {
     let script_path = abs.join("sweep.sbatch");
     let plain = ok(&["sweep", "slurm", s(&dir)]);
     assert!(!plain.contains("SHEARJAM_RESUBMIT"), "{plain}");
-    assert!(plain.contains("/logs/continue.sh"), "{plain}");
+    assert!(plain.contains("/continue.sh"), "{plain}");
     assert_eq!(std::fs::read_to_string(&script_path).unwrap(), plain);
     let script = ok(&["sweep", "slurm", s(&dir), "--resubmit"]);
     assert!(script.contains("export SHEARJAM_RESUBMIT=1\n"), "{script}");
@@ -1142,7 +1154,7 @@ fn a_slurm_task_at_its_time_limit_resubmits_or_says_how_to_continue() {
     );
     let id = manifest(&dir).swap_remove(0).1;
     let expected = format!("sbatch --array=0 '{}'", script_path.display());
-    let continuation = abs.join("logs").join("continue.sh");
+    let continuation = abs.join("continue.sh");
     for (k, resubmit) in [(1, true), (2, false)] {
         let _ = std::fs::remove_file(point(&dir, &id).join("progress.json"));
         let mut c = cli();

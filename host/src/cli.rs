@@ -132,7 +132,7 @@ enum SweepCommand {
         #[arg(long)]
         partition: Option<String>,
         /// A task stopped by its time limit resubmits itself (else it writes
-        /// the command that continues it to DIR/logs/continue.sh).
+        /// the command that continues it to DIR/continue.sh).
         #[arg(long)]
         resubmit: bool,
     },

@@ -37,7 +37,10 @@
 //! DIR/points/<id>/failed      the last error, if the point's last attempt failed
 //! DIR/points/<id>/            flock-ed while a process runs the point
 //! DIR/points/<id>/lock        the lock's fallback where a folder cannot be locked
+//! DIR/points/<id>/progress.json  strain done, wall seconds, inv_eta (`sweep status`)
 //! DIR/summary.csv             `shearjam sweep collect`
+//! DIR/sweep.sbatch            the script `shearjam sweep slurm` printed
+//! DIR/continue.sh             the commands that continue tasks stopped at their time limit
 //! DIR/logs/                   Slurm output (`shearjam sweep slurm`)
 //! ```
 

@@ -32,8 +32,9 @@ pub struct SlurmOptions {
 /// the continuation command resubmits it.
 pub const SCRIPT: &str = "sweep.sbatch";
 
-/// The file in `DIR/logs` where a task stopped by its time limit writes the
-/// command that continues it (one line per stopped task).
+/// The file in `DIR` where a task stopped by its time limit writes the
+/// command that continues it (one line per stopped task; `DIR/logs` holds
+/// Slurm's own logs only).
 pub const CONTINUE: &str = "continue.sh";
 
 /// Set in the script's environment by `sweep slurm --resubmit`.
@@ -51,23 +52,22 @@ pub fn continue_command(dir: &Path, task: &str) -> String {
 
 /// After a `sweep run` inside Slurm array task `task` stopped on a signal
 /// (the time limit's SIGUSR1) with points checkpointed: appends the command
-/// that continues the task to `DIR/logs/continue.sh`, and, when the script
+/// that continues the task to `DIR/continue.sh`, and, when the script
 /// was made with `--resubmit`, runs it. Returns a line for stderr: the
 /// command, and whether it was submitted.
 pub fn after_stop(dir: &Path, task: &str, resubmit: bool) -> String {
     let abs = fs::canonicalize(dir).unwrap_or_else(|_| dir.to_path_buf());
     let cmd = continue_command(&abs, task);
-    let path = abs.join(names::LOGS).join(CONTINUE);
-    let wrote = fs::create_dir_all(abs.join(names::LOGS))
-        .and_then(|()| {
-            use std::io::Write;
-            fs::OpenOptions::new()
-                .create(true)
-                .append(true)
-                .open(&path)?
-                .write_all(format!("{cmd}\n").as_bytes())
-        })
-        .is_ok();
+    let path = abs.join(CONTINUE);
+    let wrote = {
+        use std::io::Write;
+        fs::OpenOptions::new()
+            .create(true)
+            .append(true)
+            .open(&path)
+            .and_then(|mut f| f.write_all(format!("{cmd}\n").as_bytes()))
+            .is_ok()
+    };
     let wrote = if wrote {
         format!(" (also in {})", path.display())
     } else {
@@ -207,8 +207,7 @@ pub fn slurm_script(dir: &Path, opts: &SlurmOptions) -> Result<String> {
     } else {
         let _ = writeln!(
             s,
-            "# A task stopped by the time limit writes the command that continues it to {d}/{}/{CONTINUE}",
-            names::LOGS
+            "# A task stopped by the time limit writes the command that continues it to {d}/{CONTINUE}"
         );
     }
     let _ = writeln!(
