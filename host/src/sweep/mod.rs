@@ -37,7 +37,10 @@
 //! DIR/points/<id>/failed      the last error, if the point's last attempt failed
 //! DIR/points/<id>/            flock-ed while a process runs the point
 //! DIR/points/<id>/lock        the lock's fallback where a folder cannot be locked
+//! DIR/points/<id>/progress.json  strain done, wall seconds, inv_eta (`sweep status`)
 //! DIR/summary.csv             `shearjam sweep collect`
+//! DIR/sweep.sbatch            the script `shearjam sweep slurm` printed
+//! DIR/continue.sh             the commands that continue tasks stopped at their time limit
 //! DIR/logs/                   Slurm output (`shearjam sweep slurm`)
 //! ```
 
@@ -46,8 +49,9 @@ pub mod executor;
 pub mod language;
 pub mod manifest;
 pub mod slurm;
+pub mod status;
 
-pub use collect::{collect, CollectReport};
+pub use collect::{collect, column_type, CollectReport, ColumnType, COLUMNS};
 pub use executor::{
     parse_shard, point_state, run, status, PointState, RunReport, Selection, StatusCounts,
     SweepOutcome,
@@ -55,3 +59,4 @@ pub use executor::{
 pub use language::{expand, parse, Plan, PlannedPoint, Sweep, MAX_POINTS};
 pub use manifest::{names, plan, read_manifest, Entry, PlanReport};
 pub use slurm::{slurm_script, SlurmOptions, SIGNAL_LEAD_S};
+pub use status::{sweep_status, PointStatus, SweepStatus};
