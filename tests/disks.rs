@@ -163,7 +163,7 @@ fn with_sets<'a>(args: &[&'a str], sets: &'a [String]) -> Vec<&'a str> {
 
 /// Every file under `dir` but `run.log` (wall-clock times) and
 /// `checkpoint.prev` (which checkpoint came before the last depends on
-/// the sessions' timing).
+/// the sessions' timing); `progress.json` without its wall-clock line.
 fn outputs(dir: &Path) -> BTreeMap<String, Vec<u8>> {
     std::fs::read_dir(dir)
         .unwrap()
@@ -174,7 +174,8 @@ fn outputs(dir: &Path) -> BTreeMap<String, Vec<u8>> {
         })
         .map(|p| {
             let n = p.file_name().unwrap().to_str().unwrap().to_owned();
-            (n, std::fs::read(&p).unwrap())
+            let bytes = shearjam_tests::comparable(&n, std::fs::read(&p).unwrap());
+            (n, bytes)
         })
         .collect()
 }

@@ -363,7 +363,8 @@ fn the_g_of_x_inset_is_the_papers_when_the_sweep_has_it() {
         .filter(|r| r[4] == "curve")
         .map(|r| (r[1].clone(), r[2].clone(), r[3].clone()))
         .collect();
-    let rhos: Vec<f64> = curves.iter().map(|c| c.0.parse().unwrap()).collect();
+    let mut rhos: Vec<f64> = curves.iter().map(|c| c.0.parse().unwrap()).collect();
+    rhos.sort_by(f64::total_cmp);
     assert_eq!(rhos, [0.83, 0.834, 0.838], "{curves:?}");
     assert!(curves
         .iter()

@@ -67,7 +67,7 @@ fn signature(path: &Path) -> Option<(u64, u64, i64, i64)> {
 }
 
 /// Every file under `dir` but `run.log` (wall-clock times) by its relative
-/// path.
+/// path; `progress.json` without its wall-clock line.
 fn tree(dir: &Path) -> BTreeMap<String, Vec<u8>> {
     let mut out = BTreeMap::new();
     let mut stack = vec![dir.to_path_buf()];
@@ -78,7 +78,9 @@ fn tree(dir: &Path) -> BTreeMap<String, Vec<u8>> {
                 stack.push(p);
             } else if p.file_name().unwrap() != "run.log" {
                 let rel = p.strip_prefix(dir).unwrap().to_string_lossy().into_owned();
-                out.insert(rel, std::fs::read(&p).unwrap());
+                let name = p.file_name().unwrap().to_string_lossy().into_owned();
+                let bytes = shearjam_tests::comparable(&name, std::fs::read(&p).unwrap());
+                out.insert(rel, bytes);
             }
         }
     }

@@ -84,8 +84,9 @@
 //! ([`average_seeds`]); dilute points,
 //! `inv_eta > 0.5 Lx Ly` (half the no-contact value `D_gamma Lx Ly`: not in the
 //! critical regime); `sigma` above `--sigma-max`; where a density was run at
-//! several `N`, all but its main `N`, the one with the most points there (the
-//! largest among equals; [`main_n_per_rho`]: finite size); during the
+//! several `N`, all but its main `N`, the largest `N` with at least half as
+//! many points there as the best-covered one ([`main_n_per_rho`]: finite
+//! size); during the
 //! fit, points with `|rho - rho_c|` above `--rho-window`; and at the end the
 //! points that had no neighbours at the fitted parameters. A missing or
 //! non-positive `inv_eta_err` is replaced by the median relative error of the
@@ -387,9 +388,10 @@ fn mean_with_spread(
     )
 }
 
-/// At each density, the N of its collapse curve: the N with the most points
-/// there, the largest N among equals. (A sweep that adds other N at one
-/// stress, for Fig. 1a, does not cut a density's curve into pieces.)
+/// At each density, the N of its collapse curve: the largest N with at
+/// least half as many points there as the N with the most. (A sweep that
+/// adds other N at one stress, for Fig. 1a, does not cut a density's curve
+/// into pieces; one that runs two N over the same stresses keeps the larger.)
 pub fn main_n_per_rho<P: std::ops::Deref<Target = Point>>(points: &[P]) -> Vec<(f64, usize)> {
     let mut counts: Vec<(f64, usize, usize)> = Vec::new();
     for p in points {
@@ -401,15 +403,26 @@ pub fn main_n_per_rho<P: std::ops::Deref<Target = Point>>(points: &[P]) -> Vec<(
             None => counts.push((p.rho, p.n, 1)),
         }
     }
-    let mut main: Vec<(f64, usize, usize)> = Vec::new();
-    for (rho, n, k) in counts {
-        match main.iter_mut().find(|(r, _, _)| same(*r, rho)) {
-            Some(m) if (k, n) > (m.2, m.1) => *m = (rho, n, k),
-            Some(_) => {}
-            None => main.push((rho, n, k)),
+    let mut main: Vec<(f64, usize)> = Vec::new();
+    for &(rho, _, _) in &counts {
+        if main.iter().any(|(r, _)| same(*r, rho)) {
+            continue;
         }
+        let here: Vec<(usize, usize)> = counts
+            .iter()
+            .filter(|(r, _, _)| same(*r, rho))
+            .map(|&(_, n, k)| (n, k))
+            .collect();
+        let most = here.iter().map(|&(_, k)| k).max().unwrap_or(0);
+        let n = here
+            .iter()
+            .filter(|&&(_, k)| 2 * k >= most)
+            .map(|&(n, _)| n)
+            .max()
+            .unwrap_or(0);
+        main.push((rho, n));
     }
-    main.into_iter().map(|(r, n, _)| (r, n)).collect()
+    main
 }
 
 /// Applies the selection rules of the module docs that do not depend on the
@@ -463,8 +476,8 @@ pub fn select(points: &[Point], opts: &FitOptions) -> Selection {
             sel.excluded.push((
                 p.index,
                 format!(
-                    "finite size: one N per density, and at rho = {} it is N = {n} (the N with \
-                     the most stresses there, then the largest), not {}",
+                    "finite size: one N per density, and at rho = {} it is N = {n} (the largest \
+                     N with at least half the most points there), not {}",
                     p.rho, p.n
                 ),
             ));
@@ -2188,7 +2201,7 @@ mod tests {
     }
 
     #[test]
-    fn each_density_keeps_the_n_with_most_points_then_the_largest() {
+    fn each_density_keeps_the_largest_n_with_half_the_most_points() {
         let pts = [
             point(0, 256, 0.82, 1e-4, 0.5),
             point(1, 256, 0.82, 1e-3, 2.0),
@@ -2199,7 +2212,15 @@ mod tests {
         ];
         let refs: Vec<&Point> = pts.iter().collect();
         let main = main_n_per_rho(&refs);
-        assert_eq!(main, vec![(0.82, 256), (0.83, 1024), (0.84, 64)]);
+        assert_eq!(main, vec![(0.82, 1024), (0.83, 1024), (0.84, 64)]);
+        // A Fig. 1a series (one stress) beside a curve of five: the curve.
+        let mut series: Vec<Point> = (0..5)
+            .map(|k| point(k, 256, 0.8, 1e-4 * (k + 1) as f64, 0.5))
+            .collect();
+        series.push(point(5, 1024, 0.8, 1e-4, 0.5));
+        series.push(point(6, 512, 0.8, 1e-4, 0.5));
+        let refs: Vec<&Point> = series.iter().collect();
+        assert_eq!(main_n_per_rho(&refs), vec![(0.8, 256)]);
     }
 
     #[test]
@@ -2238,12 +2259,13 @@ mod tests {
         assert!(reason(5).starts_with("dilute"), "{}", reason(5));
         assert!(reason(6).starts_with("no inv_eta"));
         assert!(reason(7).starts_with("sigma above --sigma-max"));
-        // At rho = 0.82 N = 256 has two flowing points and N = 1024 one: the
-        // density's curve is N = 256's; the jammed N = 2048 does not count.
-        assert!(reason(2).starts_with("finite size"), "{}", reason(2));
-        assert!(reason(2).contains("N = 256"));
+        // At rho = 0.82 N = 256 has two flowing points and N = 1024 one (half
+        // of two): the density's curve is N = 1024's; the jammed N = 2048 does
+        // not count.
+        assert!(reason(0).starts_with("finite size"), "{}", reason(0));
+        assert!(reason(1).contains("N = 1024"), "{}", reason(1));
         let kept: Vec<usize> = sel.usable.iter().map(|p| p.index).collect();
-        assert_eq!(kept, vec![0, 1, 8]);
+        assert_eq!(kept, vec![2, 8]);
         assert_eq!(sel.excluded.len() + sel.usable.len(), pts.len());
         // A flowing run with inv_eta = 0 is not a flowing state either.
         let mut z = point(0, 64, 0.8, 1e-3, 0.0);

@@ -74,6 +74,16 @@ skip = true
 [[rule]]
 when = "n != 256"
 set = { strain = 6 }
+
+# Above rho_c N = 512 (the paper doubles N there too: N = 256 jams at the
+# smaller stresses within strain 20), strain 10.
+[[rule]]
+when = "n == 512 and rho > 0.842"
+skip = true
+
+[[rule]]
+when = "n == 256 and rho > 0.842"
+set = { n = 512, strain = 10 }
 "#;
 
 /// The default preset: the paper's sizes and window. Figs. 2-4: N = 1024

@@ -245,3 +245,19 @@ pub mod fuzz;
 /// here too so that tests/fuzz_corpus.rs replays their regressions on stable.
 #[path = "../../fuzz/src/host_check.rs"]
 pub mod host_fuzz;
+
+/// A run folder's file as the resume tests compare it: the bytes, except
+/// that `progress.json` loses its `wall_seconds` line (wall-clock time over
+/// the sessions, like `run.log`; the rest of it, strain done and the running
+/// inv_eta, must agree byte for byte).
+pub fn comparable(name: &str, bytes: Vec<u8>) -> Vec<u8> {
+    if name != "progress.json" {
+        return bytes;
+    }
+    String::from_utf8_lossy(&bytes)
+        .lines()
+        .filter(|l| !l.trim_start().starts_with("\"wall_seconds\""))
+        .map(|l| format!("{l}\n"))
+        .collect::<String>()
+        .into_bytes()
+}

@@ -14,8 +14,8 @@
 //!   counted in the notes);
 //! - rows that repeat a state point (other seeds) are drawn once, averaged
 //!   as the fit averages them ([`crate::analysis::average_seeds`]);
-//! - Figs. 2, 3 and 4 use, at each density, the fit's main N there: the N
-//!   with the most drawable points, the largest among equals (the paper's
+//! - Figs. 2, 3 and 4 use, at each density, the fit's main N there: the
+//!   largest N with at least half the most drawable points (the paper's
 //!   one N per density, "large enough that finite size effects are
 //!   negligible"; the other N of a Fig. 1a series stay in Fig. 1a); one
 //!   density keeps one colour and marker in all three;
@@ -260,8 +260,8 @@ impl<'a> Data<'a> {
         format!("ρ = {rho:.d$}")
     }
 
-    /// At each density, the drawable points of its main N (the N with the
-    /// most points there, the largest among equals: the fit's rule).
+    /// At each density, the drawable points of its main N (the largest N
+    /// with at least half the most points there: the fit's rule).
     fn main_n_per_rho(&self) -> Vec<&'a Point> {
         let best = crate::analysis::main_n_per_rho(&self.drawable);
         self.drawable
