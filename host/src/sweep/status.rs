@@ -145,7 +145,10 @@ pub fn sweep_status(dir: &Path) -> Result<SweepStatus> {
         if p.complete() || matches!(p.state, PointState::Failed(_)) {
             continue;
         }
-        let left = match (p.eta_seconds, p.target, p.strain, pace) {
+        // A point running but not yet checkpointed has done no strain that
+        // it has written down: it counts from 0.
+        let done = p.strain.or(Some(0.0));
+        let left = match (p.eta_seconds, p.target, done, pace) {
             (Some(eta), ..) => Some(eta),
             (None, Some(t), Some(s), Some(pace)) => {
                 p.eta_seconds = Some((t - s).max(0.0) * pace);
@@ -259,7 +262,7 @@ impl SweepStatus {
         let workers = self.counts.running;
         let eta = match self.remaining_seconds {
             _ if remaining == 0 => "nothing left to run".to_string(),
-            None => "ETA unknown (no point has progress yet)".to_string(),
+            None => "ETA unknown (no point has progress or a strain target yet)".to_string(),
             Some(r) if workers == 0 => format!(
                 "about {} of work left on one core; no point is running",
                 duration(r)
