@@ -600,12 +600,13 @@ fn against_targets(f: &CollapseFit, points: &[table::Point]) -> String {
         let nmin = used.iter().map(|p| p.n).min().unwrap_or(0);
         let _ = writeln!(
             s,
-            "nu is not reproduced: of the {} fitted points with a xi, {near} have xi beyond a \
+            "nu is not reproduced. Of the {} fitted points with a xi, {near} have xi beyond a \
              quarter of the box (xi > L/4), and the largest reaches {worst:.2} of L/2, the \
-             farthest a minimum of g(x) can lie. At N = {nmin} the box is too small for the \
-             correlation length near rho_c: 1/xi saturates near 2/L there instead of vanishing \
-             as |rho - rho_c|^nu, which biases nu, and the spread between seeds is large. The \
-             paper's N = 1024 box is twice as wide (the default preset).\n",
+             farthest a minimum of g(x) can lie. At N = {nmin} xi is a few particle diameters, \
+             found as the minimum of a noisy g(x) on bins of a box of at most L/2 (see the \
+             g(x) panel of Fig. 4), so the 1/xi collapse is poor (its S in the fit's notes), \
+             and nu moves between seeds by more than its error bar says. The paper's N = 1024 \
+             box is twice as wide (the default preset).\n",
             used.len()
         );
     }
