@@ -983,12 +983,13 @@ fn sweep_plan_refuses_an_endless_point_and_writes_nothing() {
 // sweep status in detail, and the typed table
 // ---------------------------------------------------------------------------
 
-/// Three points: rho 0.76 (strain 3) runs to the end, rho 0.78 (strain 20)
-/// is killed after its first checkpoint, rho 0.80 never starts.
+/// Three points: rho 0.76 (strain 3) runs to the end, rho 0.78 (strain
+/// 2000: long in any profile, so that its first checkpoint comes well before
+/// its end) is killed after its first checkpoint, rho 0.80 never starts.
 const THREE: &str =
     "[run]\nn = 24\nsigma = 1e-4\nstrain = 3\ntransient = 0.05\ncheckpoint_every = 1\n\
                      [grid]\nrho = [0.76, 0.78, 0.80]\n\
-                     [[rule]]\nwhen = \"rho >= 0.78\"\nset = { strain = 20 }\n";
+                     [[rule]]\nwhen = \"rho >= 0.78\"\nset = { strain = 2000 }\n";
 
 /// `sweep status` on a sweep with a done, a checkpointed (killed) and a
 /// pending point: each point's state, strain done of its target, inv_eta and
@@ -1046,14 +1047,14 @@ fn status_shows_each_point_and_the_table_is_typed() {
     assert_eq!(c1[2], "checkpointed", "{l1}");
     let (done1, target1) = c1[3].split_once('/').unwrap();
     let done1: f64 = done1.parse().unwrap();
-    assert!(done1 > 0.0 && done1 < 20.0 && target1 == "20", "{l1}");
+    assert!(done1 > 0.0 && done1 < 2000.0 && target1 == "2000", "{l1}");
     assert!(
         c1[5].parse::<f64>().unwrap() > 0.0,
         "inv_eta estimate: {l1}"
     );
     assert!(c1[6] != "?" && c1[6] != "-", "an ETA: {l1}");
     assert_eq!(c2[2], "pending", "{l2}");
-    assert_eq!(c2[3], "0/20", "{l2}");
+    assert_eq!(c2[3], "0/2000", "{l2}");
     assert!(c2[6].starts_with('~') && l2.contains("(mean pace)"), "{l2}");
     let total = st
         .lines()
