@@ -61,7 +61,8 @@ jam_tol = 1e-4
 checkpoint_every = 30
 
 [grid]
-n = [64, 128, 256, 512]
+# The largest N first: the longest points start first.
+n = [512, 256, 128, 64]
 rho = [0.80, 0.81, 0.82, 0.83, 0.835, 0.84, 0.845, 0.85, 0.86, 0.87]
 sigma = { geomspace = [1.58e-4, 8e-3, 7] }
 seed = 1
@@ -100,7 +101,8 @@ jam_tol = 1e-5
 checkpoint_every = 120
 
 [grid]
-n = [64, 128, 256, 512, 1024]
+# The largest N first: the longest points start first.
+n = [1024, 512, 256, 128, 64]
 rho = [0.80, 0.81, 0.82, 0.83, 0.834, 0.838, 0.84, 0.845, 0.85, 0.86, 0.87, 0.88]
 sigma = [1e-5, 1e-4, 1.9e-4, 3.6e-4, 6.9e-4, 1.3e-3, 2.3e-3, 4e-3]
 seed = 1
