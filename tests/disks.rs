@@ -9,7 +9,7 @@
 //! - `--out` into a read-only file system, and `--resume` of a run folder on
 //!   one, fail in one line with a non-zero exit and no panic.
 
-use shearjam_tests::skip_or_fail;
+use shearjam_tests::{fast_output_sets, skip_or_fail, with_sets};
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 use std::process::{Child, Command, Output, Stdio};
@@ -134,33 +134,6 @@ fn one_line_failure(o: &Output, what: &str) -> String {
     lines[0].to_owned()
 }
 
-/// A state point of tests/run_cli.rs (N = 256, a checkpoint every second)
-/// with a `timeseries.csv` row every 10 steps, so that its output grows
-/// fast, and a strain target that takes some seconds.
-fn sets(strain: f64) -> Vec<String> {
-    [
-        "n=256",
-        "rho=0.82",
-        "sigma=2e-3",
-        "transient=0.5",
-        "seed=4",
-        "checkpoint_every=1",
-        "sample_every=10",
-    ]
-    .iter()
-    .map(|s| s.to_string())
-    .chain([format!("strain={strain}")])
-    .collect()
-}
-
-fn with_sets<'a>(args: &[&'a str], sets: &'a [String]) -> Vec<&'a str> {
-    let mut v = args.to_vec();
-    for s in sets {
-        v.extend(["--set", s.as_str()]);
-    }
-    v
-}
-
 /// Every file under `dir` but `run.log` (wall-clock times) and
 /// `checkpoint.prev` (which checkpoint came before the last depends on
 /// the sessions' timing); `progress.json` without its wall-clock line.
@@ -229,7 +202,7 @@ fn a_run_that_fills_its_disk_fails_in_one_line_keeps_its_checkpoint_and_resumes_
         return;
     };
     let tmp = tempfile::tempdir().unwrap();
-    let sets = sets(STRAIN);
+    let sets = fast_output_sets(STRAIN);
     let whole = tmp.path().join("whole");
     let o = run(&with_sets(&["run", "--quiet", "--out", s(&whole)], &sets));
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
@@ -290,7 +263,7 @@ fn out_into_and_resume_on_a_read_only_file_system_fail_in_one_line() {
         return;
     };
     // A run folder with a checkpoint, killed once the checkpoint is there.
-    let sets = sets(STRAIN);
+    let sets = fast_output_sets(STRAIN);
     let dir = fs.dir.join("run");
     let mut child = cli()
         .args(with_sets(&["run", "--quiet", "--out", s(&dir)], &sets))

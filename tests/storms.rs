@@ -9,6 +9,7 @@
 
 use rand_core::{Rng, SeedableRng};
 use rand_pcg::Pcg64;
+use shearjam_tests::{fast_output_sets, with_sets};
 use std::collections::BTreeMap;
 use std::io::{BufRead, BufReader};
 use std::os::unix::fs::MetadataExt;
@@ -163,39 +164,13 @@ fn kill_when(child: &mut Child, what: &str, mut ready: impl FnMut() -> bool) -> 
 /// pieces of this many bytes.
 const BLOCK: u64 = 8192;
 
-/// `LONG` of tests/run_cli.rs, with a row every 10 steps so that output
-/// reaches the disk often (every 800 steps or so).
-fn sets(strain: f64) -> Vec<String> {
-    [
-        "n=256",
-        "rho=0.82",
-        "sigma=2e-3",
-        "transient=0.5",
-        "seed=4",
-        "checkpoint_every=1",
-        "sample_every=10",
-    ]
-    .iter()
-    .map(|s| s.to_string())
-    .chain([format!("strain={strain}")])
-    .collect()
-}
-
-fn with_sets<'a>(args: &[&'a str], sets: &'a [String]) -> Vec<&'a str> {
-    let mut v = args.to_vec();
-    for s in sets {
-        v.extend(["--set", s.as_str()]);
-    }
-    v
-}
-
 /// The uninterrupted run, its strain target doubled until it takes at
 /// least `min_wall_s` here, in this profile.
 fn sized_run(tmp: &Path, min_wall_s: f64) -> (PathBuf, Vec<String>) {
     let mut strain = 3.0;
     loop {
         let dir = tmp.join(format!("whole-{strain}"));
-        let sets = sets(strain);
+        let sets = fast_output_sets(strain);
         let t0 = Instant::now();
         ok(&with_sets(&["run", "--quiet", "--out", s(&dir)], &sets));
         let wall = t0.elapsed().as_secs_f64();

@@ -261,3 +261,32 @@ pub fn comparable(name: &str, bytes: Vec<u8>) -> Vec<u8> {
         .collect::<String>()
         .into_bytes()
 }
+
+/// The `--set` values of the kill and disk tests' state point: `LONG` of
+/// tests/run_cli.rs (N = 256, a checkpoint every second) with a
+/// `timeseries.csv` row every 10 steps, so that output reaches the disk
+/// often, and the given strain target.
+pub fn fast_output_sets(strain: f64) -> Vec<String> {
+    [
+        "n=256",
+        "rho=0.82",
+        "sigma=2e-3",
+        "transient=0.5",
+        "seed=4",
+        "checkpoint_every=1",
+        "sample_every=10",
+    ]
+    .iter()
+    .map(|s| s.to_string())
+    .chain([format!("strain={strain}")])
+    .collect()
+}
+
+/// `args` followed by `--set S` for each of `sets`.
+pub fn with_sets<'a>(args: &[&'a str], sets: &'a [String]) -> Vec<&'a str> {
+    let mut v = args.to_vec();
+    for s in sets {
+        v.extend(["--set", s.as_str()]);
+    }
+    v
+}
