@@ -70,6 +70,32 @@ pub(super) trait Plotted {
     fn faded(&self) -> bool;
 }
 
+/// A plain point: x, y and an optional error bar, filled, never faded (the
+/// points of the run and throughput figures).
+pub(super) struct Point {
+    pub(super) x: f64,
+    pub(super) y: f64,
+    pub(super) err: Option<f64>,
+}
+
+impl Plotted for Point {
+    fn x(&self) -> f64 {
+        self.x
+    }
+    fn y(&self) -> f64 {
+        self.y
+    }
+    fn y_err(&self) -> Option<f64> {
+        self.err
+    }
+    fn filled(&self) -> bool {
+        true
+    }
+    fn faded(&self) -> bool {
+        false
+    }
+}
+
 /// A number to `digits` significant digits, without trailing zeros.
 pub(super) fn sig(v: f64, digits: i32) -> String {
     if v == 0.0 || !v.is_finite() {

@@ -11,38 +11,13 @@
 //! whether the error reached a plateau.
 
 use super::chart::{
-    num, register_font, write_figure, Axis, Csv, Figure, Fill, Mode, Panel, Plotted, Series, Style,
+    num, register_font, write_figure, Axis, Csv, Figure, Fill, Mode, Panel, Point, Series, Style,
     BASE,
 };
 use crate::error::RunError;
 use anyhow::Result;
 use std::fmt::Write as _;
 use std::path::{Path, PathBuf};
-
-/// One plotted point.
-struct Pt {
-    x: f64,
-    y: f64,
-    err: Option<f64>,
-}
-
-impl Plotted for Pt {
-    fn x(&self) -> f64 {
-        self.x
-    }
-    fn y(&self) -> f64 {
-        self.y
-    }
-    fn y_err(&self) -> Option<f64> {
-        self.err
-    }
-    fn filled(&self) -> bool {
-        true
-    }
-    fn faded(&self) -> bool {
-        false
-    }
-}
 
 /// What `plot_run` drew.
 #[derive(Clone, Debug, PartialEq)]
@@ -147,9 +122,9 @@ pub fn plot_run(dir: &Path, out: &Path) -> Result<RunPlotReport> {
     .enumerate()
     {
         let c = col(name);
-        let pts: Vec<Pt> = rows
+        let pts: Vec<Point> = rows
             .iter()
-            .map(|r| Pt {
+            .map(|r| Point {
                 x: r[strain],
                 y: r[c],
                 err: None,
@@ -180,12 +155,12 @@ pub fn plot_run(dir: &Path, out: &Path) -> Result<RunPlotReport> {
                 fill: Fill::Always,
                 mode: Mode::Curve,
                 points: vec![
-                    Pt {
+                    Point {
                         x: blocking.transient,
                         y: lo,
                         err: None,
                     },
-                    Pt {
+                    Point {
                         x: blocking.transient,
                         y: hi,
                         err: None,
@@ -216,7 +191,7 @@ pub fn plot_run(dir: &Path, out: &Path) -> Result<RunPlotReport> {
         mode: Mode::Points,
         points: levels
             .iter()
-            .map(|l| Pt {
+            .map(|l| Point {
                 x: f64::from(l.level),
                 y: l.error,
                 err: Some(l.error_of_error).filter(|e| e.is_finite() && *e < l.error),
@@ -241,7 +216,7 @@ pub fn plot_run(dir: &Path, out: &Path) -> Result<RunPlotReport> {
                 style: Style::nth(1),
                 fill: Fill::Always,
                 mode: Mode::Points,
-                points: vec![Pt {
+                points: vec![Point {
                     x: f64::from(e.level),
                     y: e.error,
                     err: None,

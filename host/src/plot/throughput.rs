@@ -2,37 +2,12 @@
 //! second against N, one curve per code, drawn with the chart toolkit.
 
 use super::chart::{
-    csv_text, num, register_font, write_figure, Axis, Csv, Figure, Fill, Mode, Panel, Plotted,
+    csv_text, num, register_font, write_figure, Axis, Csv, Figure, Fill, Mode, Panel, Point,
     Series, Style, BASE,
 };
 use anyhow::{Context, Result};
 use std::fmt::Write as _;
 use std::path::{Path, PathBuf};
-
-/// One timed point: N, the median rate and its bar.
-struct Timing {
-    n: f64,
-    median: f64,
-    err: Option<f64>,
-}
-
-impl Plotted for Timing {
-    fn x(&self) -> f64 {
-        self.n
-    }
-    fn y(&self) -> f64 {
-        self.median
-    }
-    fn y_err(&self) -> Option<f64> {
-        self.err
-    }
-    fn filled(&self) -> bool {
-        true
-    }
-    fn faded(&self) -> bool {
-        false
-    }
-}
 
 /// A labelled curve of `(n, median, min, max)` points.
 pub type Curve = (String, Vec<(f64, f64, f64, f64)>);
@@ -52,9 +27,9 @@ pub fn plot_throughput(curves: &[Curve], title: &str, out: &Path) -> Result<Vec<
     for (k, (label, points)) in curves.iter().enumerate() {
         let timings = points
             .iter()
-            .map(|&(n, median, lo, hi)| Timing {
-                n,
-                median,
+            .map(|&(n, median, lo, hi)| Point {
+                x: n,
+                y: median,
                 // Symmetric bars in the log plot would misstate a skewed
                 // spread: the larger side is drawn.
                 err: Some((hi - median).max(median - lo)).filter(|e| e.is_finite()),
