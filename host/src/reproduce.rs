@@ -547,18 +547,13 @@ fn render_report(r: &ReportInput) -> String {
     s
 }
 
-/// How far from the paper each fitted value may be and still reproduce it:
-/// the paper's own error bars (rho_c: the later work's shift of 0.002 plus
-/// margin).
-const TARGETS: [(&str, f64, f64); 4] = [
-    ("rho_c", 0.8415, 0.003),
-    ("beta", 1.65, 0.2),
-    ("Delta", 1.2, 0.2),
-    ("nu", 0.6, 0.1),
-];
+/// How far from the paper's value (in [`PAPER`]'s order: rho_c, beta,
+/// Delta, nu) each fitted value may be and still reproduce it: the paper's
+/// own error bars (rho_c: the later work's shift of 0.002 plus margin).
+const TOLERANCE: [f64; 4] = [0.003, 0.2, 0.2, 0.1];
 
 /// The section that says which of the paper's values the fit reproduces
-/// within [`TARGETS`], and for those it does not, the measured reason.
+/// within [`TOLERANCE`], and for those it does not, the measured reason.
 fn against_targets(f: &CollapseFit, points: &[table::Point]) -> String {
     let mut s = String::from("## Against the paper's error bars\n\n");
     let _ = writeln!(
@@ -568,10 +563,10 @@ fn against_targets(f: &CollapseFit, points: &[table::Point]) -> String {
     let _ = writeln!(s, "|---|---|---|---|---|");
     let ours = [Some(f.rho_c), Some(f.beta), Some(f.delta), f.nu];
     let mut missed = Vec::new();
-    for ((label, paper, tol), est) in TARGETS.iter().zip(ours) {
+    for (((label, paper, _, _), tol), est) in PAPER.iter().zip(TOLERANCE).zip(ours) {
         let (text, reached) = match est {
             Some(e) => {
-                let ok = (e.value - paper).abs() <= *tol;
+                let ok = (e.value - paper).abs() <= tol;
                 (fmt_est(&e), if ok { "yes" } else { "no" })
             }
             None => ("not fitted".to_string(), "no"),
