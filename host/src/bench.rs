@@ -11,7 +11,7 @@
 //! the integration and the observables of [`shearjam_kernel::StepReport`]).
 
 use crate::error::RunError;
-use crate::neighbours::HostList;
+use crate::neighbours::{HostList, Layout};
 use anyhow::{bail, Context, Result};
 use clap::Args;
 use rand_core::SeedableRng;
@@ -37,6 +37,14 @@ pub struct BenchArgs {
     /// Scalar types to time, comma separated (f64, f32).
     #[arg(long, value_delimiter = ',', default_value = "f64")]
     scalar: Vec<String>,
+    /// Force loops to time, comma separated: auto (what a run of that N
+    /// uses), rows (pair pass and gather in rows of 8, which threads need)
+    /// and half (the half list's own loop).
+    #[arg(long, value_delimiter = ',', default_value = "auto")]
+    layout: Vec<String>,
+    /// Thread counts to time one run on, comma separated (rows only).
+    #[arg(long, value_delimiter = ',', default_value = "1")]
+    threads: Vec<usize>,
     /// Seconds per timed run (each code, each repeat).
     #[arg(long, default_value_t = 1.5)]
     seconds: f64,
@@ -76,6 +84,8 @@ pub struct Timing {
     pub pairs_per_particle: f64,
     /// Bytes of state, work and neighbour storage per particle.
     pub bytes_per_particle: f64,
+    /// Useful pair terms over computed ones in the force loop.
+    pub pair_efficiency: f64,
 }
 
 /// A relaxed system and its neighbour list.
@@ -128,9 +138,54 @@ pub fn sheared_state<S: Scalar>(
     Ok((sys, list))
 }
 
+/// How one code is timed: scalar type, force loop, threads.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Variant {
+    /// `f64` or `f32`.
+    pub scalar: String,
+    /// The force loop.
+    pub layout: Layout,
+    /// Threads of the one run.
+    pub threads: usize,
+}
+
+impl Variant {
+    /// Its label in the table and the plot.
+    pub fn label(&self) -> String {
+        format!("{} {} x{}", self.scalar, self.layout.name(), self.threads)
+    }
+}
+
+/// A pool of `threads` threads, or none for one.
+pub fn pool(threads: usize) -> Result<Option<std::sync::Arc<rayon::ThreadPool>>> {
+    if threads <= 1 {
+        return Ok(None);
+    }
+    let pool = rayon::ThreadPoolBuilder::new()
+        .num_threads(threads)
+        .thread_name(|i| format!("shearjam-force-{i}"))
+        .build()
+        .context("cannot start the force threads")?;
+    Ok(Some(std::sync::Arc::new(pool)))
+}
+
 /// Times about `seconds` of Heun steps on a relaxed state.
-pub fn time_shearjam<S: Scalar>(n: usize, rate: f64, dt: f64, seconds: f64) -> Result<Timing> {
-    let (mut sys, mut list) = sheared_state::<S>(n, rate, dt, 2000, 4_928_459)?;
+pub fn time_shearjam<S: Scalar>(
+    n: usize,
+    rate: f64,
+    dt: f64,
+    seconds: f64,
+    layout: Layout,
+    threads: usize,
+) -> Result<Timing> {
+    let (mut sys, relaxed) = sheared_state::<S>(n, rate, dt, 2000, 4_928_459)?;
+    let (lx, ly) = (sys.geometry().lx().to_f64(), sys.geometry().ly().to_f64());
+    let mut list = if relaxed.layout() == layout {
+        relaxed
+    } else {
+        HostList::with_layout(n, lx, ly, sys.cutoff().to_f64(), layout)
+    };
+    list.set_pool(pool(threads)?);
     let dt = S::from_f64(dt);
     // A short probe sets the step count.
     let probe = Instant::now();
@@ -154,6 +209,7 @@ pub fn time_shearjam<S: Scalar>(n: usize, rate: f64, dt: f64, seconds: f64) -> R
         builds: list.inner().builds() - builds0,
         pairs_per_particle: list.inner().pairs() as f64 / n as f64,
         bytes_per_particle: (state + list.storage_bytes()) as f64 / n as f64,
+        pair_efficiency: list.pair_efficiency(),
     })
 }
 
@@ -259,6 +315,48 @@ pub fn command(args: BenchArgs) -> Result<()> {
             );
         }
     }
+    let mut layouts = Vec::new();
+    for l in &args.layout {
+        layouts.push(match l.as_str() {
+            "auto" => None,
+            "rows" => Some(Layout::Rows),
+            "half" => Some(Layout::Half),
+            _ => {
+                return Err(RunError::Input(format!(
+                    "--layout {l} is not accepted: auto, rows or half"
+                ))
+                .into())
+            }
+        });
+    }
+    for &t in &args.threads {
+        if !(1..=256).contains(&t) {
+            return Err(RunError::Input(format!(
+                "--threads {t} is out of range: accepted 1 to 256"
+            ))
+            .into());
+        }
+    }
+    let variants_for = |n: usize| {
+        let mut variants = Vec::new();
+        for s in &args.scalar {
+            for layout in &layouts {
+                let layout = layout.unwrap_or_else(|| crate::neighbours::layout_for(n));
+                for &threads in &args.threads {
+                    let threads = if layout == Layout::Half { 1 } else { threads };
+                    let v = Variant {
+                        scalar: s.clone(),
+                        layout,
+                        threads,
+                    };
+                    if !variants.contains(&v) {
+                        variants.push(v);
+                    }
+                }
+            }
+        }
+        variants
+    };
     if !(args.seconds > 0.0 && args.seconds <= 600.0) {
         return Err(RunError::Input(format!(
             "--seconds {} is out of range: accepted (0, 600]",
@@ -288,43 +386,42 @@ pub fn command(args: BenchArgs) -> Result<()> {
         .into());
     }
     println!(
-        "shearjam bench: rho 0.84, harmonic, rate {:e}, dt {}, skin 0.3, one thread, {} repeats; {}",
+        "shearjam bench: rho 0.84, harmonic, rate {:e}, dt {}, skin 0.3, {} repeats; {}",
         args.rate,
         args.dt,
         args.repeat,
         machine()
     );
     println!(
-        "{:>8} {:>6} {:>14} {:>10} {:>14} {:>8} {:>10} {:>8} {:>7}",
+        "{:>8} {:>14} {:>14} {:>10} {:>14} {:>8} {:>10} {:>8} {:>6} {:>7}",
         "N",
-        "scalar",
+        "code",
         "shearjam/s",
         "ns/step",
         "lammps/s",
         "ratio",
         "bytes/pt",
         "pairs/pt",
+        "eff",
         "builds"
     );
     let mut csv = String::from(
-        "n,scalar,shearjam_particle_steps_per_s,shearjam_min,shearjam_max,lammps_particle_steps_per_s,lammps_min,lammps_max,ratio,bytes_per_particle,pairs_per_particle,builds,steps\n",
+        "n,scalar,layout,threads,shearjam_particle_steps_per_s,shearjam_min,shearjam_max,lammps_particle_steps_per_s,lammps_min,lammps_max,ratio,bytes_per_particle,pairs_per_particle,pair_efficiency,builds,steps\n",
     );
     let mut curves: Vec<crate::plot::Curve> = Vec::new();
     let mut lammps_curve = Vec::new();
     for &n in &args.n {
         let mut lammps_rates = Vec::new();
-        let mut ours: Vec<(String, Vec<Timing>)> = args
-            .scalar
-            .iter()
-            .map(|s| (s.clone(), Vec::new()))
-            .collect();
+        let mut ours: Vec<(Variant, Vec<Timing>)> =
+            variants_for(n).into_iter().map(|v| (v, Vec::new())).collect();
         for _ in 0..args.repeat {
             let mut steps = 0;
-            for (name, list) in ours.iter_mut() {
-                let t = if name == "f32" {
-                    time_shearjam::<f32>(n, args.rate, args.dt, args.seconds)?
+            for (v, list) in ours.iter_mut() {
+                let (layout, threads) = (v.layout, v.threads);
+                let t = if v.scalar == "f32" {
+                    time_shearjam::<f32>(n, args.rate, args.dt, args.seconds, layout, threads)?
                 } else {
-                    time_shearjam::<f64>(n, args.rate, args.dt, args.seconds)?
+                    time_shearjam::<f64>(n, args.rate, args.dt, args.seconds, layout, threads)?
                 };
                 steps = steps.max(t.steps);
                 list.push(t);
@@ -341,7 +438,8 @@ pub fn command(args: BenchArgs) -> Result<()> {
             let hi = lammps_rates.iter().cloned().fold(0.0, f64::max);
             lammps_curve.push((n as f64, l, lo, hi));
         }
-        for (name, list) in &ours {
+        for (v, list) in &ours {
+            let name = v.label();
             let rates: Vec<f64> = list.iter().map(|t| t.rate).collect();
             let ours = median(rates.clone());
             let lo = rates.iter().cloned().fold(f64::INFINITY, f64::min);
@@ -351,7 +449,7 @@ pub fn command(args: BenchArgs) -> Result<()> {
             let steps = list.iter().map(|t| t.steps).sum::<u64>();
             let ratio = lammps.map(|l| ours / l);
             println!(
-                "{:>8} {:>6} {:>14.4e} {:>10.2} {:>14} {:>8} {:>10.1} {:>8.2} {:>7}",
+                "{:>8} {:>14} {:>14.4e} {:>10.2} {:>14} {:>8} {:>10.1} {:>8.2} {:>6.3} {:>7}",
                 n,
                 name,
                 ours,
@@ -364,6 +462,7 @@ pub fn command(args: BenchArgs) -> Result<()> {
                     .unwrap_or_else(|| "-".into()),
                 last.bytes_per_particle,
                 last.pairs_per_particle,
+                last.pair_efficiency,
                 builds
             );
             let opt = |v: Option<f64>| v.map(|v| format!("{v:e}")).unwrap_or_default();
@@ -372,13 +471,17 @@ pub fn command(args: BenchArgs) -> Result<()> {
             };
             let _ = writeln!(
                 csv,
-                "{n},{name},{ours:e},{lo:e},{hi:e},{},{},{},{},{},{},{builds},{steps}",
+                "{n},{},{},{},{ours:e},{lo:e},{hi:e},{},{},{},{},{},{},{},{builds},{steps}",
+                v.scalar,
+                v.layout.name(),
+                v.threads,
                 opt(lammps),
                 opt(lrange(f64::min, f64::INFINITY)),
                 opt(lrange(f64::max, 0.0)),
                 opt(ratio),
                 last.bytes_per_particle,
-                last.pairs_per_particle
+                last.pairs_per_particle,
+                last.pair_efficiency
             );
             let label = format!("shearjam {name} (Heun)");
             match curves.iter_mut().find(|(l, _)| *l == label) {

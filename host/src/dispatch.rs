@@ -12,8 +12,8 @@
 //! `SHEARJAM_ISA=baseline|avx2|avx512` caps the choice (for comparisons).
 
 use shearjam_kernel::{
-    CapacityError, Integrator, Measurement, Neighbours, Scalar, StepError, StepReport, Stiffness,
-    System,
+    CapacityError, ForceField, Integrator, LeesEdwards, Measurement, Neighbours, Rows, Scalar,
+    StepError, StepReport, Stiffness, System, TileSums, VerletList,
 };
 use std::sync::OnceLock;
 
@@ -203,4 +203,18 @@ pub fn stiffness<S: Scalar, N: Neighbours<S>>(
     method: Integrator,
 ) -> Result<Stiffness, CapacityError> {
     stiffness_at(level(), sys, nb, max_iterations, method)
+}
+
+dispatched! {
+    /// [`VerletList::pair_forces`] compiled for `isa`: one tile of the pair
+    /// pass shared among threads.
+    pair_tile_at<S: Scalar>(list: &VerletList<S, Vec<S>, Vec<u32>>, geom: &LeesEdwards<S>, gamma: S, field: &ForceField<S>, x: &[S], y: &[S], pairs: std::ops::Range<usize>, pfx: &mut [S], pfy: &mut [S])
+        -> TileSums<S> = list.pair_forces(geom, gamma, field, x, y, pairs, pfx, pfy)
+}
+
+dispatched! {
+    /// [`Rows::gather_tile`] compiled for `isa`: one tile of the gather
+    /// shared among threads.
+    gather_tile_at<S: Scalar>(rows: &Rows<S, Vec<S>, Vec<u32>>, t: usize, fx: &mut [S], fy: &mut [S])
+        -> () = rows.gather_tile(t, fx, fy)
 }

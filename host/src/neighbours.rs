@@ -1,10 +1,21 @@
-//! The host's neighbour list: the kernel's [`VerletList`] over `Vec`s that
-//! grow when a configuration needs more pairs or cells than they hold, so a
-//! run allocates what its particle count needs and no fixed tier.
+//! The host's neighbour list: the kernel's [`VerletList`] and the full
+//! list in [`Rows`] made from it, over `Vec`s that grow when a
+//! configuration needs more pairs or cells than they hold (a run allocates
+//! what its particle count needs and no fixed tier), and optionally a pool
+//! of threads that share each force evaluation tile by tile.
+//!
+//! The rows' force loop gives the same bits on one thread and on many: the
+//! tiles' pair sums are combined in tile order after the threads finish
+//! (see the kernel's `rows` module), and each particle's force is made by
+//! one tile alone.
 
+use crate::dispatch;
+use rayon::prelude::*;
 use shearjam_kernel::{
-    CapacityError, ForceField, LeesEdwards, Measurement, Neighbours, Scalar, VerletList,
+    CapacityError, ForceField, LeesEdwards, Measurement, Neighbours, Rows, Scalar,
+    TileSums, VerletList, TILE,
 };
+use std::sync::Arc;
 
 /// Skin of the Verlet list (pairs closer than the contact distance + SKIN).
 pub const SKIN: f64 = 0.3;
@@ -13,32 +24,103 @@ pub const SKIN: f64 = 0.3;
 /// rho = 0.84 holds about 2.5 with skin 0.3, a random start up to about 4.
 pub const PAIRS_PER_PARTICLE: f64 = 3.0;
 
-/// A [`VerletList`] on `Vec`s that grows its storage on demand.
+/// Row slots per particle a new list makes room for (2.5 pairs seen from
+/// both sides, padded to the longest of 8 lanes: about 6.4).
+pub const SLOTS_PER_PARTICLE: f64 = 8.0;
+
+/// Particle counts from which a run uses [`Layout::Rows`] (and so can
+/// share each evaluation among threads): below it the half list's own loop
+/// is faster on one core, and an evaluation is too short for threads to
+/// pay. The choice depends on N alone, so a run's bits do not depend on
+/// the thread count or the machine.
+pub const ROWS_FROM: usize = 16384;
+
+/// The force loop a run of `n` particles uses.
+pub fn layout_for(n: usize) -> Layout {
+    if n >= ROWS_FROM {
+        Layout::Rows
+    } else {
+        Layout::Half
+    }
+}
+
+/// Which force loop the list runs.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Layout {
+    /// The pair pass and the gather in rows of 8 (the default; threads
+    /// need it).
+    Rows,
+    /// The half list's own loop (the layout before the rows, kept for
+    /// comparisons: `shearjam bench --layout half`).
+    Half,
+}
+
+impl Layout {
+    /// Its name, as `--layout` takes it.
+    pub fn name(self) -> &'static str {
+        match self {
+            Layout::Rows => "rows",
+            Layout::Half => "half",
+        }
+    }
+}
+
+type List<S> = VerletList<S, Vec<S>, Vec<u32>>;
+type RowStore<S> = Rows<S, Vec<S>, Vec<u32>>;
+
+/// A [`VerletList`] and its [`Rows`] on `Vec`s that grow on demand.
 #[derive(Clone, Debug)]
 pub struct HostList<S: Scalar> {
-    list: VerletList<S, Vec<S>, Vec<u32>>,
+    list: List<S>,
+    rows: RowStore<S>,
+    layout: Layout,
+    pool: Option<Arc<rayon::ThreadPool>>,
 }
 
 impl<S: Scalar> HostList<S> {
     /// A list with skin [`SKIN`] sized for `n` particles in an `lx` x `ly`
-    /// box with interaction range `cutoff`.
+    /// box with interaction range `cutoff`, with the force loop of
+    /// [`layout_for`] `n`, on this thread.
     pub fn new(n: usize, lx: f64, ly: f64, cutoff: f64) -> Self {
-        let reals =
-            vec![S::zero(); VerletList::<S, Vec<S>, Vec<u32>>::reals_needed(n, PAIRS_PER_PARTICLE)];
-        let ints = vec![
-            0u32;
-            VerletList::<S, Vec<S>, Vec<u32>>::ints_needed(
-                n,
-                lx,
-                ly,
-                cutoff,
-                SKIN,
-                PAIRS_PER_PARTICLE
-            )
-        ];
+        Self::with_layout(n, lx, ly, cutoff, layout_for(n))
+    }
+
+    /// As [`Self::new`], with the given force loop.
+    pub fn with_layout(n: usize, lx: f64, ly: f64, cutoff: f64, layout: Layout) -> Self {
+        let reals = vec![S::zero(); List::<S>::reals_needed(n, PAIRS_PER_PARTICLE)];
+        let ints = vec![0u32; List::<S>::ints_needed(n, lx, ly, cutoff, SKIN, PAIRS_PER_PARTICLE)];
+        let (row_reals, row_ints) = match layout {
+            Layout::Rows => (
+                vec![S::zero(); RowStore::<S>::reals_needed(n, PAIRS_PER_PARTICLE)],
+                vec![0u32; RowStore::<S>::ints_needed(n, SLOTS_PER_PARTICLE)],
+            ),
+            Layout::Half => (Vec::new(), Vec::new()),
+        };
         Self {
             list: VerletList::new(S::from_f64(SKIN), reals, ints),
+            rows: Rows::new(row_reals, row_ints),
+            layout,
+            pool: None,
         }
+    }
+
+    /// Shares each force evaluation with `pool`'s threads (rows only; the
+    /// results are bit for bit those of one thread). `None`: this thread.
+    pub fn set_pool(&mut self, pool: Option<Arc<rayon::ThreadPool>>) {
+        self.pool = pool;
+    }
+
+    /// Threads an evaluation runs on.
+    pub fn threads(&self) -> usize {
+        match (&self.pool, self.layout) {
+            (Some(p), Layout::Rows) => p.current_num_threads(),
+            _ => 1,
+        }
+    }
+
+    /// The force loop.
+    pub fn layout(&self) -> Layout {
+        self.layout
     }
 
     /// The kernel's list.
@@ -46,14 +128,29 @@ impl<S: Scalar> HostList<S> {
         &self.list
     }
 
+    /// The rows (empty for [`Layout::Half`]).
+    pub fn rows(&self) -> &Rows<S, Vec<S>, Vec<u32>> {
+        &self.rows
+    }
+
+    /// Useful pair terms over computed ones in the force loop (1 for the
+    /// half list, which computes each listed pair once).
+    pub fn pair_efficiency(&self) -> f64 {
+        match self.layout {
+            Layout::Rows => self.rows.pair_efficiency(),
+            Layout::Half => 1.0,
+        }
+    }
+
     /// Forces a rebuild at the next use.
     pub fn invalidate(&mut self) {
         self.list.invalidate();
+        self.rows.invalidate();
     }
 
     /// Bytes of storage held.
     pub fn storage_bytes(&self) -> usize {
-        self.list.storage_bytes()
+        self.list.storage_bytes() + self.rows.storage_bytes()
     }
 
     #[inline(never)]
@@ -67,7 +164,34 @@ impl<S: Scalar> HostList<S> {
     ) -> Result<(), CapacityError> {
         self.with_growth(x.len().min(y.len()), |l| {
             l.rebuild(geom, x, y, radius, cutoff)
-        })
+        })?;
+        self.rows_from_list()
+    }
+
+    /// Makes the rows from the list, growing their storage as needed.
+    fn rows_from_list(&mut self) -> Result<(), CapacityError> {
+        if self.layout == Layout::Half || self.rows.is_from(&self.list) {
+            return Ok(());
+        }
+        for _ in 0..64 {
+            match self.rows.build_from(&self.list) {
+                Err(CapacityError::TooManyPairs { .. })
+                | Err(CapacityError::TooManyParticles { .. }) => {
+                    let placeholder = Rows::new(Vec::new(), Vec::new());
+                    let (mut reals, mut ints) =
+                        std::mem::replace(&mut self.rows, placeholder).into_storage();
+                    let n = self.list.particles();
+                    let pairs = self.list.pairs();
+                    let reals_len = (2 * pairs + 2).max(reals.len());
+                    reals.resize(reals_len, S::zero());
+                    let bigger = (ints.len() + ints.len() / 2).max(ints.len() + 2 * n + 64);
+                    ints.resize(bigger, 0);
+                    self.rows = Rows::new(reals, ints);
+                }
+                other => return other,
+            }
+        }
+        self.rows.build_from(&self.list)
     }
 
     fn grow(&mut self, n: usize) {
@@ -106,6 +230,85 @@ impl<S: Scalar> HostList<S> {
         }
         build(&mut self.list)
     }
+
+    /// The two passes shared among the pool's threads: the pair pass tile
+    /// by tile, then the gather tile by tile, each tile on whichever thread
+    /// takes it (compiled for this CPU's instructions); the tiles' sums are
+    /// combined in tile order afterwards, so the bits are those of
+    /// [`shearjam_kernel::two_pass`] on one thread.
+    #[allow(clippy::too_many_arguments)]
+    fn two_pass_tiles(
+        &mut self,
+        pool: Option<&rayon::ThreadPool>,
+        geom: &LeesEdwards<S>,
+        gamma: S,
+        field: &ForceField<S>,
+        x: &[S],
+        y: &[S],
+        fx: &mut [S],
+        fy: &mut [S],
+    ) -> Option<Measurement<S>> {
+        let (list, rows) = (&self.list, &mut self.rows);
+        let n = list.particles();
+        if !rows.is_from(list)
+            || !list.pass_ready(geom, gamma, x, y)
+            || fx.len() < n
+            || fy.len() < n
+            || !rows.ready()
+        {
+            return None;
+        }
+        let isa = dispatch::level();
+        let tiles = list.tiles(TILE);
+        let mut sums = vec![TileSums::default(); tiles];
+        {
+            let (mut pfx, mut pfy) = rows.pair_force_buffers();
+            let mut jobs = Vec::with_capacity(tiles);
+            let mut at = 0;
+            for (t, s) in sums.iter_mut().enumerate() {
+                let range = list.tile_pairs(t, TILE);
+                let len = range.end - range.start;
+                debug_assert_eq!(range.start, at);
+                let (a, rest_x) = std::mem::take(&mut pfx).split_at_mut(len);
+                let (b, rest_y) = std::mem::take(&mut pfy).split_at_mut(len);
+                (pfx, pfy) = (rest_x, rest_y);
+                at += len;
+                jobs.push((range, a, b, s));
+            }
+            let job = |(range, a, b, s): (std::ops::Range<usize>, &mut [S], &mut [S], &mut TileSums<S>)| {
+                *s = dispatch::pair_tile_at(isa, list, geom, gamma, field, x, y, range, a, b);
+            };
+            match pool {
+                Some(pool) => pool.install(|| jobs.into_par_iter().for_each(job)),
+                None => jobs.into_iter().for_each(job),
+            }
+        }
+        if field.forces || field.observables {
+            let rows = &*rows;
+            let job = |(t, (fx, fy)): (usize, (&mut [S], &mut [S]))| {
+                dispatch::gather_tile_at(isa, rows, t, fx, fy)
+            };
+            match pool {
+                Some(pool) => pool.install(|| {
+                    fx[..n]
+                        .par_chunks_mut(TILE)
+                        .zip(fy[..n].par_chunks_mut(TILE))
+                        .enumerate()
+                        .for_each(job)
+                }),
+                None => fx[..n]
+                    .chunks_mut(TILE)
+                    .zip(fy[..n].chunks_mut(TILE))
+                    .enumerate()
+                    .for_each(job),
+            }
+        }
+        let mut total = TileSums::default();
+        for s in &sums {
+            total.add(s);
+        }
+        Some(total.finish())
+    }
 }
 
 impl<S: Scalar> Neighbours<S> for HostList<S> {
@@ -119,7 +322,9 @@ impl<S: Scalar> Neighbours<S> for HostList<S> {
         cutoff: S,
     ) -> Result<(), CapacityError> {
         // The common case, inlined into the step: the list is still good.
-        if self.list.is_current(geom, x, y, cutoff) {
+        if self.list.is_current(geom, x, y, cutoff)
+            && (self.layout == Layout::Half || self.rows.is_from(&self.list))
+        {
             return Ok(());
         }
         self.rebuild_slow(geom, x, y, radius, cutoff)
@@ -140,7 +345,7 @@ impl<S: Scalar> Neighbours<S> for HostList<S> {
 
     #[inline(always)]
     fn accumulate_forces(
-        &self,
+        &mut self,
         geom: &LeesEdwards<S>,
         gamma: S,
         field: &ForceField<S>,
@@ -150,8 +355,22 @@ impl<S: Scalar> Neighbours<S> for HostList<S> {
         fx: &mut [S],
         fy: &mut [S],
     ) -> Option<Measurement<S>> {
-        self.list
-            .accumulate_forces(geom, gamma, field, x, y, radius, fx, fy)
+        match self.layout {
+            Layout::Half => self
+                .list
+                .accumulate_forces(geom, gamma, field, x, y, radius, fx, fy),
+            Layout::Rows => {
+                if radius.len() < self.list.particles() {
+                    return None;
+                }
+                match self.pool.clone() {
+                    Some(pool) if self.list.tiles(TILE) > 1 && pool.current_num_threads() > 1 => {
+                        self.two_pass_tiles(Some(&pool), geom, gamma, field, x, y, fx, fy)
+                    }
+                    _ => self.two_pass_tiles(None, geom, gamma, field, x, y, fx, fy),
+                }
+            }
+        }
     }
 }
 

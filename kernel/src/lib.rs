@@ -74,7 +74,9 @@ pub use geometry::{box_for_density, min_side, periodic_difference, wrap_into_box
 pub use init::{bidisperse_disk_area, bidisperse_radii, random_positions, uniform01};
 pub use integrator::{Integrator, StepReport, ROS2_GAMMA};
 pub use model::{min_radius, Ensemble, Params};
-pub use neighbours::{BruteForce, CellList, Neighbours, VerletList};
+pub use neighbours::{
+    two_pass, BruteForce, CellList, Neighbours, RowList, Rows, TileSums, VerletList, ROW, TILE,
+};
 pub use potential::{pair_terms, PairTerms, Potential, Species};
 pub use scalar::{Fix, Scalar};
 pub use state::{System, WORK_PER_PARTICLE};

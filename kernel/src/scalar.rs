@@ -22,6 +22,8 @@ pub type Fix = fixed::types::I32F32;
 /// reach the arithmetic.
 pub trait Scalar:
     Copy
+    + Send
+    + Sync
     + PartialOrd
     + PartialEq
     + Debug

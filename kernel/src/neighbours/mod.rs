@@ -10,10 +10,12 @@
 //! when a pair outside it could have come into range).
 
 mod cells;
+mod rows;
 mod verlet;
 
 pub use cells::CellList;
 pub(crate) use cells::{cell_index, cells_along, Stencil};
+pub use rows::{two_pass, RowList, Rows, TileSums, ROW, TILE};
 pub use verlet::VerletList;
 
 use crate::error::CapacityError;
@@ -77,7 +79,7 @@ pub trait Neighbours<S: Scalar> {
     #[allow(clippy::too_many_arguments)]
     #[inline(always)]
     fn accumulate_forces(
-        &self,
+        &mut self,
         _geom: &LeesEdwards<S>,
         _gamma: S,
         _field: &ForceField<S>,

@@ -76,7 +76,7 @@ pub struct VerletList<S, R, U> {
 /// the rounding's exact range. Past it (a box built at a huge strain, before
 /// its first remap) the callers take the simple path.
 #[inline(always)]
-fn rint_is_exact<S: Scalar>(geom: &LeesEdwards<S>, gamma: S) -> bool {
+pub(super) fn rint_is_exact<S: Scalar>(geom: &LeesEdwards<S>, gamma: S) -> bool {
     let (lx, ly) = (geom.lx().to_f64(), geom.ly().to_f64());
     (gamma.to_f64().abs() * ly + 4.0 * lx) / lx < S::RINT_EXACT * 0.25
 }
@@ -166,6 +166,19 @@ impl<S: Scalar, R: AsRef<[S]> + AsMut<[S]>, U: AsRef<[u32]> + AsMut<[u32]>> Verl
     /// How many times the list was built.
     pub fn builds(&self) -> u64 {
         self.builds
+    }
+    /// Particles of the last build.
+    pub fn particles(&self) -> usize {
+        self.n
+    }
+    /// True if the last build succeeded (and no [`Self::invalidate`] came
+    /// after it).
+    pub fn is_built(&self) -> bool {
+        self.valid
+    }
+    /// The pairs' contact distances, in the order of [`Self::pair_indices`].
+    pub fn contact_distances(&self) -> &[S] {
+        &self.reals.as_ref()[2 * self.n..2 * self.n + self.npairs]
     }
     /// Forces a rebuild at the next [`Neighbours::rebuild`].
     pub fn invalidate(&mut self) {
@@ -738,6 +751,165 @@ impl<S: Scalar, R: AsRef<[S]> + AsMut<[S]>, U: AsRef<[u32]> + AsMut<[u32]>> Verl
     }
 }
 
+/// The pair sums of one tile of the pair pass ([`VerletList::pair_forces`]),
+/// in list order; tiles are combined in tile order by [`TileSums::add`].
+#[derive(Clone, Copy, Debug, PartialEq, Default)]
+pub struct TileSums<S> {
+    energy: S,
+    du: S,
+    virial: S,
+    d2u: S,
+    contacts: u32,
+}
+
+impl<S: Scalar> TileSums<S> {
+    /// Adds the next tile's sums (tiles in increasing order give the bits of
+    /// the serial loop whatever ran them).
+    #[inline(always)]
+    pub fn add(&mut self, next: &Self) {
+        self.energy += next.energy;
+        self.du += next.du;
+        self.virial += next.virial;
+        self.d2u += next.d2u;
+        self.contacts += next.contacts;
+    }
+
+    /// The pair sums as a [`Measurement`] (particle norms and strain rate
+    /// zero).
+    pub fn finish(&self) -> Measurement<S> {
+        Measurement {
+            energy: self.energy,
+            du_dgamma: self.du,
+            virial: self.virial,
+            d2u_dgamma2: self.d2u,
+            contacts: self.contacts,
+            ..Measurement::default()
+        }
+    }
+}
+
+impl<S: Scalar, R: AsRef<[S]> + AsMut<[S]>, U: AsRef<[u32]> + AsMut<[u32]>> VerletList<S, R, U> {
+    /// Tiles of `tile` particles (by first index) the pairs fall into.
+    pub fn tiles(&self, tile: usize) -> usize {
+        self.n.div_ceil(tile.max(1))
+    }
+
+    /// The pairs whose first particle is in tile `t` (`t * tile ..`): a
+    /// range of [`Self::pair_indices`] (the list is sorted by first index).
+    pub fn tile_pairs(&self, t: usize, tile: usize) -> core::ops::Range<usize> {
+        let (pi, _) = self.pair_indices();
+        let lo = t.saturating_mul(tile).min(u32::MAX as usize) as u32;
+        let hi = (t.saturating_add(1)).saturating_mul(tile).min(u32::MAX as usize) as u32;
+        pi.partition_point(|&i| i < lo)..pi.partition_point(|&i| i < hi)
+    }
+
+    /// True if [`Self::pair_forces`] may run at strain `gamma` on these
+    /// positions (built, and the rounding minimum image exact).
+    #[inline(always)]
+    pub fn pass_ready(&self, geom: &LeesEdwards<S>, gamma: S, x: &[S], y: &[S]) -> bool {
+        self.valid && self.n > 0 && x.len() >= self.n && y.len() >= self.n && rint_is_exact(geom, gamma)
+    }
+
+    /// The pair pass over the pairs `pairs` (a [`Self::tile_pairs`] range):
+    /// each pair's force on its first particle into `pfx[k]`, `pfy[k]`
+    /// (`k` counted from the range's start; not written if neither forces
+    /// nor observables are asked for), and the range's pair sums in list
+    /// order. The same branch-free arithmetic as the half list's loop; a
+    /// pair that does not touch gives `+-0` and adds `+0`.
+    #[inline(always)]
+    #[allow(clippy::too_many_arguments)]
+    pub fn pair_forces(
+        &self,
+        geom: &LeesEdwards<S>,
+        gamma: S,
+        field: &ForceField<S>,
+        x: &[S],
+        y: &[S],
+        pairs: core::ops::Range<usize>,
+        pfx: &mut [S],
+        pfy: &mut [S],
+    ) -> TileSums<S> {
+        let eps = field.eps;
+        let hertz = field.potential == Potential::Hertzian;
+        let forces = field.forces || field.observables;
+        match (field.observables, forces, hertz) {
+            (true, _, false) => self.pass::<true, true, false>(geom, gamma, eps, x, y, pairs, pfx, pfy),
+            (true, _, true) => self.pass::<true, true, true>(geom, gamma, eps, x, y, pairs, pfx, pfy),
+            (false, true, false) => self.pass::<false, true, false>(geom, gamma, eps, x, y, pairs, pfx, pfy),
+            (false, true, true) => self.pass::<false, true, true>(geom, gamma, eps, x, y, pairs, pfx, pfy),
+            (false, false, false) => self.pass::<false, false, false>(geom, gamma, eps, x, y, pairs, pfx, pfy),
+            (false, false, true) => self.pass::<false, false, true>(geom, gamma, eps, x, y, pairs, pfx, pfy),
+        }
+    }
+
+    #[inline(always)]
+    #[allow(clippy::too_many_arguments)]
+    fn pass<const FULL: bool, const FORCES: bool, const HERTZ: bool>(
+        &self,
+        geom: &LeesEdwards<S>,
+        gamma: S,
+        eps: S,
+        x: &[S],
+        y: &[S],
+        pairs: core::ops::Range<usize>,
+        pfx: &mut [S],
+        pfy: &mut [S],
+    ) -> TileSums<S> {
+        let mut sums = TileSums::default();
+        let n = self.n;
+        if x.len() < n || y.len() < n {
+            return sums;
+        }
+        let (pi, pj) = self.pair_indices();
+        let dist = &self.reals.as_ref()[2 * n..2 * n + self.npairs];
+        let end = pairs.end.min(pi.len());
+        let begin = pairs.start.min(end);
+        let (x, y) = (&x[..n], &y[..n]);
+        let last = last_index(n);
+        let mut b = Block::zeroed();
+        let mut start = begin;
+        while start < end {
+            let stop = (start + BLOCK).min(end);
+            let (bi, bj) = (&pi[start..stop], &pj[start..stop]);
+            let bd = &dist[start..stop];
+            let len = stop - start;
+            match Verified::new(bi, bj, n) {
+                Some(ix) => pair_block::<S, _, FULL, HERTZ>(geom, gamma, eps, &ix, bd, x, y, &mut b),
+                None => {
+                    let ix = Clamped { pi: bi, pj: bj, last };
+                    pair_block::<S, _, FULL, HERTZ>(geom, gamma, eps, &ix, bd, x, y, &mut b);
+                }
+            }
+            let at = start - begin;
+            if FORCES && pfx.len() >= at + len && pfy.len() >= at + len {
+                pfx[at..at + len].copy_from_slice(&b.fx[..len]);
+                pfy[at..at + len].copy_from_slice(&b.fy[..len]);
+            }
+            for k in 0..len {
+                sums.du += b.du[k];
+                if FULL {
+                    sums.energy += b.energy[k];
+                    sums.virial += b.virial[k];
+                    sums.d2u += b.d2u[k];
+                }
+            }
+            if FULL {
+                let mut c = [0u32; LANES];
+                let chunks = b.contact[..len].chunks_exact(LANES);
+                let rest = chunks.remainder();
+                for ch in chunks {
+                    for l in 0..LANES {
+                        c[l] += ch[l];
+                    }
+                }
+                sums.contacts += c.iter().sum::<u32>() + rest.iter().sum::<u32>();
+            }
+            start = stop;
+        }
+        sums
+    }
+}
+
 impl<S: Scalar, R: AsRef<[S]> + AsMut<[S]>, U: AsRef<[u32]> + AsMut<[u32]>> Neighbours<S>
     for VerletList<S, R, U>
 {
@@ -783,7 +955,7 @@ impl<S: Scalar, R: AsRef<[S]> + AsMut<[S]>, U: AsRef<[u32]> + AsMut<[u32]>> Neig
 
     #[inline(always)]
     fn accumulate_forces(
-        &self,
+        &mut self,
         geom: &LeesEdwards<S>,
         gamma: S,
         field: &ForceField<S>,
