@@ -8,8 +8,8 @@ use proptest::prelude::*;
 use proptest::test_runner::{Config, FileFailurePersistence, TestCaseError, TestRunner};
 use shearjam_kernel::{BruteForce, Ensemble, LeesEdwards, Neighbours, Params, Potential, Scalar};
 use shearjam_tests::{
-    forces, lattice_system, random_system, scalar_tests, tol, verlet_list, with_state, Cells,
-    VecSystem,
+    forces, lattice_system, random_system, row_list, scalar_tests, tol, verlet_list, with_state,
+    Cells, VecSystem,
 };
 
 fn runner(cases: u32) -> TestRunner {
@@ -113,6 +113,101 @@ fn same_physics<S: Scalar>(
         );
     }
     Ok(())
+}
+
+/// A fast structure's force loop against the generic per-pair closure over
+/// a cell list: forces and every pair sum, both potentials, strains across
+/// the whole window, after moves that keep the list and after ones that
+/// rebuild it; `n` particles from `sizes` at a density from `densities`
+/// (both within the test cell list's 1024 cells).
+fn fast_loop_matches_the_simple_path<S: Scalar, L: Neighbours<S>>(
+    sizes: core::ops::Range<usize>,
+    cases: u32,
+    make: fn(usize) -> L,
+    builds: fn(&L) -> u64,
+) {
+    let t = tol::<S>();
+    let sized = (
+        sizes,
+        densities,
+        -0.5f64..0.5,
+        any::<u64>(),
+        prop_oneof![Just(Potential::Harmonic), Just(Potential::Hertzian)],
+    );
+    runner(cases)
+        .run(
+            &(sized, any::<u64>()),
+            |((n, rho, gamma, seed, pot), moves)| {
+                let mut simple = random_system::<S>(n, rho, gamma, seed, params(pot, 1e-3));
+                let mut fast = simple.clone();
+                let mut list = make(n);
+                let mut cells = Cells::new();
+                let mut rand = centred_uniform(moves);
+                for round in 0..4 {
+                    let (ms, fxs, fys) = forces(&mut simple, &mut cells);
+                    let (mf, fxf, fyf) = forces(&mut fast, &mut list);
+                    ensure!(
+                        ms.contacts == mf.contacts,
+                        "round {round}: contacts {} vs {}",
+                        ms.contacts,
+                        mf.contacts
+                    );
+                    let fscale = fxs.iter().chain(&fys).fold(1e-3f64, |m, v| m.max(v.abs()));
+                    for i in 0..n {
+                        ensure!(
+                            close(fxs[i], fxf[i], t.same * 10.0, fscale)
+                                && close(fys[i], fyf[i], t.same * 10.0, fscale),
+                            "round {round}: force on {i}: ({}, {}) vs ({}, {})",
+                            fxs[i],
+                            fys[i],
+                            fxf[i],
+                            fyf[i]
+                        );
+                    }
+                    let scale = ms.virial.to_f64().abs() + 1e-3;
+                    for (what, a, b) in [
+                        ("energy", ms.energy, mf.energy),
+                        ("dU/dgamma", ms.du_dgamma, mf.du_dgamma),
+                        ("virial", ms.virial, mf.virial),
+                        ("d2U/dgamma2", ms.d2u_dgamma2, mf.d2u_dgamma2),
+                        ("sum |F|^2", ms.sum_f2, mf.sum_f2),
+                        ("max |F|^2", ms.max_f2, mf.max_f2),
+                    ] {
+                        let sc = if what.contains("F|") {
+                            fscale * fscale * n as f64
+                        } else {
+                            scale
+                        };
+                        ensure!(
+                            close(a.to_f64(), b.to_f64(), t.same * 10.0, sc),
+                            "round {round}: {what} {:?} vs {:?}",
+                            a,
+                            b
+                        );
+                    }
+                    // Move both the same way: small moves keep the list,
+                    // the shear step of the last round rebuilds it.
+                    let g = *simple.geometry();
+                    let dg = if round == 2 { 0.3 } else { 0.01 * rand() };
+                    let step = |v: &[S], wrap: &dyn Fn(S) -> S, r: &mut dyn FnMut() -> f64| {
+                        v.iter()
+                            .map(|&c| wrap(c + S::from_f64(0.02 * r())))
+                            .collect::<Vec<S>>()
+                    };
+                    let x = step(simple.x(), &|c| g.wrap_x(c), &mut rand);
+                    let y = step(simple.y(), &|c| g.wrap_y(c), &mut rand);
+                    let gam = g.gamma() + S::from_f64(dg);
+                    simple = with_state(&simple, gam, x.clone(), y.clone());
+                    fast = with_state(&fast, gam, x, y);
+                }
+                ensure!(
+                    builds(&list) >= 2,
+                    "the shear step did not rebuild the list"
+                );
+                Ok(())
+            },
+        )
+        .unwrap();
 }
 
 scalar_tests! {
@@ -283,56 +378,15 @@ scalar_tests! {
     }
 
     fn vectorised_force_loop_matches_the_simple_path<S>() {
-        // The Verlet list's branch-free loop against the generic per-pair
-        // closure over a cell list: forces and every pair sum, both
-        // potentials, strains across the whole window, after moves that
-        // keep the list and after ones that rebuild it.
-        let t = tol::<S>();
-        runner(48)
-            .run(&(configs(), any::<u64>()), |((n, rho, gamma, seed, pot), moves)| {
-                let mut simple = random_system::<S>(n, rho, gamma, seed, params(pot, 1e-3));
-                let mut fast = simple.clone();
-                let mut list = verlet_list::<S>(n);
-                let mut cells = Cells::new();
-                let mut rand = centred_uniform(moves);
-                for round in 0..4 {
-                    let (ms, fxs, fys) = forces(&mut simple, &mut cells);
-                    let (mf, fxf, fyf) = forces(&mut fast, &mut list);
-                    ensure!(ms.contacts == mf.contacts, "round {round}: contacts {} vs {}", ms.contacts, mf.contacts);
-                    let fscale = fxs.iter().chain(&fys).fold(1e-3f64, |m, v| m.max(v.abs()));
-                    for i in 0..n {
-                        ensure!(close(fxs[i], fxf[i], t.same * 10.0, fscale) && close(fys[i], fyf[i], t.same * 10.0, fscale),
-                            "round {round}: force on {i}: ({}, {}) vs ({}, {})", fxs[i], fys[i], fxf[i], fyf[i]);
-                    }
-                    let scale = ms.virial.to_f64().abs() + 1e-3;
-                    for (what, a, b) in [
-                        ("energy", ms.energy, mf.energy),
-                        ("dU/dgamma", ms.du_dgamma, mf.du_dgamma),
-                        ("virial", ms.virial, mf.virial),
-                        ("d2U/dgamma2", ms.d2u_dgamma2, mf.d2u_dgamma2),
-                        ("sum |F|^2", ms.sum_f2, mf.sum_f2),
-                        ("max |F|^2", ms.max_f2, mf.max_f2),
-                    ] {
-                        let sc = if what.contains("F|") { fscale * fscale * n as f64 } else { scale };
-                        ensure!(close(a.to_f64(), b.to_f64(), t.same * 10.0, sc), "round {round}: {what} {:?} vs {:?}", a, b);
-                    }
-                    // Move both the same way: small moves keep the list,
-                    // the shear step of the last round rebuilds it.
-                    let g = *simple.geometry();
-                    let dg = if round == 2 { 0.3 } else { 0.01 * rand() };
-                    let step = |v: &[S], wrap: &dyn Fn(S) -> S, r: &mut dyn FnMut() -> f64| {
-                        v.iter().map(|&c| wrap(c + S::from_f64(0.02 * r()))).collect::<Vec<S>>()
-                    };
-                    let x = step(simple.x(), &|c| g.wrap_x(c), &mut rand);
-                    let y = step(simple.y(), &|c| g.wrap_y(c), &mut rand);
-                    let gam = g.gamma() + S::from_f64(dg);
-                    simple = with_state(&simple, gam, x.clone(), y.clone());
-                    fast = with_state(&fast, gam, x, y);
-                }
-                ensure!(list.builds() >= 2, "the shear step did not rebuild the list");
-                Ok(())
-            })
-            .unwrap();
+        // The Verlet list's branch-free loop.
+        fast_loop_matches_the_simple_path::<S, _>(8..160, 0.55..0.95, 48, verlet_list::<S>, |l| l.builds());
+    }
+
+    fn row_list_matches_the_simple_path<S>() {
+        // The two-pass loop (pair forces, then the gather in rows of 8):
+        // sizes up to three tiles of 512 and partial last rows, so
+        // particles move between rows' partners and tiles' pairs.
+        fast_loop_matches_the_simple_path::<S, _>(8..1200, 0.8..0.95, 24, row_list::<S>, |l| l.list().builds());
     }
 
     fn stresses_are_derivatives_of_the_energy<S>() {

@@ -412,8 +412,10 @@ pub fn command(args: BenchArgs) -> Result<()> {
     let mut lammps_curve = Vec::new();
     for &n in &args.n {
         let mut lammps_rates = Vec::new();
-        let mut ours: Vec<(Variant, Vec<Timing>)> =
-            variants_for(n).into_iter().map(|v| (v, Vec::new())).collect();
+        let mut ours: Vec<(Variant, Vec<Timing>)> = variants_for(n)
+            .into_iter()
+            .map(|v| (v, Vec::new()))
+            .collect();
         for _ in 0..args.repeat {
             let mut steps = 0;
             for (v, list) in ours.iter_mut() {

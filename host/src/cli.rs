@@ -215,6 +215,22 @@ struct RunArgs {
     /// No progress display.
     #[arg(long, short)]
     quiet: bool,
+    /// Threads for the force evaluations of this one run (from N = 16384;
+    /// the results are the same bits for any count) [default: the
+    /// available cores].
+    #[arg(long, value_name = "T", value_parser = parse_threads)]
+    threads: Option<usize>,
+}
+
+/// `--threads`: 1 to [`crate::run::MAX_THREADS`].
+fn parse_threads(s: &str) -> Result<usize, String> {
+    let max = crate::run::MAX_THREADS;
+    match s.parse::<usize>() {
+        Ok(t) if (1..=max).contains(&t) => Ok(t),
+        _ => Err(format!(
+            "--threads {s} is out of range: accepted 1 to {max}"
+        )),
+    }
 }
 
 /// Parses the arguments, runs, and maps the outcome to an exit code. A
@@ -437,6 +453,7 @@ fn run_command(args: RunArgs) -> anyhow::Result<Status> {
         allow_unstable: args.allow_unstable,
         quiet: args.quiet,
         allow_long: args.allow_long,
+        threads: args.threads,
     };
     if let Some(dir) = &args.resume {
         return run::resume(dir, &opts, &stop);

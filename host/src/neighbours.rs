@@ -12,8 +12,8 @@
 use crate::dispatch;
 use rayon::prelude::*;
 use shearjam_kernel::{
-    CapacityError, ForceField, LeesEdwards, Measurement, Neighbours, Rows, Scalar,
-    TileSums, VerletList, TILE,
+    CapacityError, ForceField, LeesEdwards, Measurement, Neighbours, Rows, Scalar, TileSums,
+    VerletList, TILE,
 };
 use std::sync::Arc;
 
@@ -75,6 +75,7 @@ pub struct HostList<S: Scalar> {
     rows: RowStore<S>,
     layout: Layout,
     pool: Option<Arc<rayon::ThreadPool>>,
+    isa: Option<dispatch::Isa>,
 }
 
 impl<S: Scalar> HostList<S> {
@@ -101,6 +102,7 @@ impl<S: Scalar> HostList<S> {
             rows: Rows::new(row_reals, row_ints),
             layout,
             pool: None,
+            isa: None,
         }
     }
 
@@ -108,6 +110,13 @@ impl<S: Scalar> HostList<S> {
     /// results are bit for bit those of one thread). `None`: this thread.
     pub fn set_pool(&mut self, pool: Option<Arc<rayon::ThreadPool>>) {
         self.pool = pool;
+    }
+
+    /// Caps the instructions the rows' passes are compiled for (`None`:
+    /// [`dispatch::level`]), as `isa` of [`dispatch::step_at`] does for the
+    /// rest of the step; for comparisons and tests.
+    pub fn set_isa(&mut self, isa: Option<dispatch::Isa>) {
+        self.isa = isa;
     }
 
     /// Threads an evaluation runs on.
@@ -248,6 +257,7 @@ impl<S: Scalar> HostList<S> {
         fx: &mut [S],
         fy: &mut [S],
     ) -> Option<Measurement<S>> {
+        let isa = self.isa.unwrap_or_else(dispatch::level);
         let (list, rows) = (&self.list, &mut self.rows);
         let n = list.particles();
         if !rows.is_from(list)
@@ -258,7 +268,6 @@ impl<S: Scalar> HostList<S> {
         {
             return None;
         }
-        let isa = dispatch::level();
         let tiles = list.tiles(TILE);
         let mut sums = vec![TileSums::default(); tiles];
         {
@@ -275,7 +284,12 @@ impl<S: Scalar> HostList<S> {
                 at += len;
                 jobs.push((range, a, b, s));
             }
-            let job = |(range, a, b, s): (std::ops::Range<usize>, &mut [S], &mut [S], &mut TileSums<S>)| {
+            let job = |(range, a, b, s): (
+                std::ops::Range<usize>,
+                &mut [S],
+                &mut [S],
+                &mut TileSums<S>,
+            )| {
                 *s = dispatch::pair_tile_at(isa, list, geom, gamma, field, x, y, range, a, b);
             };
             match pool {

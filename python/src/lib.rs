@@ -138,6 +138,7 @@ fn run_point(
         allow_unstable,
         quiet: !progress,
         allow_long,
+        threads: None,
     };
     let stop = StopFlag::new();
     let (tx, rx) = mpsc::channel::<()>();
@@ -315,6 +316,7 @@ impl PySystem {
             allow_unstable,
             quiet: true,
             allow_long: true,
+            threads: None,
         };
         let own = run::own_loop(&cfg, &opts).map_err(py_err)?;
         Ok(PySystem {

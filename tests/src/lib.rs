@@ -6,7 +6,7 @@ use rand_core::SeedableRng;
 use rand_pcg::Pcg64;
 use shearjam_kernel::{
     bidisperse_disk_area, bidisperse_radii, box_for_density, random_positions, CellList,
-    LeesEdwards, Neighbours, Params, Scalar, System, VerletList, WORK_PER_PARTICLE,
+    LeesEdwards, Neighbours, Params, RowList, Rows, Scalar, System, VerletList, WORK_PER_PARTICLE,
 };
 
 /// The cell list the tests use: enough cells for N up to about 1000 at rho = 0.84.
@@ -22,6 +22,20 @@ pub fn verlet_list<S: Scalar>(n: usize) -> List<S> {
         S::from_f64(0.3),
         vec![S::zero(); List::<S>::reals_needed(n, 8.0)],
         vec![0u32; 1025 + n + 16 * n],
+    )
+}
+
+/// The two-pass row list on `Vec`s.
+pub type Rowed<S> = RowList<S, Vec<S>, Vec<u32>>;
+
+/// A [`RowList`]: [`verlet_list`] and rows with room for 32 slots per
+/// particle (plenty for any test box).
+pub fn row_list<S: Scalar>(n: usize) -> Rowed<S> {
+    let reals = Rows::<S, Vec<S>, Vec<u32>>::reals_needed(n, 8.0);
+    let ints = Rows::<S, Vec<S>, Vec<u32>>::ints_needed(n, 32.0);
+    RowList::new(
+        verlet_list(n),
+        Rows::new(vec![S::zero(); reals], vec![0u32; ints]),
     )
 }
 

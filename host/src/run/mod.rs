@@ -56,7 +56,26 @@ pub struct RunOptions {
     /// Run a request that needs more than [`feasible::MAX_STEPS`] steps, or
     /// whose jamming test cannot pass (`--allow-long`).
     pub allow_long: bool,
+    /// Threads for one run's force evaluations (`--threads`; `None`: the
+    /// available cores). Used from [`crate::neighbours::ROWS_FROM`]
+    /// particles; the results are the same bits for any count.
+    pub threads: Option<usize>,
 }
+
+/// The threads a run of `n` particles uses for `requested` (`None`: the
+/// available cores): 1 below [`crate::neighbours::ROWS_FROM`], where the
+/// half list runs on one thread.
+pub fn threads_for(n: usize, requested: Option<usize>) -> usize {
+    if crate::neighbours::layout_for(n) != crate::neighbours::Layout::Rows {
+        return 1;
+    }
+    requested
+        .unwrap_or_else(|| std::thread::available_parallelism().map_or(1, |c| c.get()))
+        .clamp(1, MAX_THREADS)
+}
+
+/// The most threads one run takes.
+pub const MAX_THREADS: usize = 256;
 
 /// The input-error marker (it lives in [`crate::error`]; named here too for
 /// the callers that know it as `run::RunError`).
@@ -389,6 +408,7 @@ fn dispatch(
     macro_rules! go {
         ($s:ty) => {{
             let mut l = HostList::<$s>::new(n, lx, ly, cutoff);
+            l.set_pool(crate::bench::pool(threads_for(n, opts.threads))?);
             driver::run_loop::<$s, _>(state, out, opts, stop, resumed, &mut l)
         }};
     }

@@ -274,7 +274,7 @@ fn one_line_error(e: &anyhow::Error) -> String {
     error::one_line(e).replace(['\n', '\r'], " ")
 }
 
-fn run_point(pdir: &Path, stop: &StopFlag, resume_line: &dyn Fn(bool)) -> Outcome {
+fn run_point(pdir: &Path, threads: usize, stop: &StopFlag, resume_line: &dyn Fn(bool)) -> Outcome {
     let _lock = match PointLock::try_acquire(pdir) {
         Ok(Some(l)) => Some(l),
         Ok(None) => return Outcome::Busy,
@@ -295,6 +295,7 @@ fn run_point(pdir: &Path, stop: &StopFlag, resume_line: &dyn Fn(bool)) -> Outcom
         allow_unstable: false,
         quiet: true,
         allow_long: false,
+        threads: Some(threads),
     };
     let resume = checkpoint::exists(pdir);
     resume_line(resume);
@@ -370,6 +371,10 @@ pub fn run(dir: &Path, selection: Selection, jobs: usize, stop: &StopFlag) -> Re
         Selection::Shard { shard, k } => format!("shard {shard}/{k}"),
     };
     let threads = jobs.min(queue.len());
+    // What the points running at once leave free, for each point's own
+    // force threads (used from N = 16384; the bits do not depend on it).
+    let cores = std::thread::available_parallelism().map_or(1, |c| c.get());
+    let point_threads = (cores / threads.max(1)).max(1);
     println!(
         "[sweep] {}: {which}: {} of {m} points, {} complete, {} to run{}",
         dir.display(),
@@ -418,7 +423,7 @@ pub fn run(dir: &Path, selection: Selection, jobs: usize, stop: &StopFlag) -> Re
                 let pdir = point_dir(dir, e);
                 let t0 = Instant::now();
                 let tag = format!("{:>width$} {}", e.index, e.id, width = digits(m));
-                let outcome = run_point(&pdir, stop, &|resume| {
+                let outcome = run_point(&pdir, point_threads, stop, &|resume| {
                     say(format!(
                         "[sweep] start   {tag}{}",
                         if resume {

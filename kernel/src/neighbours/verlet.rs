@@ -799,7 +799,9 @@ impl<S: Scalar, R: AsRef<[S]> + AsMut<[S]>, U: AsRef<[u32]> + AsMut<[u32]>> Verl
     pub fn tile_pairs(&self, t: usize, tile: usize) -> core::ops::Range<usize> {
         let (pi, _) = self.pair_indices();
         let lo = t.saturating_mul(tile).min(u32::MAX as usize) as u32;
-        let hi = (t.saturating_add(1)).saturating_mul(tile).min(u32::MAX as usize) as u32;
+        let hi = (t.saturating_add(1))
+            .saturating_mul(tile)
+            .min(u32::MAX as usize) as u32;
         pi.partition_point(|&i| i < lo)..pi.partition_point(|&i| i < hi)
     }
 
@@ -807,7 +809,11 @@ impl<S: Scalar, R: AsRef<[S]> + AsMut<[S]>, U: AsRef<[u32]> + AsMut<[u32]>> Verl
     /// positions (built, and the rounding minimum image exact).
     #[inline(always)]
     pub fn pass_ready(&self, geom: &LeesEdwards<S>, gamma: S, x: &[S], y: &[S]) -> bool {
-        self.valid && self.n > 0 && x.len() >= self.n && y.len() >= self.n && rint_is_exact(geom, gamma)
+        self.valid
+            && self.n > 0
+            && x.len() >= self.n
+            && y.len() >= self.n
+            && rint_is_exact(geom, gamma)
     }
 
     /// The pair pass over the pairs `pairs` (a [`Self::tile_pairs`] range):
@@ -833,12 +839,24 @@ impl<S: Scalar, R: AsRef<[S]> + AsMut<[S]>, U: AsRef<[u32]> + AsMut<[u32]>> Verl
         let hertz = field.potential == Potential::Hertzian;
         let forces = field.forces || field.observables;
         match (field.observables, forces, hertz) {
-            (true, _, false) => self.pass::<true, true, false>(geom, gamma, eps, x, y, pairs, pfx, pfy),
-            (true, _, true) => self.pass::<true, true, true>(geom, gamma, eps, x, y, pairs, pfx, pfy),
-            (false, true, false) => self.pass::<false, true, false>(geom, gamma, eps, x, y, pairs, pfx, pfy),
-            (false, true, true) => self.pass::<false, true, true>(geom, gamma, eps, x, y, pairs, pfx, pfy),
-            (false, false, false) => self.pass::<false, false, false>(geom, gamma, eps, x, y, pairs, pfx, pfy),
-            (false, false, true) => self.pass::<false, false, true>(geom, gamma, eps, x, y, pairs, pfx, pfy),
+            (true, _, false) => {
+                self.pass::<true, true, false>(geom, gamma, eps, x, y, pairs, pfx, pfy)
+            }
+            (true, _, true) => {
+                self.pass::<true, true, true>(geom, gamma, eps, x, y, pairs, pfx, pfy)
+            }
+            (false, true, false) => {
+                self.pass::<false, true, false>(geom, gamma, eps, x, y, pairs, pfx, pfy)
+            }
+            (false, true, true) => {
+                self.pass::<false, true, true>(geom, gamma, eps, x, y, pairs, pfx, pfy)
+            }
+            (false, false, false) => {
+                self.pass::<false, false, false>(geom, gamma, eps, x, y, pairs, pfx, pfy)
+            }
+            (false, false, true) => {
+                self.pass::<false, false, true>(geom, gamma, eps, x, y, pairs, pfx, pfy)
+            }
         }
     }
 
@@ -874,9 +892,15 @@ impl<S: Scalar, R: AsRef<[S]> + AsMut<[S]>, U: AsRef<[u32]> + AsMut<[u32]>> Verl
             let bd = &dist[start..stop];
             let len = stop - start;
             match Verified::new(bi, bj, n) {
-                Some(ix) => pair_block::<S, _, FULL, HERTZ>(geom, gamma, eps, &ix, bd, x, y, &mut b),
+                Some(ix) => {
+                    pair_block::<S, _, FULL, HERTZ>(geom, gamma, eps, &ix, bd, x, y, &mut b)
+                }
                 None => {
-                    let ix = Clamped { pi: bi, pj: bj, last };
+                    let ix = Clamped {
+                        pi: bi,
+                        pj: bj,
+                        last,
+                    };
                     pair_block::<S, _, FULL, HERTZ>(geom, gamma, eps, &ix, bd, x, y, &mut b);
                 }
             }
