@@ -3,8 +3,12 @@
 //! `shearjam bench` gives LAMMPS), in f64 and f32 (and the fixed-point type
 //! at small N):
 //!
-//! - `heun_step`: a whole step on the host's path (Verlet list, vectorised
-//!   force loop, compiled for the best instruction set the CPU has);
+//! - `heun_step`: a whole step on the host's path (Verlet list, the force
+//!   loop a run of that N uses, compiled for the best instruction set the
+//!   CPU has);
+//! - `heun_step_half`, `heun_step_rows`, `heun_step_rows_2threads`: the same
+//!   step with each force loop named (the half list's own loop; the pair
+//!   pass and the gather in rows of 8, on one thread and on two);
 //! - `heun_step_baseline`: the same step compiled for the target's baseline
 //!   (SSE2 on x86-64), to show what the vector instructions give;
 //! - `force_eval`: one force evaluation with all pair sums (the list valid;
@@ -23,6 +27,7 @@
 use criterion::{criterion_group, criterion_main, BenchmarkId, Criterion, Throughput};
 use shearjam::bench::sheared_state;
 use shearjam::dispatch::{self, Isa};
+use shearjam::neighbours::{HostList, Layout};
 use shearjam_kernel::{CellList, Fix, Integrator, Neighbours, Scalar};
 use std::hint::black_box;
 use std::time::Duration;
@@ -55,6 +60,21 @@ fn bench_type<S: Scalar>(c: &mut Criterion, sizes: &[usize]) {
         group.bench_with_input(BenchmarkId::new("heun_step", n), &n, |b, _| {
             b.iter(|| black_box(dispatch::step(&mut sys, &mut list, dt, Integrator::Heun).unwrap()))
         });
+        let g = *sys.geometry();
+        let (lx, ly, rc) = (g.lx().to_f64(), g.ly().to_f64(), sys.cutoff().to_f64());
+        for (name, layout, threads) in [
+            ("heun_step_half", Layout::Half, 1),
+            ("heun_step_rows", Layout::Rows, 1),
+            ("heun_step_rows_2threads", Layout::Rows, 2),
+        ] {
+            let mut l = HostList::<S>::with_layout(n, lx, ly, rc, layout);
+            l.set_pool(shearjam::bench::pool(threads).unwrap());
+            group.bench_with_input(BenchmarkId::new(name, n), &n, |b, _| {
+                b.iter(|| {
+                    black_box(dispatch::step(&mut sys, &mut l, dt, Integrator::Heun).unwrap())
+                })
+            });
+        }
         group.bench_with_input(BenchmarkId::new("heun_step_baseline", n), &n, |b, _| {
             b.iter(|| {
                 black_box(

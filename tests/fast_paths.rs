@@ -250,6 +250,10 @@ echo "Loop time of 2.0 on 1 procs for $steps steps with $n atoms" > log.lammps
             "64",
             "--scalar",
             "f64,f32",
+            "--layout",
+            "auto,rows",
+            "--threads",
+            "1,2",
             "--seconds",
             "0.05",
             "--repeat",
@@ -269,27 +273,51 @@ echo "Loop time of 2.0 on 1 procs for $steps steps with $n atoms" > log.lammps
         String::from_utf8_lossy(&o.stderr)
     );
     let text = std::fs::read_to_string(&csv).unwrap();
+    let header: Vec<&str> = text.lines().next().unwrap().split(',').collect();
+    let col = |name: &str| header.iter().position(|h| *h == name).expect(name);
     let rows: Vec<Vec<&str>> = text
         .lines()
         .skip(1)
         .map(|l| l.split(',').collect())
         .collect();
-    assert_eq!(rows.len(), 2, "{text}");
-    // LAMMPS is run once per repeat for a third of the longer of our runs.
+    // Per scalar: auto (the half list at N = 64), rows on 1 and 2 threads.
+    assert_eq!(rows.len(), 6, "{text}");
+    let codes: Vec<(&str, &str, &str)> = rows
+        .iter()
+        .map(|r| (r[col("scalar")], r[col("layout")], r[col("threads")]))
+        .collect();
+    for code in [
+        ("f64", "half", "1"),
+        ("f64", "rows", "1"),
+        ("f64", "rows", "2"),
+        ("f32", "half", "1"),
+    ] {
+        assert!(codes.contains(&code), "{code:?} missing: {codes:?}");
+    }
+    for r in &rows {
+        let eff: f64 = r[col("pair_efficiency")].parse().unwrap();
+        if r[col("layout")] == "half" {
+            assert_eq!(eff, 1.0);
+        } else {
+            assert!(eff > 0.3 && eff < 1.0, "pair efficiency {eff}");
+        }
+    }
+    assert!(out.contains("f64 rows x2") && out.contains("eff"), "{out}");
+    // LAMMPS is run once per repeat for a third of the longest of our runs.
     let ours_steps = rows
         .iter()
-        .map(|r| r[12].parse::<f64>().unwrap())
+        .map(|r| r[col("steps")].parse::<f64>().unwrap())
         .fold(0.0, f64::max);
     for row in &rows {
-        let ours: f64 = row[2].parse().unwrap();
-        let lammps: f64 = row[5].parse().unwrap();
-        let ratio: f64 = row[8].parse().unwrap();
+        let ours: f64 = row[col("shearjam_particle_steps_per_s")].parse().unwrap();
+        let lammps: f64 = row[col("lammps_particle_steps_per_s")].parse().unwrap();
+        let ratio: f64 = row[col("ratio")].parse().unwrap();
         assert!(ours > 1e4, "{ours} particle-steps/s");
         // The stand-in took 2 s for steps/3 steps of 64 particles.
         let expect = 64.0 * (ours_steps / 3.0).floor().max(100.0) / 2.0;
         assert!((lammps / expect - 1.0).abs() < 0.02, "{lammps} vs {expect}");
         assert!((ratio - ours / lammps).abs() < 1e-6 * ratio);
-        let bytes: f64 = row[9].parse().unwrap();
+        let bytes: f64 = row[col("bytes_per_particle")].parse().unwrap();
         assert!(bytes > 50.0 && bytes < 400.0, "{bytes} bytes per particle");
     }
     assert!(plot.join("throughput.png").is_file() && plot.join("throughput.svg").is_file());
@@ -300,6 +328,19 @@ echo "Loop time of 2.0 on 1 procs for $steps steps with $n atoms" > log.lammps
     let err = String::from_utf8_lossy(&o.stderr);
     assert!(err.contains("--n 5") && err.contains("16"), "{err}");
     assert_eq!(err.trim().lines().count(), 1, "{err}");
+    for (flag, bad, accepted) in [
+        ("--layout", "fast", "auto, rows or half"),
+        ("--threads", "0", "1 to 256"),
+    ] {
+        let o = cli(&["bench", "--n", "64", flag, bad], None);
+        let err = String::from_utf8_lossy(&o.stderr);
+        assert_eq!(o.status.code(), Some(2), "{err}");
+        assert!(
+            err.contains(&format!("{flag} {bad}")) && err.contains(accepted),
+            "{err}"
+        );
+        assert_eq!(err.trim().lines().count(), 1, "{err}");
+    }
     // A LAMMPS that is not there: a clear failure, not a panic.
     let o = cli(
         &[

@@ -122,6 +122,7 @@ fn same_physics<S: Scalar>(
 /// (both within the test cell list's 1024 cells).
 fn fast_loop_matches_the_simple_path<S: Scalar, L: Neighbours<S>>(
     sizes: core::ops::Range<usize>,
+    densities: core::ops::Range<f64>,
     cases: u32,
     make: fn(usize) -> L,
     builds: fn(&L) -> u64,

@@ -86,14 +86,17 @@ pub fn isa() -> String {
 macro_rules! dispatched {
     ($(#[$doc:meta])* $name:ident<$($g:ident: $b:path),*>($($arg:ident: $ty:ty),*) -> $ret:ty = $call:expr) => {
         $(#[$doc])*
+        #[allow(clippy::too_many_arguments)]
         pub fn $name<$($g: $b),*>(isa: Isa, $($arg: $ty),*) -> $ret {
             #[cfg(target_arch = "x86_64")]
             {
                 #[target_feature(enable = "avx512f,avx512vl,avx512dq,avx512bw,avx512cd,avx2,fma,bmi1,bmi2")]
+                #[allow(clippy::too_many_arguments)]
                 fn avx512<$($g: $b),*>($($arg: $ty),*) -> $ret {
                     $call
                 }
                 #[target_feature(enable = "avx2,fma,bmi1,bmi2")]
+                #[allow(clippy::too_many_arguments)]
                 fn avx2<$($g: $b),*>($($arg: $ty),*) -> $ret {
                     $call
                 }
