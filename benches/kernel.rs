@@ -68,18 +68,27 @@ fn bench_type<S: Scalar>(c: &mut Criterion, sizes: &[usize]) {
             ("heun_step_rows_2threads", Layout::Rows, 2),
         ] {
             let mut l = HostList::<S>::with_layout(n, lx, ly, rc, layout);
-            l.set_pool(shearjam::bench::pool(threads).unwrap());
+            l.set_pool(shearjam::neighbours::pool(threads).unwrap());
             group.bench_with_input(BenchmarkId::new(name, n), &n, |b, _| {
                 b.iter(|| {
                     black_box(dispatch::step(&mut sys, &mut l, dt, Integrator::Heun).unwrap())
                 })
             });
         }
+        let mut base_list = list.clone();
+        // The rows' passes too (they follow the list's own cap).
+        base_list.set_isa(Some(Isa::Baseline));
         group.bench_with_input(BenchmarkId::new("heun_step_baseline", n), &n, |b, _| {
             b.iter(|| {
                 black_box(
-                    dispatch::step_at(Isa::Baseline, &mut sys, &mut list, dt, Integrator::Heun)
-                        .unwrap(),
+                    dispatch::step_at(
+                        Isa::Baseline,
+                        &mut sys,
+                        &mut base_list,
+                        dt,
+                        Integrator::Heun,
+                    )
+                    .unwrap(),
                 )
             })
         });

@@ -4,9 +4,9 @@
 //! same bits as the kernel's own serial `RowList`; `shearjam run
 //! --threads` writes the same files for any count and refuses a bad count.
 
-use shearjam::bench::{pool, sheared_state};
+use shearjam::bench::sheared_state;
 use shearjam::dispatch::{self, Isa};
-use shearjam::neighbours::{HostList, Layout, ROWS_FROM};
+use shearjam::neighbours::{pool, HostList, Layout, ROWS_FROM};
 use shearjam_kernel::{Integrator, Params, Scalar};
 use shearjam_tests::{row_list, VecSystem};
 use std::path::Path;

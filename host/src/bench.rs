@@ -156,19 +156,6 @@ impl Variant {
     }
 }
 
-/// A pool of `threads` threads, or none for one.
-pub fn pool(threads: usize) -> Result<Option<std::sync::Arc<rayon::ThreadPool>>> {
-    if threads <= 1 {
-        return Ok(None);
-    }
-    let pool = rayon::ThreadPoolBuilder::new()
-        .num_threads(threads)
-        .thread_name(|i| format!("shearjam-force-{i}"))
-        .build()
-        .context("cannot start the force threads")?;
-    Ok(Some(std::sync::Arc::new(pool)))
-}
-
 /// Times about `seconds` of Heun steps on a relaxed state.
 pub fn time_shearjam<S: Scalar>(
     n: usize,
@@ -185,7 +172,7 @@ pub fn time_shearjam<S: Scalar>(
     } else {
         HostList::with_layout(n, lx, ly, sys.cutoff().to_f64(), layout)
     };
-    list.set_pool(pool(threads)?);
+    list.set_pool(crate::neighbours::pool(threads)?);
     let dt = S::from_f64(dt);
     // A short probe sets the step count.
     let probe = Instant::now();

@@ -35,6 +35,19 @@ pub const SLOTS_PER_PARTICLE: f64 = 8.0;
 /// the thread count or the machine.
 pub const ROWS_FROM: usize = 16384;
 
+/// A pool of `threads` threads, or none for one.
+pub fn pool(threads: usize) -> anyhow::Result<Option<Arc<rayon::ThreadPool>>> {
+    if threads <= 1 {
+        return Ok(None);
+    }
+    let pool = rayon::ThreadPoolBuilder::new()
+        .num_threads(threads)
+        .thread_name(|i| format!("shearjam-force-{i}"))
+        .build()
+        .map_err(|e| anyhow::anyhow!("cannot start the force threads: {e}"))?;
+    Ok(Some(Arc::new(pool)))
+}
+
 /// The force loop a run of `n` particles uses.
 pub fn layout_for(n: usize) -> Layout {
     if n >= ROWS_FROM {
