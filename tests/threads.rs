@@ -184,7 +184,8 @@ fn files(dir: &Path) -> Vec<(String, Vec<u8>)> {
 }
 
 /// A run of N = ROWS_FROM (the rows' layout) on one and on two threads
-/// writes the same files, byte for byte.
+/// writes the same files, byte for byte (run.log, which names the threads,
+/// aside).
 #[test]
 fn a_run_on_two_threads_writes_the_same_files() {
     let tmp = tempfile::tempdir().unwrap();
@@ -204,6 +205,11 @@ fn a_run_on_two_threads_writes_the_same_files() {
             o.status.success(),
             "--threads {threads}: {}",
             String::from_utf8_lossy(&o.stderr)
+        );
+        let log = std::fs::read_to_string(out.join("run.log")).unwrap();
+        assert!(
+            log.lines().any(|l| l == format!("threads {threads}")),
+            "run.log does not name the threads: {log}"
         );
         outs.push(files(&out));
     }

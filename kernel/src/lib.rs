@@ -8,8 +8,10 @@
 //! - [`LeesEdwards`]: reduced-coordinate geometry, the strain remap and the
 //!   exact total strain.
 //! - [`Neighbours`]: [`CellList`] (fixed capacity, correct at any strain),
-//!   [`VerletList`] (a skin list built from cells, rebuilt only when needed)
-//!   and [`BruteForce`].
+//!   [`VerletList`] (a skin list built from cells, rebuilt only when needed),
+//!   [`RowList`] (a Verlet list whose force loop is two passes that a caller
+//!   may split over threads with the same bits: [`two_pass`]) and
+//!   [`BruteForce`].
 //! - [`System`]: forces, energy, pressure, shear stress, contacts,
 //!   `d2U/dgamma2` ([`System::measure`]), the step ([`System::step_with`]:
 //!   Heun, or the ROS2 W-method with the strain implicit, see

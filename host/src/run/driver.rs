@@ -126,13 +126,14 @@ pub(super) fn run_loop<S: Scalar, N: Neighbours<S>>(
         return Ok(status);
     }
     super::progress_file::write(out, &st, strain_done, wall, true);
+    let threads = super::threads_for(st.kin.x.len(), opts.threads);
     finish(
         st,
         &mut sys,
         cells,
         &mut outputs,
         out,
-        status,
+        (status, threads),
         started,
         progress,
     )
@@ -349,7 +350,7 @@ fn finish<S: Scalar, N: Neighbours<S>>(
     cells: &mut N,
     outputs: &mut Outputs,
     out: &Path,
-    status: Status,
+    (status, threads): (Status, usize),
     started: Instant,
     mut progress: Option<Progress>,
 ) -> Result<Status> {
@@ -360,7 +361,7 @@ fn finish<S: Scalar, N: Neighbours<S>>(
     st.cursor.final_energy = Some(final_energy);
     st.cursor.done = true;
     checkpoint::save(out, &kind(st.scalar_name()), &st)?;
-    log_session(out, started.elapsed().as_secs_f64(), &st, status);
+    log_session(out, started.elapsed().as_secs_f64(), &st, status, threads);
     let checks = serde_json::to_value(&summary)
         .map(|v| super::failed_checks(&v))
         .unwrap_or_default();

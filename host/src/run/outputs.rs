@@ -250,13 +250,20 @@ fn check_prefix(path: &Path, len: u64, crc: u32) -> Result<()> {
 
 /// Appends the session's wall-clock facts to `run.log` (not deterministic,
 /// so not in the summary); a failure to write it is not an error.
-pub(super) fn log_session(out: &Path, wall_seconds: f64, st: &RunState, status: super::Status) {
+pub(super) fn log_session(
+    out: &Path,
+    wall_seconds: f64,
+    st: &RunState,
+    status: super::Status,
+    threads: usize,
+) {
     let log = format!(
-        "shearjam {}\nwall_seconds {:.3}\nsteps_this_session {}\nscalar {}\nstatus {:?}\n",
+        "shearjam {}\nwall_seconds {:.3}\nsteps_this_session {}\nscalar {}\nthreads {}\nstatus {:?}\n",
         env!("CARGO_PKG_VERSION"),
         wall_seconds,
         st.kin.step,
         st.scalar_name(),
+        threads,
         status
     );
     let _ = OpenOptions::new()
