@@ -9,8 +9,8 @@
 //! Now it is refused with the figure before the output folder exists.
 
 use super::RunError;
-use crate::neighbours::{PAIRS_PER_PARTICLE, SKIN};
-use shearjam_kernel::{VerletList, WORK_PER_PARTICLE};
+use crate::neighbours::{layout_for, Layout, PAIRS_PER_PARTICLE, SKIN, SLOTS_PER_PARTICLE};
+use shearjam_kernel::{Rows, VerletList, WORK_PER_PARTICLE};
 
 /// Bytes of the parts of a run that grow with its inputs.
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -43,8 +43,18 @@ impl Footprint {
         type L = VerletList<f64, Vec<f64>, Vec<u32>>;
         let reals = L::reals_needed(n, PAIRS_PER_PARTICLE) as u128;
         let ints = L::ints_needed(n, lx, ly, cutoff, SKIN, PAIRS_PER_PARTICLE) as u128;
+        // The rows of the two-pass loop, from N = ROWS_FROM.
+        let (row_reals, row_ints) = if layout_for(n) == Layout::Rows {
+            type R = Rows<f64, Vec<f64>, Vec<u32>>;
+            (
+                R::reals_needed(n, PAIRS_PER_PARTICLE) as u128,
+                R::ints_needed(n, SLOTS_PER_PARTICLE) as u128,
+            )
+        } else {
+            (0, 0)
+        };
         // The list grows by half when it first overflows.
-        let neighbours = (reals * s + ints * 4) * 3 / 2;
+        let neighbours = ((reals + row_reals) * s + (ints + row_ints) * 4) * 3 / 2;
         // 64 complete blocks and the one being filled, 16 bytes a bin; the
         // checkpoint encodes them once more.
         let gx = 2 * 65 * 16 * gx_bins as u128;
@@ -153,5 +163,19 @@ mod tests {
         // Saturated cell counts do not overflow the estimate.
         let huge = Footprint::of(256, 1e70, 1e70, 1.4, 36, 8);
         assert!(check_against(&huge, "x", None).is_err());
+    }
+
+    #[test]
+    fn the_rows_count_from_the_size_that_uses_them() {
+        use crate::neighbours::ROWS_FROM;
+        // The same density at N = ROWS_FROM - 1 and ROWS_FROM: the rows'
+        // storage (a slot index per padded partner, two pair forces per
+        // pair) appears at the jump, about 60 bytes per particle in f64.
+        let per = |n: usize| {
+            let l = (n as f64 * 1.162 / 0.84).sqrt();
+            Footprint::of(n, l, l, 1.4, 36, 8).neighbours as f64 / n as f64
+        };
+        let (below, at) = (per(ROWS_FROM - 1), per(ROWS_FROM));
+        assert!(at - below > 60.0, "{below} -> {at} bytes per particle");
     }
 }
