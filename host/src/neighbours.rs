@@ -283,52 +283,60 @@ impl<S: Scalar> HostList<S> {
         }
         let tiles = list.tiles(TILE);
         let mut sums = vec![TileSums::default(); tiles];
-        {
-            let (mut pfx, mut pfy) = rows.pair_force_buffers();
-            let mut jobs = Vec::with_capacity(tiles);
-            let mut at = 0;
-            for (t, s) in sums.iter_mut().enumerate() {
-                let range = list.tile_pairs(t, TILE);
-                let len = range.end - range.start;
-                debug_assert_eq!(range.start, at);
-                let (a, rest_x) = std::mem::take(&mut pfx).split_at_mut(len);
-                let (b, rest_y) = std::mem::take(&mut pfy).split_at_mut(len);
-                (pfx, pfy) = (rest_x, rest_y);
-                at += len;
-                jobs.push((range, a, b, s));
+        let gather = field.forces || field.observables;
+        // Both passes in one hand-over to the pool (each hand-over wakes its
+        // threads: about 60 us on this project's VM).
+        let mut both = |par: bool| {
+            {
+                let (mut pfx, mut pfy) = rows.pair_force_buffers();
+                let mut jobs = Vec::with_capacity(tiles);
+                let mut at = 0;
+                for (t, s) in sums.iter_mut().enumerate() {
+                    let range = list.tile_pairs(t, TILE);
+                    let len = range.end - range.start;
+                    debug_assert_eq!(range.start, at);
+                    let (a, rest_x) = std::mem::take(&mut pfx).split_at_mut(len);
+                    let (b, rest_y) = std::mem::take(&mut pfy).split_at_mut(len);
+                    (pfx, pfy) = (rest_x, rest_y);
+                    at += len;
+                    jobs.push((range, a, b, s));
+                }
+                let job = |(range, a, b, s): (
+                    std::ops::Range<usize>,
+                    &mut [S],
+                    &mut [S],
+                    &mut TileSums<S>,
+                )| {
+                    *s = dispatch::pair_tile_at(isa, list, geom, gamma, field, x, y, range, a, b);
+                };
+                if par {
+                    jobs.into_par_iter().for_each(job);
+                } else {
+                    jobs.into_iter().for_each(job);
+                }
             }
-            let job = |(range, a, b, s): (
-                std::ops::Range<usize>,
-                &mut [S],
-                &mut [S],
-                &mut TileSums<S>,
-            )| {
-                *s = dispatch::pair_tile_at(isa, list, geom, gamma, field, x, y, range, a, b);
-            };
-            match pool {
-                Some(pool) => pool.install(|| jobs.into_par_iter().for_each(job)),
-                None => jobs.into_iter().for_each(job),
-            }
-        }
-        if field.forces || field.observables {
-            let rows = &*rows;
-            let job = |(t, (fx, fy)): (usize, (&mut [S], &mut [S]))| {
-                dispatch::gather_tile_at(isa, rows, t, fx, fy)
-            };
-            match pool {
-                Some(pool) => pool.install(|| {
-                    fx[..n]
-                        .par_chunks_mut(TILE)
-                        .zip(fy[..n].par_chunks_mut(TILE))
+            if gather {
+                let rows = &*rows;
+                let job = |(t, (fx, fy)): (usize, (&mut [S], &mut [S]))| {
+                    dispatch::gather_tile_at(isa, rows, t, fx, fy)
+                };
+                let (fx, fy) = (&mut fx[..n], &mut fy[..n]);
+                if par {
+                    fx.par_chunks_mut(TILE)
+                        .zip(fy.par_chunks_mut(TILE))
                         .enumerate()
-                        .for_each(job)
-                }),
-                None => fx[..n]
-                    .chunks_mut(TILE)
-                    .zip(fy[..n].chunks_mut(TILE))
-                    .enumerate()
-                    .for_each(job),
+                        .for_each(job);
+                } else {
+                    fx.chunks_mut(TILE)
+                        .zip(fy.chunks_mut(TILE))
+                        .enumerate()
+                        .for_each(job);
+                }
             }
+        };
+        match pool {
+            Some(pool) => pool.install(|| both(true)),
+            None => both(false),
         }
         let mut total = TileSums::default();
         for s in &sums {
