@@ -273,12 +273,7 @@ impl<S: Scalar> HostList<S> {
         let isa = self.isa.unwrap_or_else(dispatch::level);
         let (list, rows) = (&self.list, &mut self.rows);
         let n = list.particles();
-        if !rows.is_from(list)
-            || !list.pass_ready(geom, gamma, x, y)
-            || fx.len() < n
-            || fy.len() < n
-            || !rows.ready()
-        {
+        if !rows.can_run(list, geom, gamma, x, y, fx, fy) {
             return None;
         }
         let tiles = list.tiles(TILE);

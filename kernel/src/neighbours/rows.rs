@@ -270,6 +270,32 @@ impl<S: Scalar, R: AsRef<[S]> + AsMut<[S]>, U: AsRef<[u32]> + AsMut<[u32]>> Rows
             && self.ints.as_ref().len() >= self.off_slots + self.slots
     }
 
+    /// True if the two passes may run on `list` and these rows for these
+    /// arguments: the rows made from `list` as it is, the list's pass
+    /// ready at strain `gamma` ([`VerletList::pass_ready`]), the force
+    /// arrays long enough, the rows' storage whole ([`Self::ready`]). What
+    /// [`two_pass`] and a caller that splits the tiles over threads check
+    /// first.
+    #[inline(always)]
+    #[allow(clippy::too_many_arguments)]
+    pub fn can_run<R2: AsRef<[S]> + AsMut<[S]>, U2: AsRef<[u32]> + AsMut<[u32]>>(
+        &self,
+        list: &VerletList<S, R2, U2>,
+        geom: &LeesEdwards<S>,
+        gamma: S,
+        x: &[S],
+        y: &[S],
+        fx: &[S],
+        fy: &[S],
+    ) -> bool {
+        let n = list.particles();
+        self.is_from(list)
+            && list.pass_ready(geom, gamma, x, y)
+            && fx.len() >= n
+            && fy.len() >= n
+            && self.ready()
+    }
+
     #[inline(always)]
     fn parts(&self) -> (&[u32], &[u32]) {
         let ints = self.ints.as_ref();
@@ -426,13 +452,7 @@ where
     R2: AsRef<[S]> + AsMut<[S]>,
     U2: AsRef<[u32]> + AsMut<[u32]>,
 {
-    let n = list.particles();
-    if !rows.is_from(list)
-        || !list.pass_ready(geom, gamma, x, y)
-        || fx.len() < n
-        || fy.len() < n
-        || !rows.ready()
-    {
+    if !rows.can_run(list, geom, gamma, x, y, fx, fy) {
         return None;
     }
     let mut total = TileSums::default();

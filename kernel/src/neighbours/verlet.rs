@@ -484,6 +484,36 @@ fn last_index(n: usize) -> u32 {
     (n.max(1) - 1).min((u32::MAX / 2) as usize) as u32
 }
 
+/// [`pair_block`] over the block of pairs `(pi, pj)` (contact distances
+/// `dist`), its indices read [`Verified`] when one pass shows them all below
+/// the particle count `x.len()`, else [`Clamped`]: the passes that do not
+/// scatter (`dU/dgamma` alone, and the two-pass loop's pair pass).
+#[inline(always)]
+#[allow(clippy::too_many_arguments)]
+fn block<S: Scalar, const FULL: bool, const HERTZ: bool>(
+    geom: &LeesEdwards<S>,
+    gamma: S,
+    eps: S,
+    (pi, pj): (&[u32], &[u32]),
+    dist: &[S],
+    x: &[S],
+    y: &[S],
+    b: &mut Block<S>,
+) {
+    let n = x.len().min(y.len());
+    match Verified::new(pi, pj, n) {
+        Some(ix) => pair_block::<S, _, FULL, HERTZ>(geom, gamma, eps, &ix, dist, x, y, b),
+        None => {
+            let ix = Clamped {
+                pi,
+                pj,
+                last: last_index(n),
+            };
+            pair_block::<S, _, FULL, HERTZ>(geom, gamma, eps, &ix, dist, x, y, b);
+        }
+    }
+}
+
 /// How the force loop reads a block's pair indices and the particle arrays
 /// they index: [`Verified`] when one pass over the block has shown every
 /// index in range (the usual case: the list wrote them itself), [`Clamped`]
@@ -536,7 +566,9 @@ impl Indices for Verified<'_> {
         // SAFETY: `i` comes from `pair`, so it is an entry of `pi` or `pj`,
         // which `new` checked to be below `n` (the slices are shared
         // borrows: they cannot change after the check); `run_pairs` passes
-        // only arrays it has cut to exactly `n` entries. So `i < v.len()`.
+        // only arrays it has cut to exactly `n` entries, and `block` takes
+        // `n` as the shorter of the two arrays it loads from. So
+        // `i < v.len()`.
         unsafe { *v.get_unchecked(i) }
     }
     #[inline(always)]
@@ -717,28 +749,22 @@ impl<S: Scalar, R: AsRef<[S]> + AsMut<[S]>, U: AsRef<[u32]> + AsMut<[u32]>> Verl
         let dist = &self.reals.as_ref()[2 * self.n..2 * self.n + self.npairs];
         let n = self.n;
         let (x, y) = (&x[..n], &y[..n]);
-        let last = last_index(n);
         let z = S::zero();
         let mut b = Block::zeroed();
         let mut du = z;
         let mut start = 0;
         while start < pi.len() {
             let end = (start + BLOCK).min(pi.len());
-            let (bi, bj) = (&pi[start..end], &pj[start..end]);
-            let bd = &dist[start..end];
-            match Verified::new(bi, bj, n) {
-                Some(ix) => {
-                    pair_block::<S, _, false, HERTZ>(geom, gamma, eps, &ix, bd, x, y, &mut b)
-                }
-                None => {
-                    let ix = Clamped {
-                        pi: bi,
-                        pj: bj,
-                        last,
-                    };
-                    pair_block::<S, _, false, HERTZ>(geom, gamma, eps, &ix, bd, x, y, &mut b);
-                }
-            }
+            block::<S, false, HERTZ>(
+                geom,
+                gamma,
+                eps,
+                (&pi[start..end], &pj[start..end]),
+                &dist[start..end],
+                x,
+                y,
+                &mut b,
+            );
             for &t in &b.du[..end - start] {
                 du += t;
             }
@@ -883,27 +909,21 @@ impl<S: Scalar, R: AsRef<[S]> + AsMut<[S]>, U: AsRef<[u32]> + AsMut<[u32]>> Verl
         let end = pairs.end.min(pi.len());
         let begin = pairs.start.min(end);
         let (x, y) = (&x[..n], &y[..n]);
-        let last = last_index(n);
         let mut b = Block::zeroed();
         let mut start = begin;
         while start < end {
             let stop = (start + BLOCK).min(end);
-            let (bi, bj) = (&pi[start..stop], &pj[start..stop]);
-            let bd = &dist[start..stop];
             let len = stop - start;
-            match Verified::new(bi, bj, n) {
-                Some(ix) => {
-                    pair_block::<S, _, FULL, HERTZ>(geom, gamma, eps, &ix, bd, x, y, &mut b)
-                }
-                None => {
-                    let ix = Clamped {
-                        pi: bi,
-                        pj: bj,
-                        last,
-                    };
-                    pair_block::<S, _, FULL, HERTZ>(geom, gamma, eps, &ix, bd, x, y, &mut b);
-                }
-            }
+            block::<S, FULL, HERTZ>(
+                geom,
+                gamma,
+                eps,
+                (&pi[start..stop], &pj[start..stop]),
+                &dist[start..stop],
+                x,
+                y,
+                &mut b,
+            );
             let at = start - begin;
             if FORCES && pfx.len() >= at + len && pfy.len() >= at + len {
                 pfx[at..at + len].copy_from_slice(&b.fx[..len]);
