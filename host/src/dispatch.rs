@@ -12,8 +12,8 @@
 //! `SHEARJAM_ISA=baseline|avx2|avx512` caps the choice (for comparisons).
 
 use shearjam_kernel::{
-    CapacityError, ForceField, Integrator, LeesEdwards, Measurement, Neighbours, Rows, Scalar,
-    StepError, StepReport, Stiffness, System, TileSums, VerletList,
+    CapacityError, Finish, ForceField, Integrator, LeesEdwards, Measurement, Neighbours, Rows,
+    Scalar, StepError, StepReport, Stiffness, System, TileSums, VerletList, TILE,
 };
 use std::sync::OnceLock;
 
@@ -216,8 +216,15 @@ dispatched! {
 }
 
 dispatched! {
-    /// [`Rows::gather_tile`] compiled for `isa`: one tile of the gather
-    /// shared among threads.
-    gather_tile_at<S: Scalar>(rows: &Rows<S, Vec<S>, Vec<u32>>, t: usize, fx: &mut [S], fy: &mut [S])
-        -> () = rows.gather_tile(t, fx, fy)
+    /// [`Rows::gather_tile`] (on the tile's forces, zeroed first) then
+    /// [`Finish::tile`] compiled for `isa`: one tile of the gather shared
+    /// among threads, and the step's work on the
+    /// forces it made (`fx`, `fy`, `a`, `b`: the tile's stretches).
+    gather_tile_at<S: Scalar, F: Finish<S>>(rows: &Rows<S, Vec<S>, Vec<u32>>, t: usize, fx: &mut [S], fy: &mut [S], a: &mut [S], b: &mut [S], finish: &F)
+        -> F::Part = {
+            fx.fill(S::zero());
+            fy.fill(S::zero());
+            rows.gather_tile(t, fx, fy);
+            finish.tile(t * TILE, fx, fy, a, b)
+        }
 }

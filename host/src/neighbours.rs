@@ -12,8 +12,8 @@
 use crate::dispatch;
 use rayon::prelude::*;
 use shearjam_kernel::{
-    CapacityError, ForceField, LeesEdwards, Measurement, Neighbours, Rows, Scalar, TileSums,
-    VerletList, TILE,
+    finish_tiles, CapacityError, Finish, ForceField, LeesEdwards, Measurement, Neighbours,
+    NoFinish, Rows, Scalar, TileSums, VerletList, TILE,
 };
 use std::sync::Arc;
 
@@ -255,21 +255,22 @@ impl<S: Scalar> HostList<S> {
 
     /// The two passes shared among the pool's threads: the pair pass tile
     /// by tile, then the gather tile by tile, each tile on whichever thread
-    /// takes it (compiled for this CPU's instructions); the tiles' sums are
-    /// combined in tile order afterwards, so the bits are those of
-    /// [`shearjam_kernel::two_pass`] on one thread.
+    /// takes it (compiled for this CPU's instructions) and finished there
+    /// (`finish`, with the tile's stretches of `a`, `b`); the tiles' sums
+    /// and parts are combined in tile order afterwards, so the bits are
+    /// those of [`shearjam_kernel::two_pass_then`] on one thread.
     #[allow(clippy::too_many_arguments)]
-    fn two_pass_tiles(
+    fn two_pass_tiles<F: Finish<S>>(
         &mut self,
         pool: Option<&rayon::ThreadPool>,
         geom: &LeesEdwards<S>,
         gamma: S,
         field: &ForceField<S>,
-        x: &[S],
-        y: &[S],
-        fx: &mut [S],
-        fy: &mut [S],
-    ) -> Option<Measurement<S>> {
+        (x, y): (&[S], &[S]),
+        (fx, fy): (&mut [S], &mut [S]),
+        (a, b): (&mut [S], &mut [S]),
+        finish: &F,
+    ) -> Option<(Measurement<S>, F::Part)> {
         let isa = self.isa.unwrap_or_else(dispatch::level);
         let (list, rows) = (&self.list, &mut self.rows);
         let n = list.particles();
@@ -278,6 +279,7 @@ impl<S: Scalar> HostList<S> {
         }
         let tiles = list.tiles(TILE);
         let mut sums = vec![TileSums::default(); tiles];
+        let mut parts = vec![finish.empty(); tiles];
         let gather = field.forces || field.observables;
         // Both passes in one hand-over to the pool (each hand-over wakes its
         // threads: about 60 us on this project's VM).
@@ -312,20 +314,32 @@ impl<S: Scalar> HostList<S> {
             }
             if gather {
                 let rows = &*rows;
-                let job = |(t, (fx, fy)): (usize, (&mut [S], &mut [S]))| {
-                    dispatch::gather_tile_at(isa, rows, t, fx, fy)
+                let mut jobs = Vec::with_capacity(tiles);
+                let (mut fx, mut fy) = (&mut fx[..n], &mut fy[..n]);
+                let (mut a, mut b) = (&mut a[..], &mut b[..]);
+                // Each tile's stretch of the four arrays (an empty stretch
+                // past the end of a short one).
+                fn cut<'a, T>(v: &mut &'a mut [T]) -> &'a mut [T] {
+                    let len = v.len().min(TILE);
+                    let (head, rest) = std::mem::take(v).split_at_mut(len);
+                    *v = rest;
+                    head
+                }
+                for (t, part) in parts.iter_mut().enumerate() {
+                    let stretch = (cut(&mut fx), cut(&mut fy), cut(&mut a), cut(&mut b));
+                    jobs.push((t, stretch, part));
+                }
+                let job = |(t, (fx, fy, a, b), part): (
+                    usize,
+                    (&mut [S], &mut [S], &mut [S], &mut [S]),
+                    &mut F::Part,
+                )| {
+                    *part = dispatch::gather_tile_at(isa, rows, t, fx, fy, a, b, finish);
                 };
-                let (fx, fy) = (&mut fx[..n], &mut fy[..n]);
                 if par {
-                    fx.par_chunks_mut(TILE)
-                        .zip(fy.par_chunks_mut(TILE))
-                        .enumerate()
-                        .for_each(job);
+                    jobs.into_par_iter().for_each(job);
                 } else {
-                    fx.chunks_mut(TILE)
-                        .zip(fy.chunks_mut(TILE))
-                        .enumerate()
-                        .for_each(job);
+                    jobs.into_iter().for_each(job);
                 }
             }
         };
@@ -337,7 +351,13 @@ impl<S: Scalar> HostList<S> {
         for s in &sums {
             total.add(s);
         }
-        Some(total.finish())
+        let mut done = finish.empty();
+        if gather {
+            for p in &parts {
+                finish.combine(&mut done, p);
+            }
+        }
+        Some((total.finish(), done))
     }
 }
 
@@ -385,20 +405,46 @@ impl<S: Scalar> Neighbours<S> for HostList<S> {
         fx: &mut [S],
         fy: &mut [S],
     ) -> Option<Measurement<S>> {
+        let none: (&mut [S], &mut [S]) = (&mut [], &mut []);
+        self.accumulate_then(
+            geom, gamma, field, x, y, radius, fx, fy, none.0, none.1, &NoFinish,
+        )
+        .map(|(m, ())| m)
+    }
+
+    #[inline(always)]
+    fn accumulate_then<F: Finish<S>>(
+        &mut self,
+        geom: &LeesEdwards<S>,
+        gamma: S,
+        field: &ForceField<S>,
+        x: &[S],
+        y: &[S],
+        radius: &[S],
+        fx: &mut [S],
+        fy: &mut [S],
+        a: &mut [S],
+        b: &mut [S],
+        finish: &F,
+    ) -> Option<(Measurement<S>, F::Part)> {
         match self.layout {
-            Layout::Half => self
-                .list
-                .accumulate_forces(geom, gamma, field, x, y, radius, fx, fy),
+            Layout::Half => {
+                fx.fill(S::zero());
+                fy.fill(S::zero());
+                let m = self
+                    .list
+                    .accumulate_forces(geom, gamma, field, x, y, radius, fx, fy)?;
+                Some((m, finish_tiles(finish, fx, fy, a, b)))
+            }
             Layout::Rows => {
                 if radius.len() < self.list.particles() {
                     return None;
                 }
-                match self.pool.clone() {
-                    Some(pool) if self.list.tiles(TILE) > 1 && pool.current_num_threads() > 1 => {
-                        self.two_pass_tiles(Some(&pool), geom, gamma, field, x, y, fx, fy)
-                    }
-                    _ => self.two_pass_tiles(None, geom, gamma, field, x, y, fx, fy),
-                }
+                let pool = self.pool.clone();
+                let pool = pool
+                    .as_deref()
+                    .filter(|p| self.list.tiles(TILE) > 1 && p.current_num_threads() > 1);
+                self.two_pass_tiles(pool, geom, gamma, field, (x, y), (fx, fy), (a, b), finish)
             }
         }
     }

@@ -85,23 +85,69 @@ pub(crate) fn max_abs<S: Scalar>(a: &[S], b: &[S]) -> S {
     max.iter().fold(S::zero(), |m, &v| m.max(v))
 }
 
-/// `(sum_i |F_i|^2, max_i |F_i|^2)` in [`LANES`] partial sums and maxima
-/// combined in a fixed order (vectorisable, and the same bits without SIMD).
+/// `(sum_i |F_i|^2, max_i |F_i|^2)` in [`LANES`] partial sums and maxima,
+/// made tile by tile ([`crate::TILE`] particles, each tile's lanes from
+/// zero) and combined tile after tile in order, then lane after lane: the
+/// order a force loop that finishes its tiles on several threads also
+/// keeps ([`LaneNorms`]), so the bits are the same on every path and with or
+/// without SIMD.
 #[inline(always)]
 pub(crate) fn force_norms<S: Scalar>(fx: &[S], fy: &[S]) -> (S, S) {
-    let z = S::zero();
-    let (mut sum, mut max) = ([z; LANES], [z; LANES]);
-    for (a, b) in fx.chunks(LANES).zip(fy.chunks(LANES)) {
-        for l in 0..a.len().min(b.len()) {
-            let f2 = a[l] * a[l] + b[l] * b[l];
-            sum[l] += f2;
-            max[l] = max[l].max(f2);
+    let mut total = LaneNorms::zero();
+    for (a, b) in fx.chunks(crate::TILE).zip(fy.chunks(crate::TILE)) {
+        total.add(&LaneNorms::of(a, b));
+    }
+    total.finish()
+}
+
+/// The lanes of `sum |F_i|^2` and `max |F_i|^2` over some particles (one
+/// tile), to be combined in a fixed order ([`force_norms`]).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub(crate) struct LaneNorms<S> {
+    sum: [S; LANES],
+    max: [S; LANES],
+}
+
+impl<S: Scalar> LaneNorms<S> {
+    #[inline(always)]
+    pub(crate) fn zero() -> Self {
+        LaneNorms {
+            sum: [S::zero(); LANES],
+            max: [S::zero(); LANES],
         }
     }
-    let (mut s, mut m) = (z, z);
-    for l in 0..LANES {
-        s += sum[l];
-        m = m.max(max[l]);
+
+    /// The lanes of the particles `fx`, `fy`, from zero.
+    #[inline(always)]
+    pub(crate) fn of(fx: &[S], fy: &[S]) -> Self {
+        let mut n = Self::zero();
+        for (a, b) in fx.chunks(LANES).zip(fy.chunks(LANES)) {
+            for l in 0..a.len().min(b.len()) {
+                let f2 = a[l] * a[l] + b[l] * b[l];
+                n.sum[l] += f2;
+                n.max[l] = n.max[l].max(f2);
+            }
+        }
+        n
     }
-    (s, m)
+
+    /// Adds the next tile's lanes.
+    #[inline(always)]
+    pub(crate) fn add(&mut self, next: &Self) {
+        for l in 0..LANES {
+            self.sum[l] += next.sum[l];
+            self.max[l] = self.max[l].max(next.max[l]);
+        }
+    }
+
+    /// `(sum, max)`, the lanes combined in order.
+    #[inline(always)]
+    pub(crate) fn finish(&self) -> (S, S) {
+        let (mut s, mut m) = (S::zero(), S::zero());
+        for l in 0..LANES {
+            s += self.sum[l];
+            m = m.max(self.max[l]);
+        }
+        (s, m)
+    }
 }

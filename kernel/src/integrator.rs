@@ -44,9 +44,10 @@
 use crate::error::{CapacityError, StepError};
 use crate::forces::{max_abs, Measurement};
 use crate::model::{strain_rate, Ensemble};
+use crate::neighbours::Finish;
 use crate::neighbours::Neighbours;
 use crate::scalar::Scalar;
-use crate::state::{du_dgamma_at, evaluate, reduced_velocities, stages, System};
+use crate::state::{du_dgamma_at, evaluate_then, stages, System};
 
 /// The time integrator of a step.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Default)]
@@ -191,8 +192,9 @@ impl<S: Scalar, B: AsRef<[S]> + AsMut<[S]>> System<S, B> {
         let limit = self.geom.lx().min(self.geom.ly()) * S::from_f64(0.25);
         let gamma0 = self.geom.gamma();
 
-        // Stage 1: forces at the start.
-        let m0 = self.measure(nb)?;
+        // Stage 1: forces at the start, turned tile by tile into the first
+        // stage's velocities and the predicted positions.
+        let (m0, fastest) = self.first_stage(nb, Some(dt))?;
         let gd0 = m0.gamma_dot;
         // The strain's entry of W (1 for Heun, without a strain mode or
         // without contacts).
@@ -203,11 +205,8 @@ impl<S: Scalar, B: AsRef<[S]> + AsMut<[S]>> System<S, B> {
             &m0,
             dt,
         );
-        let (x, y) = (self.x.as_ref(), self.y.as_ref());
         let st = stages(self.work.as_mut(), n);
         let (k1x, k1y, xp, yp, fxp, fyp) = (st.k1x, st.k1y, st.xp, st.yp, st.fxp, st.fyp);
-        reduced_velocities(mobility, gamma0, k1x, k1y);
-        let fastest = max_abs(k1x, k1y);
         // Checked in f64 before any product with dt, which could overflow a
         // fixed-point type.
         let (limit_f, cutoff_f) = (limit.to_f64(), self.cutoff.to_f64());
@@ -225,10 +224,6 @@ impl<S: Scalar, B: AsRef<[S]> + AsMut<[S]>> System<S, B> {
             }
         };
         too_large(fastest, gd0)?;
-        for i in 0..n {
-            xp[i] = x[i] + dt * k1x[i];
-            yp[i] = y[i] + dt * k1y[i];
-        }
         // ROS2's coupling: the strain row of `J` also holds how the strain
         // rate changes as the particles move, `a . v` with `a = d(dgamma/dt)
         // / dx` (see the module docs); measured along the first stage's
@@ -268,46 +263,32 @@ impl<S: Scalar, B: AsRef<[S]> + AsMut<[S]>> System<S, B> {
         let mut geom_p = self.geom;
         geom_p.advance(dgamma_pred);
         nb.rebuild(&geom_p, xp, yp, self.radius.as_ref(), self.cutoff)?;
-        let mp = evaluate(
-            &geom_p,
-            gamma_p,
-            &self.params,
-            self.cutoff,
-            nb,
-            xp,
-            yp,
-            self.radius.as_ref(),
-            fxp,
-            fyp,
-            false,
-        );
-        let gdp = strain_rate(&self.params, self.geom.area(), mp.du_dgamma);
         let half_dt = dt * S::half();
         // ROS2's second particle stage is `f(pred) - 2 k1`; its overlap with
         // the first, `k1 . k2 / |k1|^2`, carries the coupling to the second
         // strain stage (`a` is known along `k1` only: J's strain row is `a`
         // projected on `k1`, a fixed matrix for the step, as a W-method
-        // needs).
-        let (mut k12, mut k11) = (S::zero(), S::zero());
-        if w != S::one() {
-            for i in 0..n {
-                let k2x = mobility * (fxp[i] - gamma_p * fyp[i]) - (k1x[i] + k1x[i]);
-                let k2y = mobility * fyp[i] - (k1y[i] + k1y[i]);
-                k12 += k1x[i] * k2x + k1y[i] * k2y;
-                k11 += k1x[i] * k1x[i] + k1y[i] * k1y[i];
-            }
-        }
-        for i in 0..n {
-            let k2x = mobility * (fxp[i] - gamma_p * fyp[i]);
-            let k2y = mobility * fyp[i];
-            // The corrector's change, then the step's mean velocity, which
-            // replaces the first stage's slope.
-            fxp[i] = half_dt * (k2x - k1x[i]);
-            fyp[i] = half_dt * (k2y - k1y[i]);
-            k1x[i] = (k1x[i] + k2x) * S::half();
-            k1y[i] = (k1y[i] + k2y) * S::half();
-        }
-        let fastest = max_abs(k1x, k1y);
+        // needs). Made tile by tile with the forces ([`SecondStage`]).
+        let second = SecondStage {
+            mobility,
+            gamma: gamma_p,
+            half_dt,
+            coupled: w != S::one(),
+        };
+        let (mp, part) = evaluate_then(
+            &geom_p,
+            gamma_p,
+            &self.params,
+            self.cutoff,
+            nb,
+            (xp, yp, self.radius.as_ref()),
+            (fxp, fyp),
+            (k1x, k1y),
+            false,
+            &second,
+        );
+        let gdp = strain_rate(&self.params, self.geom.area(), mp.du_dgamma);
+        let (k12, k11, fastest) = (part.k12, part.k11, part.fastest);
         let (gamma_dot, strain_change) = if w == S::one() {
             // Heun, and ROS2 with W = I.
             ((gd0 + gdp) * S::half(), half_dt * (gdp - gd0))
@@ -324,7 +305,7 @@ impl<S: Scalar, B: AsRef<[S]> + AsMut<[S]>> System<S, B> {
             let applied = S::from_f64(1.5) * k1g + S::half() * k2g;
             (applied, half_dt * (k1g + k2g))
         };
-        let err = max_abs(fxp, fyp).max(strain_change.abs());
+        let err = part.err.max(strain_change.abs());
         too_large(fastest, gamma_dot)?;
 
         // Commit.
@@ -415,6 +396,87 @@ impl<S: Scalar, B: AsRef<[S]> + AsMut<[S]>> System<S, B> {
             heun_error: err,
             remaps,
         })
+    }
+}
+
+/// The second stage, done on each tile as its forces at the predicted state
+/// are made: with the first stage's velocities `k1` in the arrays `a`, `b`,
+/// the corrector's change `dt/2 (k2 - k1)` replaces the forces and the
+/// step's mean velocity `(k1 + k2)/2` replaces `k1`; with `coupled` (ROS2's
+/// strain stage), the overlaps `k1 . (f(pred) - 2 k1)` and `k1 . k1` too.
+struct SecondStage<S> {
+    mobility: S,
+    gamma: S,
+    half_dt: S,
+    coupled: bool,
+}
+
+/// What [`SecondStage`] gives per tile: the overlaps, the largest mean
+/// velocity component and the largest corrector change.
+#[derive(Clone, Copy, Debug)]
+struct SecondPart<S> {
+    k12: S,
+    k11: S,
+    fastest: S,
+    err: S,
+}
+
+impl<S: Scalar> Finish<S> for SecondStage<S> {
+    type Part = SecondPart<S>;
+    #[inline(always)]
+    fn empty(&self) -> SecondPart<S> {
+        let z = S::zero();
+        SecondPart {
+            k12: z,
+            k11: z,
+            fastest: z,
+            err: z,
+        }
+    }
+    #[inline(always)]
+    fn tile(
+        &self,
+        _first: usize,
+        fxp: &mut [S],
+        fyp: &mut [S],
+        k1x: &mut [S],
+        k1y: &mut [S],
+    ) -> SecondPart<S> {
+        let n = fxp.len().min(fyp.len()).min(k1x.len()).min(k1y.len());
+        let (fxp, fyp, k1x, k1y) = (&mut fxp[..n], &mut fyp[..n], &mut k1x[..n], &mut k1y[..n]);
+        let (mobility, gamma_p, half_dt) = (self.mobility, self.gamma, self.half_dt);
+        let (mut k12, mut k11) = (S::zero(), S::zero());
+        if self.coupled {
+            for i in 0..n {
+                let k2x = mobility * (fxp[i] - gamma_p * fyp[i]) - (k1x[i] + k1x[i]);
+                let k2y = mobility * fyp[i] - (k1y[i] + k1y[i]);
+                k12 += k1x[i] * k2x + k1y[i] * k2y;
+                k11 += k1x[i] * k1x[i] + k1y[i] * k1y[i];
+            }
+        }
+        for i in 0..n {
+            let k2x = mobility * (fxp[i] - gamma_p * fyp[i]);
+            let k2y = mobility * fyp[i];
+            // The corrector's change, then the step's mean velocity, which
+            // replaces the first stage's slope.
+            fxp[i] = half_dt * (k2x - k1x[i]);
+            fyp[i] = half_dt * (k2y - k1y[i]);
+            k1x[i] = (k1x[i] + k2x) * S::half();
+            k1y[i] = (k1y[i] + k2y) * S::half();
+        }
+        SecondPart {
+            k12,
+            k11,
+            fastest: max_abs(k1x, k1y),
+            err: max_abs(fxp, fyp),
+        }
+    }
+    #[inline(always)]
+    fn combine(&self, total: &mut SecondPart<S>, next: &SecondPart<S>) {
+        total.k12 += next.k12;
+        total.k11 += next.k11;
+        total.fastest = total.fastest.max(next.fastest);
+        total.err = total.err.max(next.err);
     }
 }
 

@@ -77,7 +77,8 @@ pub use init::{bidisperse_disk_area, bidisperse_radii, random_positions, uniform
 pub use integrator::{Integrator, StepReport, ROS2_GAMMA};
 pub use model::{min_radius, Ensemble, Params};
 pub use neighbours::{
-    two_pass, BruteForce, CellList, Neighbours, RowList, Rows, TileSums, VerletList, ROW, TILE,
+    finish_tiles, tile_of, two_pass, two_pass_then, BruteForce, CellList, Finish, Neighbours,
+    NoFinish, RowList, Rows, TileSums, VerletList, ROW, TILE,
 };
 pub use potential::{pair_terms, PairTerms, Potential, Species};
 pub use scalar::{Fix, Scalar};

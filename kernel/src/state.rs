@@ -11,10 +11,10 @@
 //! ([`System::stiffness`]) are in modules of their own.
 
 use crate::error::{CapacityError, ConfigError};
-use crate::forces::{force_norms, ForceField, Measurement};
+use crate::forces::{force_norms, max_abs, ForceField, LaneNorms, Measurement};
 use crate::geometry::LeesEdwards;
 use crate::model::{check_scales, min_radius, strain_rate, Params};
-use crate::neighbours::Neighbours;
+use crate::neighbours::{finish_tiles, Finish, Neighbours, NoFinish};
 use crate::potential::pair_terms;
 use crate::scalar::Scalar;
 
@@ -84,12 +84,45 @@ pub(crate) fn evaluate<S: Scalar, N: Neighbours<S>>(
     fy: &mut [S],
     observables: bool,
 ) -> Measurement<S> {
-    for v in fx.iter_mut() {
-        *v = S::zero();
+    let none: (&mut [S], &mut [S]) = (&mut [], &mut []);
+    let (mut m, ()) = evaluate_then(
+        geom,
+        gamma,
+        params,
+        cutoff,
+        nb,
+        (x, y, radius),
+        (fx, fy),
+        none,
+        observables,
+        &NoFinish,
+    );
+    if observables {
+        let (sum, max) = force_norms(fx, fy);
+        m.sum_f2 = sum;
+        m.max_f2 = max;
     }
-    for v in fy.iter_mut() {
-        *v = S::zero();
-    }
+    m
+}
+
+/// [`evaluate`] without the particle norms, then `finish` on every
+/// particle's force, with the arrays `a`, `b` ([`Neighbours::accumulate_then`]:
+/// tile by tile, the parts combined in tile order, the same bits on every
+/// path).
+#[allow(clippy::too_many_arguments)]
+#[inline(always)]
+pub(crate) fn evaluate_then<S: Scalar, N: Neighbours<S>, F: Finish<S>>(
+    geom: &LeesEdwards<S>,
+    gamma: S,
+    params: &Params<S>,
+    cutoff: S,
+    nb: &mut N,
+    (x, y, radius): (&[S], &[S], &[S]),
+    (fx, fy): (&mut [S], &mut [S]),
+    (a, b): (&mut [S], &mut [S]),
+    observables: bool,
+    finish: &F,
+) -> (Measurement<S>, F::Part) {
     let (potential, eps) = (params.potential, params.eps);
     let field = ForceField {
         potential,
@@ -97,14 +130,12 @@ pub(crate) fn evaluate<S: Scalar, N: Neighbours<S>>(
         observables,
         forces: true,
     };
-    if let Some(mut m) = nb.accumulate_forces(geom, gamma, &field, x, y, radius, fx, fy) {
-        if observables {
-            let (sum, max) = force_norms(fx, fy);
-            m.sum_f2 = sum;
-            m.max_f2 = max;
-        }
-        return m;
+    if let Some(done) = nb.accumulate_then(geom, gamma, &field, x, y, radius, fx, fy, a, b, finish)
+    {
+        return done;
     }
+    zero(fx);
+    zero(fy);
     let mut m = Measurement::default();
     nb.for_each_pair(geom, gamma, x, y, cutoff, |i, j, rx, ry, r2| {
         let d = radius[i] + radius[j];
@@ -137,16 +168,83 @@ pub(crate) fn evaluate<S: Scalar, N: Neighbours<S>>(
         let (uxy_r, uy2) = (ux * ry, uy * uy);
         m.d2u_dgamma2 += t.curvature * uxy_r * uxy_r - t.force * uy2 * uy2 * r;
     });
-    let mut sum = S::zero();
-    let mut max = S::zero();
-    for (&a, &b) in fx.iter().zip(fy.iter()) {
-        let f2 = a * a + b * b;
-        sum += f2;
-        max = max.max(f2);
+    let part = finish_tiles(finish, fx, fy, a, b);
+    (m, part)
+}
+
+/// Sets every entry to zero.
+#[inline(always)]
+pub(crate) fn zero<S: Scalar>(v: &mut [S]) {
+    for c in v.iter_mut() {
+        *c = S::zero();
     }
-    m.sum_f2 = sum;
-    m.max_f2 = max;
-    m
+}
+
+/// The first evaluation of a step, done on each tile as its forces are
+/// made: the particle norms of the lab forces and, with `predict`, the
+/// first stage in place of the forces (`k = (D (F_x - gamma F_y), D F_y)`,
+/// the reduced velocities), its largest component and the predicted
+/// positions `x + dt k` into the arrays `a`, `b`.
+pub(crate) struct FirstStage<'a, S> {
+    pub mobility: S,
+    pub gamma: S,
+    pub dt: S,
+    pub x: &'a [S],
+    pub y: &'a [S],
+    pub predict: bool,
+}
+
+/// What [`FirstStage`] gives per tile.
+#[derive(Clone, Copy, Debug)]
+pub(crate) struct FirstPart<S> {
+    pub norms: LaneNorms<S>,
+    pub fastest: S,
+}
+
+impl<S: Scalar> Finish<S> for FirstStage<'_, S> {
+    type Part = FirstPart<S>;
+    #[inline(always)]
+    fn empty(&self) -> FirstPart<S> {
+        FirstPart {
+            norms: LaneNorms::zero(),
+            fastest: S::zero(),
+        }
+    }
+    #[inline(always)]
+    fn tile(
+        &self,
+        first: usize,
+        fx: &mut [S],
+        fy: &mut [S],
+        xp: &mut [S],
+        yp: &mut [S],
+    ) -> FirstPart<S> {
+        let norms = LaneNorms::of(fx, fy);
+        if !self.predict {
+            return FirstPart {
+                norms,
+                fastest: S::zero(),
+            };
+        }
+        reduced_velocities(self.mobility, self.gamma, fx, fy);
+        let fastest = max_abs(fx, fy);
+        let (x, y) = (
+            self.x.get(first..).unwrap_or(&[]),
+            self.y.get(first..).unwrap_or(&[]),
+        );
+        let n = fx.len().min(fy.len()).min(xp.len()).min(yp.len());
+        let n = n.min(x.len()).min(y.len());
+        for i in 0..n {
+            xp[i] = x[i] + self.dt * fx[i];
+            yp[i] = y[i] + self.dt * fy[i];
+        }
+        FirstPart { norms, fastest }
+    }
+    #[inline(always)]
+    fn combine(&self, total: &mut FirstPart<S>, next: &FirstPart<S>) {
+        total.norms.add(&next.norms);
+        total.fastest = total.fastest.max(next.fastest);
+    }
 }
 
 impl<S: Scalar, B: AsRef<[S]> + AsMut<[S]>> System<S, B> {
@@ -329,31 +427,52 @@ impl<S: Scalar, B: AsRef<[S]> + AsMut<[S]>> System<S, B> {
         &mut self,
         nb: &mut N,
     ) -> Result<Measurement<S>, CapacityError> {
+        Ok(self.first_stage(nb, None)?.0)
+    }
+
+    /// The first evaluation of a step (with `dt`) or of a measurement
+    /// (`None`): the forces at the current state with every observable,
+    /// the strain rate and the largest speed, finished tile by tile
+    /// ([`FirstStage`]); with `dt`, the work array then holds the first
+    /// stage's velocities and the predicted positions ([`stages`]), and the
+    /// second value is the largest velocity component.
+    #[inline(always)]
+    pub(crate) fn first_stage<N: Neighbours<S>>(
+        &mut self,
+        nb: &mut N,
+        dt: Option<S>,
+    ) -> Result<(Measurement<S>, S), CapacityError> {
         let n = self.n;
-        nb.rebuild(
+        let (x, y, radius) = (self.x.as_ref(), self.y.as_ref(), self.radius.as_ref());
+        nb.rebuild(&self.geom, x, y, radius, self.cutoff)?;
+        let gamma = self.geom.gamma();
+        let st = stages(self.work.as_mut(), n);
+        let finish = FirstStage {
+            mobility: self.params.mobility,
+            gamma,
+            dt: dt.unwrap_or(S::zero()),
+            x,
+            y,
+            predict: dt.is_some(),
+        };
+        let (mut m, part) = evaluate_then(
             &self.geom,
-            self.x.as_ref(),
-            self.y.as_ref(),
-            self.radius.as_ref(),
-            self.cutoff,
-        )?;
-        let (fx, rest) = self.work.as_mut().split_at_mut(n);
-        let mut m = evaluate(
-            &self.geom,
-            self.geom.gamma(),
+            gamma,
             &self.params,
             self.cutoff,
             nb,
-            self.x.as_ref(),
-            self.y.as_ref(),
-            self.radius.as_ref(),
-            fx,
-            &mut rest[..n],
+            (x, y, radius),
+            (st.k1x, st.k1y),
+            (st.xp, st.yp),
             true,
+            &finish,
         );
+        let (sum, max) = part.norms.finish();
+        m.sum_f2 = sum;
+        m.max_f2 = max;
         m.gamma_dot = strain_rate(&self.params, self.geom.area(), m.du_dgamma);
         m.max_speed = self.params.mobility * m.max_f2.sqrt();
-        Ok(m)
+        Ok((m, part.fastest))
     }
 }
 

@@ -15,13 +15,96 @@ mod verlet;
 
 pub use cells::CellList;
 pub(crate) use cells::{cell_index, cells_along, Stencil};
-pub use rows::{two_pass, RowList, Rows, TileSums, ROW, TILE};
+pub use rows::{two_pass, two_pass_then, RowList, Rows, TileSums, ROW, TILE};
 pub use verlet::VerletList;
 
 use crate::error::CapacityError;
 use crate::forces::{ForceField, Measurement};
 use crate::geometry::LeesEdwards;
 use crate::scalar::Scalar;
+
+/// Work on each particle as soon as its force is complete, done by the
+/// force loop that made it ([`Neighbours::accumulate_then`]): the
+/// integrator's per-particle update and the norms over particles, fused
+/// into the force evaluation. A structure that makes the forces tile by tile
+/// on several threads runs this there too, on the tile just made, while it
+/// is in cache.
+///
+/// The particles come in tiles of [`TILE`] (tile `t` is `t * TILE ..`,
+/// the last one shorter), each with its stretch of two more arrays of the
+/// caller's (`a`, `b`; empty stretches where the caller passed empty
+/// arrays). The tiles' partial results are combined in tile order starting
+/// from [`Finish::empty`], so every structure, serial or threaded, gives the
+/// same bits ([`finish_tiles`] is the serial order).
+pub trait Finish<S: Scalar>: Sync {
+    /// A tile's partial result (sums, maxima).
+    type Part: Copy + Send;
+    /// The start of the combination.
+    fn empty(&self) -> Self::Part;
+    /// The work on the particles `first .. first + fx.len()`, whose forces
+    /// (lab frame, complete) are `fx`, `fy`.
+    fn tile(
+        &self,
+        first: usize,
+        fx: &mut [S],
+        fy: &mut [S],
+        a: &mut [S],
+        b: &mut [S],
+    ) -> Self::Part;
+    /// Adds the next tile's part to `total`.
+    fn combine(&self, total: &mut Self::Part, next: &Self::Part);
+}
+
+/// No work after the forces: a plain evaluation.
+#[derive(Clone, Copy, Debug, Default)]
+pub struct NoFinish;
+
+impl<S: Scalar> Finish<S> for NoFinish {
+    type Part = ();
+    #[inline(always)]
+    fn empty(&self) {}
+    #[inline(always)]
+    fn tile(&self, _: usize, _: &mut [S], _: &mut [S], _: &mut [S], _: &mut [S]) {}
+    #[inline(always)]
+    fn combine(&self, _: &mut (), _: &()) {}
+}
+
+/// Tile `t` of `v` ([`TILE`] entries from `t * TILE`, fewer at the end,
+/// none past it).
+#[inline(always)]
+pub fn tile_of<T>(v: &mut [T], t: usize) -> &mut [T] {
+    let len = v.len();
+    let a = t.saturating_mul(TILE).min(len);
+    let b = a.saturating_add(TILE).min(len);
+    &mut v[a..b]
+}
+
+/// Runs `finish` on the particles of `fx`, `fy` tile after tile and
+/// combines the parts in order: what a structure that makes every force
+/// before any is complete (a scatter) does after its loop, and the order
+/// every other structure must reproduce.
+#[inline(always)]
+pub fn finish_tiles<S: Scalar, F: Finish<S>>(
+    finish: &F,
+    fx: &mut [S],
+    fy: &mut [S],
+    a: &mut [S],
+    b: &mut [S],
+) -> F::Part {
+    let n = fx.len().min(fy.len());
+    let mut total = finish.empty();
+    for t in 0..n.div_ceil(TILE) {
+        let part = finish.tile(
+            t * TILE,
+            tile_of(&mut fx[..n], t),
+            tile_of(&mut fy[..n], t),
+            tile_of(a, t),
+            tile_of(b, t),
+        );
+        finish.combine(&mut total, &part);
+    }
+    total
+}
 
 /// A source of interacting pairs for a configuration.
 pub trait Neighbours<S: Scalar> {
@@ -90,6 +173,36 @@ pub trait Neighbours<S: Scalar> {
         _fy: &mut [S],
     ) -> Option<Measurement<S>> {
         None
+    }
+
+    /// [`Self::accumulate_forces`] into `fx`, `fy` (which it overwrites:
+    /// they need not be zeroed), then `finish` on every particle's force,
+    /// with the caller's arrays `a`, `b` (see [`Finish`]); `None` (and
+    /// nothing finished, the forces unspecified) where there is no fast
+    /// path. The default zeroes the forces, runs the loop and finishes
+    /// after it, in tile order ([`finish_tiles`]); a structure that
+    /// completes the forces tile by tile may zero, make and finish each
+    /// tile in one go, with the same bits.
+    #[allow(clippy::too_many_arguments)]
+    #[inline(always)]
+    fn accumulate_then<F: Finish<S>>(
+        &mut self,
+        geom: &LeesEdwards<S>,
+        gamma: S,
+        field: &ForceField<S>,
+        x: &[S],
+        y: &[S],
+        radius: &[S],
+        fx: &mut [S],
+        fy: &mut [S],
+        a: &mut [S],
+        b: &mut [S],
+        finish: &F,
+    ) -> Option<(Measurement<S>, F::Part)> {
+        crate::state::zero(fx);
+        crate::state::zero(fy);
+        let m = self.accumulate_forces(geom, gamma, field, x, y, radius, fx, fy)?;
+        Some((m, finish_tiles(finish, fx, fy, a, b)))
     }
 }
 

@@ -36,11 +36,12 @@
 //! tiles may run on any threads in any order and be combined afterwards.
 
 pub use super::verlet::TileSums;
-use super::{Neighbours, VerletList};
+use super::{tile_of, Finish, Neighbours, NoFinish, VerletList};
 use crate::error::CapacityError;
 use crate::forces::{ForceField, Measurement};
 use crate::geometry::LeesEdwards;
 use crate::scalar::Scalar;
+use crate::state::zero;
 
 /// Particles per row (one vector lane each).
 pub const ROW: usize = 8;
@@ -452,6 +453,42 @@ where
     R2: AsRef<[S]> + AsMut<[S]>,
     U2: AsRef<[u32]> + AsMut<[u32]>,
 {
+    let none: (&mut [S], &mut [S]) = (&mut [], &mut []);
+    two_pass_then(
+        list, rows, geom, gamma, field, x, y, fx, fy, none.0, none.1, &NoFinish,
+    )
+    .map(|(m, ())| m)
+}
+
+/// [`two_pass`], then `finish` on each tile of particles as soon as the
+/// gather has made its forces (each tile zeroed first: `fx`, `fy` need not
+/// be) (see [`Finish`]; without a gather, that is
+/// when neither forces nor observables are asked for, nothing is
+/// finished and the part is [`Finish::empty`]).
+#[inline(always)]
+#[allow(clippy::too_many_arguments)]
+pub fn two_pass_then<S, R, U, R2, U2, F>(
+    list: &VerletList<S, R, U>,
+    rows: &mut Rows<S, R2, U2>,
+    geom: &LeesEdwards<S>,
+    gamma: S,
+    field: &ForceField<S>,
+    x: &[S],
+    y: &[S],
+    fx: &mut [S],
+    fy: &mut [S],
+    a: &mut [S],
+    b: &mut [S],
+    finish: &F,
+) -> Option<(Measurement<S>, F::Part)>
+where
+    S: Scalar,
+    R: AsRef<[S]> + AsMut<[S]>,
+    U: AsRef<[u32]> + AsMut<[u32]>,
+    R2: AsRef<[S]> + AsMut<[S]>,
+    U2: AsRef<[u32]> + AsMut<[u32]>,
+    F: Finish<S>,
+{
     if !rows.can_run(list, geom, gamma, x, y, fx, fy) {
         return None;
     }
@@ -474,13 +511,20 @@ where
             total.add(&sums);
         }
     }
+    let mut done = finish.empty();
     if field.forces || field.observables {
+        let n = list.particles();
+        let (fx, fy) = (&mut fx[..n], &mut fy[..n]);
         for t in 0..rows.tiles() {
-            let at = t * TILE;
-            rows.gather_tile(t, &mut fx[at..], &mut fy[at..]);
+            let (tx, ty) = (tile_of(fx, t), tile_of(fy, t));
+            zero(tx);
+            zero(ty);
+            rows.gather_tile(t, tx, ty);
+            let part = finish.tile(t * TILE, tx, ty, tile_of(a, t), tile_of(b, t));
+            finish.combine(&mut done, &part);
         }
     }
-    Some(total.finish())
+    Some((total.finish(), done))
 }
 
 impl<S: Scalar, R: AsRef<[S]> + AsMut<[S]>, U: AsRef<[u32]> + AsMut<[u32]>> Neighbours<S>
@@ -530,5 +574,39 @@ impl<S: Scalar, R: AsRef<[S]> + AsMut<[S]>, U: AsRef<[u32]> + AsMut<[u32]>> Neig
             return None;
         }
         two_pass(&self.list, &mut self.rows, geom, gamma, field, x, y, fx, fy)
+    }
+
+    #[inline(always)]
+    fn accumulate_then<F: Finish<S>>(
+        &mut self,
+        geom: &LeesEdwards<S>,
+        gamma: S,
+        field: &ForceField<S>,
+        x: &[S],
+        y: &[S],
+        radius: &[S],
+        fx: &mut [S],
+        fy: &mut [S],
+        a: &mut [S],
+        b: &mut [S],
+        finish: &F,
+    ) -> Option<(Measurement<S>, F::Part)> {
+        if radius.len() < self.list.particles() {
+            return None;
+        }
+        two_pass_then(
+            &self.list,
+            &mut self.rows,
+            geom,
+            gamma,
+            field,
+            x,
+            y,
+            fx,
+            fy,
+            a,
+            b,
+            finish,
+        )
     }
 }
