@@ -329,11 +329,8 @@ impl<S: Scalar> HostList<S> {
                     let stretch = (cut(&mut fx), cut(&mut fy), cut(&mut a), cut(&mut b));
                     jobs.push((t, stretch, part));
                 }
-                let job = |(t, (fx, fy, a, b), part): (
-                    usize,
-                    (&mut [S], &mut [S], &mut [S], &mut [S]),
-                    &mut F::Part,
-                )| {
+                type Stretch<'a, S> = (&'a mut [S], &'a mut [S], &'a mut [S], &'a mut [S]);
+                let job = |(t, (fx, fy, a, b), part): (usize, Stretch<S>, &mut F::Part)| {
                     *part = dispatch::gather_tile_at(isa, rows, t, fx, fy, a, b, finish);
                 };
                 if par {
