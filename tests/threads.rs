@@ -7,7 +7,9 @@
 use shearjam::bench::sheared_state;
 use shearjam::dispatch::{self, Isa};
 use shearjam::neighbours::{pool, HostList, Layout, ROWS_FROM};
-use shearjam_kernel::{Integrator, Params, Scalar};
+use shearjam_kernel::{
+    CapacityError, ForceField, Integrator, LeesEdwards, Measurement, Neighbours, Params, Scalar,
+};
 use shearjam_tests::{row_list, VecSystem};
 use std::path::Path;
 use std::process::{Command, Stdio};
@@ -132,6 +134,106 @@ fn the_host_tiles_are_the_kernels_row_list() {
         assert_eq!(ra.p_xy.to_bits(), rb.p_xy.to_bits(), "step {k}");
     }
     assert!(a.x() == b.x() && a.y() == b.y());
+}
+
+/// A structure that keeps the trait's default `accumulate_then`: the whole
+/// force loop first, then the step's per-particle work tile by tile
+/// (`finish_tiles`), where the rows do that work on each tile as soon as
+/// its forces are made (on whichever thread made them).
+struct FinishAfter<N>(N);
+
+impl<S: Scalar, N: Neighbours<S>> Neighbours<S> for FinishAfter<N> {
+    fn rebuild(
+        &mut self,
+        geom: &LeesEdwards<S>,
+        x: &[S],
+        y: &[S],
+        radius: &[S],
+        cutoff: S,
+    ) -> Result<(), CapacityError> {
+        self.0.rebuild(geom, x, y, radius, cutoff)
+    }
+    fn for_each_pair<F: FnMut(usize, usize, S, S, S)>(
+        &self,
+        geom: &LeesEdwards<S>,
+        gamma: S,
+        x: &[S],
+        y: &[S],
+        cutoff: S,
+        f: F,
+    ) {
+        self.0.for_each_pair(geom, gamma, x, y, cutoff, f)
+    }
+    fn accumulate_forces(
+        &mut self,
+        geom: &LeesEdwards<S>,
+        gamma: S,
+        field: &ForceField<S>,
+        x: &[S],
+        y: &[S],
+        radius: &[S],
+        fx: &mut [S],
+        fy: &mut [S],
+    ) -> Option<Measurement<S>> {
+        self.0
+            .accumulate_forces(geom, gamma, field, x, y, radius, fx, fy)
+    }
+}
+
+/// The step's work on the forces (velocities, predicted positions, norms,
+/// the corrector, ROS2's overlaps) gives the same bits done inside the
+/// rows' loop, tile by tile on two threads or on one, as done after the
+/// whole loop; under rate control with Heun and stress control with ROS2,
+/// 2048 disks (four tiles), 60 steps. With the sums' order broken (a
+/// finish that combined tiles out of order, or a tile offset wrong) the
+/// energies, `sum |F|^2` or the positions part.
+#[test]
+fn finishing_each_tile_in_the_loop_is_finishing_after_it() {
+    let (base, list) = start::<f64>();
+    for stress in [false, true] {
+        let mut threaded = list.clone();
+        threaded.set_pool(pool(2).unwrap());
+        let mut serial = row_list::<f64>(base.len());
+        let mut after = FinishAfter(row_list::<f64>(base.len()));
+        let (mut a, mut b, mut c) = (base.clone(), base.clone(), base.clone());
+        let method = if stress {
+            for s in [&mut a, &mut b, &mut c] {
+                s.set_params(Params::stress(2e-4)).unwrap();
+            }
+            Integrator::Ros2
+        } else {
+            Integrator::Heun
+        };
+        for k in 0..60 {
+            let ra = dispatch::step_at(dispatch::level(), &mut a, &mut threaded, 0.05, method);
+            let rb = b.step_with(&mut serial, 0.05, method).unwrap();
+            let rc = c.step_with(&mut after, 0.05, method).unwrap();
+            let ra = ra.unwrap();
+            for (what, x, y, z) in [
+                ("energy", ra.energy, rb.energy, rc.energy),
+                ("sum |F|^2", ra.sum_f2, rb.sum_f2, rc.sum_f2),
+                ("largest speed", ra.max_speed, rb.max_speed, rc.max_speed),
+                ("corrector", ra.heun_error, rb.heun_error, rc.heun_error),
+                ("strain rate", ra.gamma_dot, rb.gamma_dot, rc.gamma_dot),
+            ] {
+                assert_eq!(
+                    x.to_bits(),
+                    z.to_bits(),
+                    "{what}, step {k}: threads vs after"
+                );
+                assert_eq!(
+                    y.to_bits(),
+                    z.to_bits(),
+                    "{what}, step {k}: in the loop vs after"
+                );
+            }
+        }
+        assert!(a.x() == c.x() && a.y() == c.y() && b.x() == c.x() && b.y() == c.y());
+        assert_eq!(
+            a.geometry().gamma().to_bits(),
+            c.geometry().gamma().to_bits()
+        );
+    }
 }
 
 /// The rows and the half list are two orders of the same sums: the same
