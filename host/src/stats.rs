@@ -365,8 +365,28 @@ pub const GX_MIN_BLOCKS: usize = 32;
 /// Periodic difference into (-l/2, l/2].
 #[inline]
 fn wrap(d: f64, l: f64) -> f64 {
-    d - l * (d / l - 0.5).ceil()
+    d - l * ceil(d / l - 0.5)
 }
+
+/// `t.ceil()` for `|t| < 2^62` (else `t.ceil()` itself), by a conversion
+/// to an integer: the same value, but inlined where `f64::ceil` is a call
+/// into libm (x86-64 before SSE4.1, which this crate's baseline is). It
+/// returns `+0` where `ceil` gives `-0` (for `-1 < t < 0`), which changes no
+/// difference it is used in.
+#[inline(always)]
+fn ceil(t: f64) -> f64 {
+    if t.abs() < 4.6e18 {
+        // Truncation, then one up where it went down; without a branch
+        // (which the data would make unpredictable).
+        let c = t as i64 as f64;
+        c + f64::from(u8::from(c < t))
+    } else {
+        t.ceil()
+    }
+}
+
+/// Strips of g(x)'s sample per unit of work ([`Gx::add_sample_on`]).
+pub const GX_STRIPS_PER_JOB: usize = 8;
 
 /// The sums of one block of consecutive samples.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -533,6 +553,28 @@ impl Gx {
     /// If the slices differ in length, `ly` is not positive, or `lx` differs
     /// from the width given to [`Gx::new`] (beyond a relative 1e-12).
     pub fn add_sample(&mut self, lx: f64, ly: f64, gamma: f64, x: &[f64], y: &[f64], vy: &[f64]) {
+        self.add_sample_on(None, lx, ly, gamma, x, y, vy)
+    }
+
+    /// [`Self::add_sample`], the strips shared among `pool`'s threads
+    /// (with `None`, on this thread). The strips are taken in fixed groups
+    /// of [`GX_STRIPS_PER_JOB`], each group's sums made from zero and the
+    /// groups' sums added in order: the same bits on any number of threads.
+    ///
+    /// # Panics
+    ///
+    /// As [`Self::add_sample`].
+    #[allow(clippy::too_many_arguments)]
+    pub fn add_sample_on(
+        &mut self,
+        pool: Option<&rayon::ThreadPool>,
+        lx: f64,
+        ly: f64,
+        gamma: f64,
+        x: &[f64],
+        y: &[f64],
+        vy: &[f64],
+    ) {
         assert!(
             (lx - self.lx).abs() <= 1e-12 * self.lx,
             "Gx: lx changed from {} to {}",
@@ -549,21 +591,21 @@ impl Gx {
         let inv_h = self.n_bins as f64 / (0.5 * lx);
         let n_bins = self.n_bins;
         let half_slab = 0.5 * self.slab;
-        let blk = &mut self.current;
 
+        let blk = &mut self.current;
         for &v in vy {
             blk.self_sum += v * v;
         }
         blk.self_count += n as u64;
 
-        let mut pair = |a: usize, b: usize| {
+        let pair = |sum: &mut [f64], count: &mut [u64], a: usize, b: usize| {
             let (i, j) = if a < b { (a, b) } else { (b, a) };
             let dy = wrap(y[j] - y[i], ly);
             if dy.abs() < half_slab {
                 let dx = wrap(x[j] - x[i] + gamma * dy, lx);
                 let bin = ((dx.abs() * inv_h) as usize).min(n_bins - 1);
-                blk.pair_sum[bin] += vy[i] * vy[j];
-                blk.pair_count[bin] += 1;
+                sum[bin] += vy[i] * vy[j];
+                count[bin] += 1;
             }
         };
 
@@ -574,7 +616,7 @@ impl Gx {
         if n_strips < 3 {
             for i in 0..n {
                 for j in i + 1..n {
-                    pair(i, j);
+                    pair(&mut blk.pair_sum, &mut blk.pair_count, i, j);
                 }
             }
         } else {
@@ -597,17 +639,38 @@ impl Gx {
                 order[fill[s]] = i;
                 fill[s] += 1;
             }
-            for s in 0..n_strips {
-                let here = &order[start[s]..start[s + 1]];
-                let up = (s + 1) % n_strips;
-                let above = &order[start[up]..start[up + 1]];
-                for (a, &i) in here.iter().enumerate() {
-                    for &j in &here[a + 1..] {
-                        pair(i, j);
+            // One group of strips: each strip's pairs within it and with the
+            // strip above.
+            let group = |g: usize| {
+                let (mut sum, mut count) = (vec![0.0; n_bins], vec![0u64; n_bins]);
+                let last = ((g + 1) * GX_STRIPS_PER_JOB).min(n_strips);
+                for s in g * GX_STRIPS_PER_JOB..last {
+                    let here = &order[start[s]..start[s + 1]];
+                    let up = (s + 1) % n_strips;
+                    let above = &order[start[up]..start[up + 1]];
+                    for (a, &i) in here.iter().enumerate() {
+                        for &j in &here[a + 1..] {
+                            pair(&mut sum, &mut count, i, j);
+                        }
+                        for &j in above {
+                            pair(&mut sum, &mut count, i, j);
+                        }
                     }
-                    for &j in above {
-                        pair(i, j);
-                    }
+                }
+                (sum, count)
+            };
+            let groups = n_strips.div_ceil(GX_STRIPS_PER_JOB);
+            let sums: Vec<(Vec<f64>, Vec<u64>)> = match pool {
+                Some(pool) if groups > 1 => {
+                    use rayon::prelude::*;
+                    pool.install(|| (0..groups).into_par_iter().map(group).collect())
+                }
+                _ => (0..groups).map(group).collect(),
+            };
+            for (sum, count) in &sums {
+                for b in 0..n_bins {
+                    blk.pair_sum[b] += sum[b];
+                    blk.pair_count[b] += count[b];
                 }
             }
         }
@@ -1098,6 +1161,52 @@ mod tests {
             gx.add_sample(lx, ly, gamma, &x, &y, &v);
         }
         gx
+    }
+
+    /// g(x) with its strips shared among threads gives the same bits as on
+    /// one thread (fixed groups of strips, their sums added in order): 40
+    /// strips, five groups, three threads.
+    #[test]
+    fn gx_on_threads_is_gx_on_one() {
+        let mut rng = Pcg64::seed_from_u64(7);
+        let (lx, ly) = (30.0, 40.0);
+        let pool = rayon::ThreadPoolBuilder::new()
+            .num_threads(3)
+            .build()
+            .unwrap();
+        let (mut one, mut many) = (Gx::new(lx, 60, 1.0), Gx::new(lx, 60, 1.0));
+        for _ in 0..5 {
+            let (x, y, v) = random_config(&mut rng, 2000, lx, ly);
+            let gamma = unif(&mut rng) - 0.5;
+            one.add_sample(lx, ly, gamma, &x, &y, &v);
+            many.add_sample_on(Some(&pool), lx, ly, gamma, &x, &y, &v);
+        }
+        assert!(one.total().pair_count.iter().sum::<u64>() > 0);
+        assert!(one == many);
+    }
+
+    /// The inlined ceil is `f64::ceil` (up to the sign of a zero).
+    #[test]
+    fn fast_ceil_is_ceil() {
+        let mut rng = Pcg64::seed_from_u64(3);
+        let mut cases = vec![0.0, -0.0, 0.5, -0.5, 1.0, -1.0, 2.5, -2.5, 1e-300, -1e-300];
+        cases.extend([
+            4.5e18,
+            -4.5e18,
+            1e19,
+            -1e19,
+            f64::MAX,
+            f64::MIN,
+            3.0e15 + 0.5,
+        ]);
+        for _ in 0..10_000 {
+            let t = (unif(&mut rng) - 0.5) * 10f64.powi((unif(&mut rng) * 40.0) as i32 - 20);
+            cases.push(t);
+        }
+        for t in cases {
+            assert!(ceil(t) == t.ceil(), "{t}: {} vs {}", ceil(t), t.ceil());
+        }
+        assert!(ceil(f64::NAN).is_nan());
     }
 
     #[test]

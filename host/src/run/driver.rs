@@ -32,6 +32,7 @@ pub(super) fn run_loop<S: Scalar, N: Neighbours<S>>(
     stop: &StopFlag,
     resumed: bool,
     cells: &mut N,
+    pool: Option<&rayon::ThreadPool>,
 ) -> Result<Status> {
     let mut sys = build_system::<S>(&st)?;
     let mut outputs = if resumed {
@@ -95,7 +96,7 @@ pub(super) fn run_loop<S: Scalar, N: Neighbours<S>>(
         if jammed(&mut st, &sys, &rep) {
             break Status::Jammed;
         }
-        record(&mut st, &sys, &rep, time0, strain0);
+        record(&mut st, &sys, &rep, time0, strain0, pool);
         write(&mut st, &sys, &mut outputs, &rep, time0, strain0, gamma0)?;
         if let Some(p) = progress.as_mut() {
             show(p, &st, &sys, &rep);
@@ -206,13 +207,14 @@ fn jammed<S: Scalar>(st: &mut RunState, sys: &System<S, Vec<S>>, rep: &StepRepor
 
 /// Adds a step that started at time `time0` (absolute) and strain
 /// `strain0` (of this run) to the averages (the window opens once the
-/// transient is over) and samples g(x).
+/// transient is over) and samples g(x) (on `pool`'s threads, if any).
 fn record<S: Scalar>(
     st: &mut RunState,
     sys: &System<S, Vec<S>>,
     rep: &StepReport<S>,
     time0: f64,
     strain0: f64,
+    pool: Option<&rayon::ThreadPool>,
 ) {
     let cfg = &st.config;
     let gd = rep.gamma_dot.to_f64();
@@ -256,7 +258,9 @@ fn record<S: Scalar>(
         let (_, vy) = sys.buffers();
         let vy: Vec<f64> = vy.iter().map(|v| v.to_f64()).collect();
         let k = &st.kin;
-        st.avg.gx.add_sample(k.lx, k.ly, k.gamma, &k.x, &k.y, &vy);
+        st.avg
+            .gx
+            .add_sample_on(pool, k.lx, k.ly, k.gamma, &k.x, &k.y, &vy);
     }
 }
 

@@ -408,8 +408,9 @@ fn dispatch(
     macro_rules! go {
         ($s:ty) => {{
             let mut l = HostList::<$s>::new(n, lx, ly, cutoff);
-            l.set_pool(crate::neighbours::pool(threads_for(n, opts.threads))?);
-            driver::run_loop::<$s, _>(state, out, opts, stop, resumed, &mut l)
+            let pool = crate::neighbours::pool(threads_for(n, opts.threads))?;
+            l.set_pool(pool.clone());
+            driver::run_loop::<$s, _>(state, out, opts, stop, resumed, &mut l, pool.as_deref())
         }};
     }
     match state.config.scalar {
