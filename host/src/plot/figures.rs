@@ -396,10 +396,21 @@ fn fig1a(data: &Data) -> Result<Figure<Row>, String> {
         .filter(|p| same(p.sigma, sigma))
         .collect();
     let ns = distinct(at.iter().map(|p| p.n as f64));
+    // Linear axes from zero, as the paper's Fig. 1a (its Fig. 1b is the
+    // log-log replot): eta^-1 vanishing continuously is what it shows.
+    let top = at
+        .iter()
+        .filter_map(|p| p.inv_eta.map(|v| v + p.inv_eta_err.unwrap_or(0.0)))
+        .filter(|v| v.is_finite() && *v > 0.0)
+        .fold(0.0f64, f64::max);
+    let mut y = Axis::lin("η^{−1}");
+    if top > 0.0 {
+        y.range = Some((0.0, 1.05 * top));
+    }
     let mut panel = Panel::new(
         format!("(a) inverse viscosity at σ = {}", fmt_sci(sigma)),
         Axis::lin("ρ"),
-        Axis::log("η^{−1}"),
+        y,
     );
     for (i, n) in ns.iter().enumerate() {
         let mut rows: Vec<Row> = at
@@ -1066,6 +1077,28 @@ mod tests {
             .notes
             .iter()
             .any(|n| n.contains("2 at rho = rho_c left out")));
+    }
+
+    /// Fig. 1a has the paper's linear axes, eta^-1 from zero to just above
+    /// the largest point.
+    #[test]
+    fn fig1a_is_linear_from_zero() {
+        let pts: Vec<Point> = [0.80, 0.82, 0.84]
+            .iter()
+            .enumerate()
+            .map(|(i, rho)| pt(i, *rho, 1e-5))
+            .collect();
+        let data = Data::new(&pts, None);
+        let f = fig1a(&data).unwrap();
+        let panel = &f.panels[0].0;
+        assert!(!panel.x.log && !panel.y.log);
+        let (lo, hi) = panel.y.range.unwrap();
+        let top = pts
+            .iter()
+            .map(|p| p.inv_eta.unwrap() + p.inv_eta_err.unwrap_or(0.0))
+            .fold(0.0, f64::max);
+        assert_eq!(lo, 0.0);
+        assert!(hi > top && hi < 1.1 * top, "{hi} vs {top}");
     }
 
     #[test]
