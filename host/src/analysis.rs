@@ -1384,7 +1384,7 @@ fn window_refits(
             Box::new(move |r, _| same(r, above)),
         ),
         (
-            format!("the largest stress (sigma = {:e})", top.exp()),
+            format!("the largest stress (sigma = {:e})", ten_digits(top.exp())),
             Box::new(move |_, ls| (ls - top).abs() < 1e-9),
         ),
     ];
@@ -1953,10 +1953,24 @@ pub mod synthetic {
     }
 }
 
+/// `v` rounded to ten significant digits, so that a stress that went
+/// through `ln` and `exp` prints as it was asked for (`8e-3`, not
+/// `7.999999999999997e-3`).
+fn ten_digits(v: f64) -> f64 {
+    format!("{v:.9e}").parse().unwrap_or(v)
+}
+
 #[cfg(test)]
 mod tests {
     use super::synthetic::{self, Truth};
     use super::*;
+
+    #[test]
+    fn a_stress_prints_as_asked_for() {
+        assert_eq!(format!("{:e}", ten_digits(8e-3f64.ln().exp())), "8e-3");
+        assert_eq!(format!("{:e}", ten_digits(7.999999999999997e-3)), "8e-3");
+        assert_eq!(format!("{:e}", ten_digits(1.58e-4)), "1.58e-4");
+    }
 
     fn point(index: usize, n: usize, rho: f64, sigma: f64, inv_eta: f64) -> Point {
         Point {
