@@ -402,6 +402,13 @@ impl<S: Scalar> Neighbours<S> for HostList<S> {
         fx: &mut [S],
         fy: &mut [S],
     ) -> Option<Measurement<S>> {
+        // The caller zeroed the forces: the half list adds into them
+        // directly (`accumulate_then` would zero them again).
+        if self.layout == Layout::Half {
+            return self
+                .list
+                .accumulate_forces(geom, gamma, field, x, y, radius, fx, fy);
+        }
         let none: (&mut [S], &mut [S]) = (&mut [], &mut []);
         self.accumulate_then(
             geom, gamma, field, x, y, radius, fx, fy, none.0, none.1, &NoFinish,
