@@ -471,7 +471,7 @@ fn an_old_format_checkpoint_says_so_in_one_line() {
         let Ok(mut b) = std::fs::read(&p) else {
             continue;
         };
-        b[20..24].copy_from_slice(&2u32.to_le_bytes());
+        b[20..24].copy_from_slice(&3u32.to_le_bytes());
         let n = b.len();
         // A well-formed old file: its own CRC is right.
         let crc = crc32(&b[..n - 4]);
@@ -482,7 +482,7 @@ fn an_old_format_checkpoint_says_so_in_one_line() {
     assert_refused(
         &o,
         "old format",
-        &["format version 2", "older shearjam", "reads version 3"],
+        &["format version 3", "older shearjam", "reads version 4"],
     );
 }
 

@@ -349,6 +349,86 @@ const LONG: [&str; 6] = [
 /// `LONG` at strain 6: about 145000 steps with Heun, about 12 times fewer with ROS2 (the
 /// default), so a run stopped after its first few thousand steps has most of
 /// them left at any speed.
+/// `max_strain`: past `strain` the run goes on until its error bar has
+/// converged, tested every 256 steps, or stops at `max_strain`. A small
+/// dilute system whose error bar has not converged at strain 2 converges
+/// later under `max_strain = 500`, and stops at `max_strain = 3` when that
+/// comes first (with the warning).
+#[test]
+fn max_strain_goes_on_until_the_error_bar_converges() {
+    let tmp = tempfile::tempdir().unwrap();
+    let base = ["n=32", "rho=0.80", "transient=0.5", "strain=2"];
+    let short = run_ok(&tmp.path().join("short"), &base);
+    assert_eq!(short["error_converged"], Value::Bool(false), "{short}");
+    assert!(num(&short, "strain") < 2.01);
+
+    let mut sets = base.to_vec();
+    sets.push("max_strain=500");
+    let long = run_ok(&tmp.path().join("long"), &sets);
+    assert_eq!(long["error_converged"], Value::Bool(true), "{long}");
+    let strain = num(&long, "strain");
+    assert!(strain > 2.5 && strain < 500.0, "{long}");
+    assert_eq!(long["steps"].as_u64().unwrap() % 256, 0, "{long}");
+    // The first steps are the short run's: the same start, the same bits.
+    let head = |d: &str| {
+        let t = std::fs::read_to_string(tmp.path().join(d).join("timeseries.csv")).unwrap();
+        t.lines().take(40).collect::<Vec<_>>().join("\n")
+    };
+    assert_eq!(head("short"), head("long"));
+
+    let capped = tmp.path().join("capped");
+    let mut sets = base.to_vec();
+    sets.push("max_strain=3");
+    let o = run(&[
+        "run",
+        "--quiet",
+        "--out",
+        capped.to_str().unwrap(),
+        "--set",
+        sets[0],
+        "--set",
+        sets[1],
+        "--set",
+        sets[2],
+        "--set",
+        sets[3],
+        "--set",
+        sets[4],
+    ]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let s = summary(&capped);
+    assert_eq!(s["error_converged"], Value::Bool(false), "{s}");
+    let strain = num(&s, "strain");
+    assert!((3.0..3.01).contains(&strain), "{s}");
+    assert!(String::from_utf8_lossy(&o.stderr).contains("the error bar did not converge"));
+
+    for (set, words) in [
+        ("max_strain=1", "max_strain = 1 must be at least strain = 2"),
+        ("time=5", "max_strain = 1 needs a strain to extend"),
+    ] {
+        let out = tmp.path().join("refused");
+        let strain_or_time = if set == "time=5" {
+            "time=5"
+        } else {
+            "strain=2"
+        };
+        let o = run(&[
+            "run",
+            "--quiet",
+            "--out",
+            out.to_str().unwrap(),
+            "--set",
+            strain_or_time,
+            "--set",
+            "max_strain=1",
+        ]);
+        assert_eq!(o.status.code(), Some(2));
+        let err = String::from_utf8_lossy(&o.stderr);
+        assert!(err.contains(words) && err.lines().count() == 1, "{err}");
+        assert!(!out.exists());
+    }
+}
+
 fn long_sets(strain: f64) -> Vec<String> {
     let mut sets: Vec<String> = LONG.iter().map(|s| s.to_string()).collect();
     sets.push(format!("strain={strain}"));

@@ -18,7 +18,7 @@
 //! bit-for-bit what was saved, or refuse; it must never resume from a torn
 //! or foreign file.
 //!
-//! # File layout (format version 3, all integers little-endian)
+//! # File layout (format version 4, all integers little-endian)
 //!
 //! | bytes | content |
 //! |---|---|
@@ -54,7 +54,9 @@ use serde::Serialize;
 /// version are refused with one line that says so. Version 2: the run's
 /// identity (the SHA-256 of its configuration) and, per output file, its
 /// checkpointed length and CRC32 (and the GSD file's header mark).
-pub const FORMAT_VERSION: u32 = 3;
+/// Version 3: the image counts. Version 4: the configuration's
+/// `max_strain`.
+pub const FORMAT_VERSION: u32 = 4;
 
 /// First bytes of every checkpoint file.
 pub const MAGIC: &[u8; 20] = b"SHEARJAM-CHECKPOINT\n";
@@ -869,13 +871,13 @@ mod tests {
             e,
             CheckpointError::Version {
                 found: 2,
-                expected: 3,
+                expected: 4,
                 ..
             }
         ));
         assert_eq!(
             e.to_string(),
-            "run/checkpoint has checkpoint format version 2, written by an older shearjam; this program reads version 3 only: finish the run with the shearjam that started it, or start it again"
+            "run/checkpoint has checkpoint format version 2, written by an older shearjam; this program reads version 4 only: finish the run with the shearjam that started it, or start it again"
         );
     }
 

@@ -11,8 +11,8 @@
 //! - [`stationarity`], a trend test on batch means (Student t) that warns
 //!   when a time series is not stationary;
 //! - [`Gx`], the accumulator of g(x) = <v_y(r_i) v_y(r_i + x xhat)> under
-//!   Lees–Edwards boundaries, with jackknife error bars and the position of
-//!   its minimum, xi.
+//!   Lees–Edwards boundaries, with jackknife error bars, and the position of
+//!   its minimum, xi, with a bootstrap error bar.
 //!
 //! Every accumulator is `Serialize + Deserialize + Clone + PartialEq` and holds
 //! only integers and finite `f64`s, so a checkpoint written in the middle of a
@@ -20,6 +20,8 @@
 //! the format round-trips `f64` exactly (with `serde_json` that needs its
 //! `float_roundtrip` feature; without it the parser may be one ulp off).
 
+use rand_core::{Rng, SeedableRng};
+use rand_pcg::Pcg64;
 use serde::{Deserialize, Serialize};
 
 // ---------------------------------------------------------------------------
@@ -473,10 +475,11 @@ pub struct GxPoint {
 /// Error bars: the samples are grouped into consecutive blocks of equal length
 /// (a power of two); whenever 64 complete blocks exist they are merged in
 /// pairs, so there are always between [`GX_MIN_BLOCKS`] and 63 of them once
-/// there are 32 samples (memory O(64 n_bins)). Errors of g and of xi are
-/// delete-one-block jackknife errors over the complete blocks (the incomplete
-/// newest block, fewer samples than one block and so at most 1/33 of the data,
-/// counts in the central values only),
+/// there are 32 samples (memory O(64 n_bins)). Errors of g are delete-one-block
+/// jackknife errors over the complete blocks, the error of xi a bootstrap over
+/// the same blocks (see [`Gx::xi`]; the incomplete newest block, fewer samples
+/// than one block and so at most 1/33 of the data, counts in the central
+/// values only),
 /// which are honest as long as one block — at least 1/64 of the run — is much
 /// longer than the correlation time of the samples.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -760,10 +763,20 @@ impl Gx {
     /// interior when bins m-1 and m+1 both exist and have pairs (a monotone
     /// curve has its lowest bin at an end). xi is refined from the bin centre
     /// by the vertex of the parabola through bins m-1, m, m+1, clamped to
-    /// [x_{m-1}, x_{m+1}]. The error is the delete-one-block jackknife error
-    /// of the same minimum position computed on each replica (a replica whose
-    /// lowest bin is not interior contributes that bin's centre); it is
-    /// infinite with fewer than two complete blocks.
+    /// [x_{m-1}, x_{m+1}]. The error is a bootstrap over the complete
+    /// sample blocks: [`XI_BOOTSTRAP`] resamples of the blocks with
+    /// replacement (from a fixed seed, so the same data give the same bits),
+    /// the same minimum position on each (a resample whose lowest bin is not
+    /// interior contributes that bin's centre), and their standard
+    /// deviation. It is infinite with fewer than two complete blocks.
+    ///
+    /// Not the jackknife of [`Gx::result`]'s bins: the position of a
+    /// minimum is not a smooth function of the data, and a delete-one
+    /// jackknife of it is not a consistent error (as for a median). Leaving
+    /// out one block of 32 to 63 rarely moves the lowest bin of a broad,
+    /// noisy minimum, so it gave error bars far below the scatter between
+    /// runs (test `xi_error_is_the_scatter_between_runs`); the bootstrap
+    /// moves it as often as new data would.
     pub fn xi(&self) -> Option<(f64, f64)> {
         if self.samples() == 0 {
             return None;
@@ -773,18 +786,44 @@ impl Gx {
         if !interior {
             return None;
         }
-        let reps: Vec<f64> = self
-            .replicas()
-            .iter()
-            .filter_map(|r| min_position(&r.curve(), h).map(|p| p.0))
-            .collect();
-        let err = if reps.len() >= 2 && reps.len() == self.blocks.len() {
-            jackknife_error(&reps)
-        } else {
-            f64::INFINITY
-        };
-        Some((xi, err))
+        let k = self.blocks.len();
+        if k < 2 {
+            return Some((xi, f64::INFINITY));
+        }
+        let mut rng = Pcg64::seed_from_u64(XI_BOOTSTRAP_SEED);
+        let mut positions = Vec::with_capacity(XI_BOOTSTRAP);
+        for _ in 0..XI_BOOTSTRAP {
+            let mut t = GxBlock::new(self.n_bins);
+            for _ in 0..k {
+                // A uniform index in 0..k (multiply-shift; its bias, below
+                // k / 2^64, is nothing here).
+                let i = ((u128::from(rng.next_u64()) * k as u128) >> 64) as usize;
+                t.add(&self.blocks[i]);
+            }
+            match min_position(&t.curve(), h) {
+                Some((p, _)) => positions.push(p),
+                None => return Some((xi, f64::INFINITY)),
+            }
+        }
+        Some((xi, std_dev(&positions)))
     }
+}
+
+/// Resamples of the bootstrap error of [`Gx::xi`]: its relative
+/// uncertainty is `1 / sqrt(2 * 200)`, 5%.
+pub const XI_BOOTSTRAP: usize = 200;
+
+/// The fixed seed of [`Gx::xi`]'s bootstrap.
+const XI_BOOTSTRAP_SEED: u64 = 0x5845_4a41_4d5f_7869;
+
+/// Sample standard deviation (`n - 1`); 0 for fewer than two values.
+fn std_dev(v: &[f64]) -> f64 {
+    if v.len() < 2 {
+        return 0.0;
+    }
+    let n = v.len() as f64;
+    let mean = v.iter().sum::<f64>() / n;
+    (v.iter().map(|x| (x - mean).powi(2)).sum::<f64>() / (n - 1.0)).sqrt()
 }
 
 /// Delete-one jackknife standard error from the replica estimates:
@@ -827,8 +866,6 @@ fn min_position(g: &[Option<f64>], h: f64) -> Option<(f64, bool)> {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use rand_core::{Rng, SeedableRng};
-    use rand_pcg::Pcg64;
 
     /// Uniform in [0, 1) from the top 53 bits.
     fn unif(rng: &mut Pcg64) -> f64 {
@@ -1264,6 +1301,64 @@ mod tests {
         println!("white velocities: rms(g/err) = {rms_z:.3}, err*sqrt(pairs) = {ratio:.3}");
         assert!((rms_z - 1.0).abs() < 0.2);
         assert!((ratio - 1.0).abs() < 0.1);
+    }
+
+    /// g(x) of one run of a noisy cosine field: random phase per sample,
+    /// `v = cos(k (x + gamma y) + phi) + noise * e`, so that g(x)/g(0) =
+    /// `cos(k x) / (1 + 2 noise^2)` with its minimum at `lambda / 2`, broad
+    /// against the bins' noise (as in a sheared packing's 64 samples).
+    fn noisy_cosine(seed: u64, noise: f64) -> Gx {
+        let (lx, ly, n) = (20.0, 20.0, 800);
+        let k = std::f64::consts::TAU / (lx / 2.0);
+        let mut rng = Pcg64::seed_from_u64(seed);
+        let mut gx = Gx::new(lx, 40, 0.5);
+        for _ in 0..64 {
+            let gamma = unif(&mut rng) - 0.5;
+            let phi = std::f64::consts::TAU * unif(&mut rng);
+            let x: Vec<f64> = (0..n).map(|_| unif(&mut rng) * lx).collect();
+            let y: Vec<f64> = (0..n).map(|_| unif(&mut rng) * ly).collect();
+            let v: Vec<f64> = x
+                .iter()
+                .zip(&y)
+                .map(|(&xi, &yi)| (k * (xi + gamma * yi) + phi).cos() + noise * gauss(&mut rng))
+                .collect();
+            gx.add_sample(lx, ly, gamma, &x, &y, &v);
+        }
+        gx
+    }
+
+    /// xi's error bar is the scatter of xi between independent runs: over
+    /// 60 runs of a field whose minimum is broad against the noise (the
+    /// lowest bin moves from run to run), the rms error bar is within 30% of
+    /// the standard deviation of xi, and 85% of the runs lie within two of
+    /// their own error bars of the mean. The delete-one jackknife this
+    /// replaced fails it: a few of its error bars are several times the
+    /// scatter and others nothing (rms 2.5 times the scatter, 10 of 60 below
+    /// a tenth of it, 40 of 60 within two error bars).
+    #[test]
+    fn xi_error_is_the_scatter_between_runs() {
+        let runs: Vec<(f64, f64)> = (0..60)
+            .map(|seed| noisy_cosine(9_000 + seed, 2.5).xi().unwrap())
+            .collect();
+        let r = runs.len() as f64;
+        let mean = runs.iter().map(|p| p.0).sum::<f64>() / r;
+        let scatter = (runs.iter().map(|p| (p.0 - mean).powi(2)).sum::<f64>() / (r - 1.0)).sqrt();
+        let rms_err = (runs.iter().map(|p| p.1 * p.1).sum::<f64>() / r).sqrt();
+        let within = runs
+            .iter()
+            .filter(|p| (p.0 - mean).abs() < 2.0 * p.1)
+            .count();
+        let tiny = runs.iter().filter(|p| p.1 < 0.1 * scatter).count();
+        println!(
+            "noisy cosine: xi = {mean:.3} (lambda/2 = 5), scatter {scatter:.3}, rms error \
+             {rms_err:.3}, {within}/60 within two error bars, {tiny} below a tenth of the scatter"
+        );
+        // The minimum really moves between bins (else the test is easy).
+        assert!(scatter > 0.25, "bin width 0.25");
+        assert!((mean - 5.0).abs() < 0.5);
+        assert!((rms_err / scatter - 1.0).abs() < 0.3);
+        assert!(within * 100 >= 85 * runs.len());
+        assert!(tiny <= 1);
     }
 
     #[test]

@@ -111,6 +111,20 @@ pub enum ConfigError {
         /// Whether `transient` was left at its default (known to [`load`] only).
         transient_defaulted: bool,
     },
+    /// `max_strain` below the strain target, or without one.
+    #[error("{}", match .strain {
+        Some(s) => format!("max_strain = {} must be at least strain = {}{}", num(*.max_strain), num(*s),
+            if *.strain_defaulted { " (the default when neither strain nor time is set)" } else { "" }),
+        None => format!("max_strain = {} needs a strain to extend: set strain (time alone sets none)", num(*.max_strain)),
+    })]
+    MaxStrainBelowStrain {
+        /// The largest strain.
+        max_strain: f64,
+        /// The strain target, if there is one.
+        strain: Option<f64>,
+        /// Whether `strain` is the default of [`DEFAULT_STRAIN`].
+        strain_defaulted: bool,
+    },
     /// `sigma` set in the rate ensemble, or `rate` in the stress ensemble.
     #[error("{key} = {} is set, but ensemble = {}: {key} applies only to ensemble = {}; remove {key} or set ensemble = {}",
         one_line(.value), toml_string(.ensemble), toml_string(.needs), toml_string(.needs))]
@@ -151,6 +165,7 @@ impl ConfigError {
                 Some("init")
             }
             Self::TransientNotBelowStrain { .. } => Some("transient"),
+            Self::MaxStrainBelowStrain { .. } => Some("max_strain"),
         }
     }
 }

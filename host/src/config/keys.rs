@@ -32,6 +32,8 @@ key_table! {
     strain: Option<f64> = None, unset "5 if no time", where 0 < x <= 1e7;
     /// total time to run; the run stops at strain or time, whichever comes first
     time: Option<f64> = None, unset "not set", where 0 < x <= 1e12;
+    /// go on past strain until the result's error bar has converged (blocking), stopping at this strain at the latest
+    max_strain: Option<f64> = None, unset "not set", where 0 < x <= 1e7 as "[strain, 1e7]";
     /// time step; unset = dt_safety times the Heun stability limit
     dt: Option<f64> = None, unset "automatic", where 0 < x <= 1;
     /// seed of the PCG generator for the random initial positions

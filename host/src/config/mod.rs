@@ -199,6 +199,18 @@ impl RunConfig {
     /// table-order checks: `transient` below the strain target (so after
     /// `strain`, `time` and `transient` are checked themselves).
     fn rules_after(&self, key: &str) -> Result<(), ConfigError> {
+        if key == "max_strain" {
+            if let Some(max_strain) = self.max_strain {
+                let strain = self.total_strain_target();
+                if strain.is_none_or(|s| max_strain < s) {
+                    return Err(ConfigError::MaxStrainBelowStrain {
+                        max_strain,
+                        strain,
+                        strain_defaulted: self.strain.is_none() && strain.is_some(),
+                    });
+                }
+            }
+        }
         if key == "transient" {
             if let Some(strain) = self.total_strain_target() {
                 if self.transient >= strain {

@@ -489,6 +489,7 @@ fn unusual(ensemble: EnsembleKind, init: Option<String>) -> RunConfig {
         },
         strain: Some(1e7),
         time: Some(0.1 + 0.2),
+        max_strain: Some(1e7),
         dt: Some(f64::MIN_POSITIVE),
         seed: 9_223_372_036_854_775_807,
         init: init.map(InitFile),
@@ -584,7 +585,7 @@ fn to_toml_lists_keys_in_order_and_comments_inapplicable_ones() {
         .filter_map(|l| l.split(" = ").next())
         .collect();
     let expected: Vec<&str> = key_names()
-        .filter(|k| !["rate", "strain", "time", "dt", "init"].contains(k))
+        .filter(|k| !["rate", "strain", "time", "max_strain", "dt", "init"].contains(k))
         .collect();
     assert_eq!(keys, expected);
     assert!(text.contains("# rate: not used when ensemble = \"stress\"\n"));
@@ -773,8 +774,15 @@ fn printed_ranges_are_what_is_checked() {
                 false
             }
             Err(ConfigError::TransientNotBelowStrain { .. }) if doc.name == "transient" => false,
+            Err(ConfigError::MaxStrainBelowStrain { .. }) if doc.name == "max_strain" => false,
             Err(e) => panic!("{} = {literal}: {e}", doc.name),
         };
+        if doc.name == "max_strain" {
+            assert_eq!(a, "[strain, 1e7]");
+            assert!(!accepts("4.9") && accepts("5") && accepts("1e7") && !accepts("1.0000000000000002e7"));
+            ranges += 1;
+            continue;
+        }
         if doc.name == "transient" {
             assert_eq!(a, "[0, strain)");
             assert!(accepts("0") && !accepts("-5e-324") && accepts("4.9") && !accepts("5"));
@@ -819,7 +827,7 @@ fn printed_ranges_are_what_is_checked() {
         }
         ranges += 1;
     }
-    assert_eq!(ranges, 20);
+    assert_eq!(ranges, 21);
 }
 
 #[test]
@@ -885,7 +893,8 @@ fn checkpoint_encoding_of_the_config_is_unchanged() {
     // postcard bytes of the defaults, as the config.rs before the key table
     // wrote them into a checkpoint (alpha as the f64 2.0, init as a string),
     // with the integrator key after scalar (variant 1, ros2, the default)
-    // and gsd_precision after frame_every (variant 0, f32, the default)
+    // and gsd_precision after frame_every (variant 0, f32, the default),
+    // and max_strain after time (None; checkpoint format 4)
     let hex: String = encoded(&RunConfig::default())
         .iter()
         .map(|b| format!("{b:02x}"))
@@ -898,7 +907,7 @@ fn checkpoint_encoding_of_the_config_is_unchanged() {
 }
 
 /// See [`checkpoint_encoding_of_the_config_is_unchanged`].
-const DEFAULTS_POSTCARD: &str = "80028fc2f5285c8fea3f00fca9f1d24d62503f2d431cebe2361a3f00000001000000000000000040000000000000f03f000000000000f03f000000000000f03f0001000000000000f03f64000000000000e03f00c801000000000000d03f000000000000f03f000000000000e03f8dedb5a0f7c6b03e0000000000004e40";
+const DEFAULTS_POSTCARD: &str = "80028fc2f5285c8fea3f00fca9f1d24d62503f2d431cebe2361a3f0000000001000000000000000040000000000000f03f000000000000f03f000000000000f03f0001000000000000f03f64000000000000e03f00c801000000000000d03f000000000000f03f000000000000e03f8dedb5a0f7c6b03e0000000000004e40";
 
 #[test]
 fn defaults_are_valid_and_strain_target() {

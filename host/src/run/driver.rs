@@ -7,7 +7,7 @@
 
 use super::outputs::{log_session, Outputs};
 use super::state::{RunState, Window};
-use super::summary::summarize;
+use super::summary::{error_converged, summarize};
 use super::timestep::{self, RECHECK_STEPS};
 use super::{create_run_dir, kernel_input, kind, params, RunError, RunOptions, Status};
 use crate::checkpoint;
@@ -23,6 +23,10 @@ use std::time::Instant;
 
 /// Consecutive steps below the jamming tolerance that make a run jammed.
 const JAM_STEPS: u64 = 20;
+
+/// Steps between the tests of a run past `strain` under `max_strain` (a
+/// step count, so a resumed run tests at the same steps).
+pub(super) const CONVERGE_TEST_STEPS: u64 = 256;
 
 /// Runs `st` in `out` with the neighbour structure `cells` until it ends.
 pub(super) fn run_loop<S: Scalar, N: Neighbours<S>>(
@@ -171,13 +175,20 @@ fn strain_of_run<S: Scalar>(st: &RunState, sys: &System<S, Vec<S>>) -> f64 {
 }
 
 /// Whether the run has reached its target strain or time, or was asked to
-/// stop.
+/// stop. With `max_strain`, the target strain is reached when the error bar
+/// has converged (tested every [`CONVERGE_TEST_STEPS`] steps past `strain`:
+/// the same steps after a resume) or at `max_strain`.
 fn ended<S: Scalar>(st: &RunState, sys: &System<S, Vec<S>>, stop: &StopFlag) -> Option<Status> {
     let strain = strain_of_run(st, sys);
     let time = st.kin.time - st.kin.time_start;
     let cfg = &st.config;
-    let finished = cfg.total_strain_target().is_some_and(|t| strain >= t)
-        || cfg.time.is_some_and(|t| time >= t);
+    let by_strain = cfg.total_strain_target().is_some_and(|t| {
+        strain >= t
+            && cfg.max_strain.is_none_or(|m| {
+                strain >= m || (st.kin.step % CONVERGE_TEST_STEPS == 0 && error_converged(st))
+            })
+    });
+    let finished = by_strain || cfg.time.is_some_and(|t| time >= t);
     if finished {
         Some(Status::Done)
     } else if stop.requested() {

@@ -162,6 +162,19 @@ fn finite(v: f64) -> Option<f64> {
     v.is_finite().then_some(v)
 }
 
+/// Whether the error bar of the run's result has converged: the window is
+/// open, and the blocking analysis of the series whose mean is the result
+/// (gamma-dot under stress control, p_xy under rate control) found its
+/// plateau ([`crate::stats::Blocking::error`]). The summary's
+/// `error_converged`, and what `max_strain` waits for.
+pub(super) fn error_converged(st: &RunState) -> bool {
+    let blocking = match st.config.ensemble {
+        EnsembleKind::Stress => &st.avg.gamma_dot,
+        EnsembleKind::Rate => &st.avg.p_xy,
+    };
+    st.avg.averaging && st.avg.window.steps > 1 && blocking.error().is_some_and(|e| e.converged)
+}
+
 /// The summary of `st`, which ended with `status`; `final_energy` is the
 /// energy of the last state (for the power balance's energy-change term).
 pub(super) fn summarize(st: &RunState, status: Status, final_energy: f64) -> Summary {
@@ -243,7 +256,7 @@ pub(super) fn summarize(st: &RunState, status: Status, final_energy: f64) -> Sum
         } else {
             None
         },
-        error_converged: avg && primary.is_some_and(|e| e.converged),
+        error_converged: avg && error_converged(st),
         pressure: avg.then(|| w.pressure / k).and_then(finite),
         energy: avg.then(|| w.energy / k / n as f64).and_then(finite),
         contacts: avg
