@@ -1248,10 +1248,13 @@ pub fn analyze_collapse(points: &[Point], opts: &FitOptions) -> Result<CollapseA
         bs.push(p[1]);
         ds.push(p[2]);
         if let (Some(xd), Some((nu, _))) = (&xd, nu_fit) {
+            // The scan and refinement of the central fit, not a descent from
+            // its nu: the 1/xi measure can have more than one minimum, and
+            // new data (another seed) may pick another one.
             let pn = xi_problem(problem, xd, p[0], p[2]);
-            let (q, _) = minimise(&pn, &[nu], &[0.05]);
-            if pn.accepted(&q) {
-                nus.push(q[0]);
+            let (q, _) = fit_nu(&pn);
+            if pn.accepted(&[q]) {
+                nus.push(q);
             }
             if let Some(dx) = delta_xi_fit {
                 let mut pd = xi_problem(problem, xd, p[0], p[2]);

@@ -47,15 +47,19 @@ pub struct ReproduceArgs {
 /// rho_c, stresses over 1.7 decades (the fit needs each density's points to
 /// overlap its neighbours' in the scaling variable) and below the stress at
 /// which a finite system's strain runs away (about 1e-2 at N = 256: the
-/// particles cannot carry it and gamma-dot grows to D_gamma A sigma), strain
-/// 20 with the default integrator (ROS2, whose step does not shrink with N):
-/// about 300 correlation times of gamma-dot, where the blocking error
-/// converges for about half the points. Fig. 1a's N = 64, 128 and 512 at the
-/// smallest stress only, strain 6 (the fit and Figs. 2-4 use N = 256, the N
-/// with the most stresses at each density).
+/// particles cannot carry it and gamma-dot grows to D_gamma A sigma), with
+/// the default integrator (ROS2, whose step does not shrink with N). Each
+/// point runs to strain 10 and then on until its error bar has converged,
+/// to strain 60 at most (`max_strain`): the correlation time of gamma-dot
+/// in strain is shortest where a unit of strain costs most (near rho_c at
+/// small stress, 0.02-0.04, converged by strain 10) and longest where it is
+/// cheap (large stress, far from rho_c: up to 0.3). Fig. 1a's N = 64, 128
+/// and 512 at the smallest stress only, strain 6 (the fit and Figs. 2-4 use
+/// N = 256, the N with the most stresses at each density).
 pub const QUICK: &str = r#"# shearjam reproduce --quick: the paper's model at N = 256, and N = 64 ... 512 for Fig. 1a
 [run]
-strain = 20
+strain = 10
+max_strain = 60
 transient = 1
 jam_tol = 1e-4
 checkpoint_every = 30
@@ -74,17 +78,17 @@ skip = true
 
 [[rule]]
 when = "n != 256"
-set = { strain = 6 }
+set = { strain = 6, max_strain = 6 }
 
 # Above rho_c N = 512 (the paper doubles N there too: N = 256 jams at the
-# smaller stresses within strain 20), strain 10.
+# smaller stresses within strain 20), strain 10 and on to 30 at most.
 [[rule]]
 when = "n == 512 and rho > 0.842"
 skip = true
 
 [[rule]]
 when = "n == 256 and rho > 0.842"
-set = { n = 512, strain = 10 }
+set = { n = 512, strain = 10, max_strain = 30 }
 "#;
 
 /// The default preset: the paper's sizes and window. Figs. 2-4: N = 1024

@@ -1092,6 +1092,59 @@ mod tests {
         assert!(not * 100 >= 95 * runs);
     }
 
+    /// Stopping a series at the first converged test (what a run under
+    /// `max_strain` does: a test every 256 samples past a minimum) does not
+    /// shrink its error bar: over 300 AR(1) series with tau_int = 49.5,
+    /// started at 2000 samples (40 tau_int, never converged there), the
+    /// error bar at the stop is on average within 15% of the true standard
+    /// error of a series of that length, and covers the true mean within
+    /// two error bars at least 85% of the time. Measured: the stop comes
+    /// after 229 tau_int on average, the error bar is 0.90 of the true one
+    /// and covers 89% (an exact Gaussian error: 95%). Series of a fixed
+    /// 228 tau_int whose test passes (87 of 300) do worse: 0.78 and 83%;
+    /// at 331 and 662 tau_int, 0.96 and 0.98, covering 94%.
+    #[test]
+    fn stopping_at_the_first_converged_test_keeps_the_error_honest() {
+        let a: f64 = 0.98;
+        let tau = 0.5 * (1.0 + a) / (1.0 - a);
+        let runs = 300u64;
+        let (mut ratio, mut cover, mut stopped, mut lengths) = (0.0, 0u64, 0u64, 0.0);
+        for seed in 0..runs {
+            let series = ar1(a, 1 << 18, 90_000 + seed);
+            let mut b = Blocking::new();
+            for (i, &x) in series.iter().enumerate() {
+                b.push(x);
+                let n = i + 1;
+                if n >= 2000 && n % 256 == 0 {
+                    let e = b.error().unwrap();
+                    if e.converged {
+                        // The exact standard error of the mean of n samples
+                        // of AR(1), unit innovations.
+                        let var = 1.0 / (1.0 - a * a);
+                        let sum_rho: f64 = (1..n)
+                            .map(|k| 2.0 * (1.0 - k as f64 / n as f64) * a.powi(k as i32))
+                            .sum();
+                        let true_err = (var * (1.0 + sum_rho) / n as f64).sqrt();
+                        ratio += e.error / true_err;
+                        cover += u64::from(e.mean.abs() < 2.0 * e.error);
+                        stopped += 1;
+                        lengths += n as f64 / tau;
+                        break;
+                    }
+                }
+            }
+        }
+        let ratio = ratio / stopped as f64;
+        println!(
+            "first converged test: {stopped}/{runs} stopped, after {:.0} tau_int on average; \
+             error / true error {ratio:.3}, {cover} cover",
+            lengths / stopped as f64
+        );
+        assert_eq!(stopped, runs);
+        assert!((ratio - 1.0).abs() < 0.15);
+        assert!(cover * 100 >= 85 * stopped);
+    }
+
     // ---- g(x) ----
 
     /// O(N^2) reference: every pair once, i < j.

@@ -779,7 +779,12 @@ fn printed_ranges_are_what_is_checked() {
         };
         if doc.name == "max_strain" {
             assert_eq!(a, "[strain, 1e7]");
-            assert!(!accepts("4.9") && accepts("5") && accepts("1e7") && !accepts("1.0000000000000002e7"));
+            assert!(
+                !accepts("4.9")
+                    && accepts("5")
+                    && accepts("1e7")
+                    && !accepts("1.0000000000000002e7")
+            );
             ranges += 1;
             continue;
         }
