@@ -26,7 +26,7 @@ const JAM_STEPS: u64 = 20;
 
 /// Steps between the tests of a run past `strain` under `max_strain` (a
 /// step count, so a resumed run tests at the same steps).
-pub(super) const CONVERGE_TEST_STEPS: u64 = 256;
+const CONVERGE_TEST_STEPS: u64 = 256;
 
 /// Runs `st` in `out` with the neighbour structure `cells` until it ends.
 pub(super) fn run_loop<S: Scalar, N: Neighbours<S>>(
