@@ -606,9 +606,10 @@ fn against_targets(f: &CollapseFit, points: &[table::Point]) -> String {
              quarter of the box (xi > L/4), and the largest reaches {worst:.2} of L/2, the \
              farthest a minimum of g(x) can lie. At N = {nmin} xi is a few particle diameters, \
              found as the minimum of a noisy g(x) on bins of a box of at most L/2 (see the \
-             g(x) panel of Fig. 4), so the 1/xi collapse is poor (its S in the fit's notes), \
-             and nu moves between seeds by more than its error bar says. The paper's N = 1024 \
-             box is twice as wide (the default preset).\n",
+             g(x) panel of Fig. 4): each xi is uncertain by a good fraction of a particle \
+             diameter (its bootstrap error), and the 1/xi collapse constrains nu less than the \
+             inv_eta collapse constrains beta. The paper's N = 1024 box is twice as wide (the \
+             default preset).\n",
             used.len()
         );
     }
