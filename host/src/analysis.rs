@@ -1423,9 +1423,21 @@ fn window_refits(
         };
         let nu = xi.and_then(|x| {
             let xd = x.without(&drop);
-            (xd.points() >= MIN_XI_POINTS)
-                .then(|| nu_of(problem, &xd, q[0], q[2]).map(|v| v.0))
-                .flatten()
+            if xd.points() < MIN_XI_POINTS {
+                notes.push(format!(
+                    "window: no nu without {label} ({} points with xi left, {MIN_XI_POINTS} needed)",
+                    xd.points()
+                ));
+                return None;
+            }
+            let nu = nu_of(problem, &xd, q[0], q[2]).map(|v| v.0);
+            if nu.is_none() {
+                notes.push(format!(
+                    "window: no nu without {label} (the 1/xi collapse found no accepted nu: outside its range or \
+                     too little overlap between densities)"
+                ));
+            }
+            nu
         });
         out.push(WindowFit {
             left_out: label,

@@ -259,6 +259,7 @@ pub fn command(args: ReproduceArgs, stop: &StopFlag) -> Result<Status> {
     }
     let collected = sweep::collect(&sweep_dir)?;
     let points = table::read_table(&collected.path)?;
+    let strains = flowing_strains(&collected.path)?;
 
     let opts = FitOptions {
         bootstrap: if name == "tiny" { 8 } else { 100 },
@@ -280,6 +281,7 @@ pub fn command(args: ReproduceArgs, stop: &StopFlag) -> Result<Status> {
         failed: ran.failed,
         analysis: &analysis,
         plots: &plots,
+        strains: &strains,
         seconds,
         jobs,
     });
@@ -325,6 +327,8 @@ struct ReportInput<'a> {
     failed: usize,
     analysis: &'a Result<analysis::CollapseAnalysis>,
     plots: &'a Result<plot::PlotReport>,
+    /// The total strain each flowing point ran to, sorted.
+    strains: &'a [f64],
     seconds: f64,
     jobs: usize,
 }
@@ -394,7 +398,7 @@ fn render_report(r: &ReportInput) -> String {
     let wins = werr.map(|w| [Some(w.rho_c), Some(w.beta), Some(w.delta), w.nu]);
     let _ = writeln!(
         s,
-        "| quantity | paper (2007) | shearjam ± bootstrap ± window | (shearjam - paper) / error | later work (2020) |"
+        "| quantity | paper (2007) | shearjam ± bootstrap ± window | (shearjam - paper) / our error | later work (2020) |"
     );
     let _ = writeln!(s, "|---|---|---|---|---|");
     for (k, ((label, paper, paper_text, later), est)) in PAPER.iter().zip(ours).enumerate() {
@@ -432,7 +436,10 @@ fn render_report(r: &ReportInput) -> String {
         "The bootstrap error is the spread of refits of the data with noise of their error bars \
          added; the window error is the largest shift of the parameter when the density nearest \
          rho_c on either side, or the largest stress, is left out (the paper judged the window \
-         \"by comparing the goodness of the collapse\"). The last column is the same authors' later \
+         \"by comparing the goodness of the collapse\"). The fourth column divides the \
+         difference from the paper by our error alone (the two in quadrature), not by the paper's \
+         error bar: whether ours lies within the paper's error bars is the section \"Against the \
+         paper's error bars\" below. The last column is the same authors' later \
          work on this model (Olsson & Teitel, arXiv:2004.09311, and the papers it builds on): \
          larger systems, smaller stresses and corrections to scaling move rho_J up to about 0.8434 \
          and give a larger beta and nu ≈ 1; the 2007 values are effective exponents of the \
@@ -539,11 +546,7 @@ fn render_report(r: &ReportInput) -> String {
          over a narrower window, so the exponents are less constrained and correction-to-scaling \
          terms weigh more. Expect rho_c, beta and Delta within a few error bars, not the paper's precision."
     );
-    let _ = writeln!(
-        s,
-        "- Run length: total strains of a few units here against up to 200; each point's error bar is \
-         a blocking error of one run (see each point's `summary.json`: `error_converged`, `stationary`)."
-    );
+    let _ = writeln!(s, "{}", run_length_line(r.strains));
     let _ = writeln!(
         s,
         "- Time step: chosen from the measured stability limit of each state (docs/model.md in the repository, section 6) rather \
@@ -559,6 +562,45 @@ const TOLERANCE: [f64; 4] = [0.003, 0.2, 0.2, 0.1];
 
 /// The section that says which of the paper's values the fit reproduces
 /// within [`TOLERANCE`], and for those it does not, the measured reason.
+/// The total strain (the table's `strain`) of each flowing point of the
+/// collected table, sorted.
+fn flowing_strains(table_path: &Path) -> Result<Vec<f64>> {
+    let text = crate::io::bounded::read_table_text(table_path)
+        .with_context(|| format!("cannot read {}", table_path.display()))?;
+    let mut rows = table::records(&text)?.into_iter();
+    let Some((_, header)) = rows.next() else {
+        return Ok(Vec::new());
+    };
+    let col = |name: &str| header.iter().position(|h| h == name);
+    let (Some(c_strain), Some(c_jam)) = (col("strain"), col("jammed")) else {
+        return Ok(Vec::new());
+    };
+    let mut strains: Vec<f64> = rows
+        .filter(|(_, r)| r.get(c_jam) == Some("false"))
+        .filter_map(|(_, r)| r.get(c_strain)?.parse::<f64>().ok())
+        .filter(|x| x.is_finite())
+        .collect();
+    strains.sort_by(f64::total_cmp);
+    Ok(strains)
+}
+
+/// The report's line on run lengths: the strains the flowing points reached,
+/// against the paper's.
+fn run_length_line(strains: &[f64]) -> String {
+    let paper = "the paper's runs reached strain 1-200, typically about 10";
+    let what = "each point's error bar is a blocking error of one run (see each point's \
+                `summary.json`: `error_converged`, `stationary`)";
+    match (strains.first(), strains.last()) {
+        (Some(lo), Some(hi)) => format!(
+            "- Run length: the {} flowing points ran to strain {lo:.0}-{hi:.0} (median {:.0}; a point \
+             with `max_strain` goes on past its `strain` until its error bar converges); {paper}; {what}.",
+            strains.len(),
+            strains[strains.len() / 2]
+        ),
+        _ => format!("- Run length: no flowing point; {paper}; {what}."),
+    }
+}
+
 fn against_targets(f: &CollapseFit, points: &[table::Point]) -> String {
     let mut s = String::from("## Against the paper's error bars\n\n");
     let _ = writeln!(
@@ -629,6 +671,29 @@ fn against_targets(f: &CollapseFit, points: &[table::Point]) -> String {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn the_run_length_line_reads_the_flowing_points_strains() {
+        let dir = tempfile::tempdir().unwrap();
+        let path = dir.path().join("summary.csv");
+        std::fs::write(
+            &path,
+            "n,strain,jammed\n256,10.2,false\n256,60.0,false\n256,3.5,true\n512,17.4,false\n",
+        )
+        .unwrap();
+        let strains = flowing_strains(&path).unwrap();
+        assert_eq!(
+            strains,
+            vec![10.2, 17.4, 60.0],
+            "the jammed row is left out, sorted"
+        );
+        let line = run_length_line(&strains);
+        assert!(
+            line.contains("the 3 flowing points ran to strain 10-60 (median 17;"),
+            "{line}"
+        );
+        assert!(run_length_line(&[]).contains("no flowing point"));
+    }
 
     #[test]
     fn another_seed_changes_only_the_grid_seed() {
