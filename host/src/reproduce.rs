@@ -54,9 +54,11 @@ pub struct ReproduceArgs {
 /// to strain 60 at most (`max_strain`): the correlation time of gamma-dot
 /// in strain is shortest where a unit of strain costs most (near rho_c at
 /// small stress, 0.02-0.04, converged by strain 10) and longest where it is
-/// cheap (large stress, far from rho_c: up to 0.3). Fig. 1a's N = 64, 128
-/// and 512 at the smallest stress only, strain 6 (the fit and Figs. 2-4 use
-/// N = 256, the N with the most stresses at each density).
+/// cheap (large stress, far from rho_c: 0.2-0.6). Fig. 1a's N = 64, 128
+/// and 512 at the smallest stress only, strain 4 (the fit and Figs. 2-4 use
+/// N = 256, the N with the most stresses at each density, so these do not
+/// move the fit; N = 512 at rho = 0.84 alone is a seventh of the preset's
+/// CPU time at strain 6).
 pub const QUICK: &str = r#"# shearjam reproduce --quick: the paper's model at N = 256, and N = 64 ... 512 for Fig. 1a
 [run]
 strain = 10
@@ -72,14 +74,15 @@ rho = [0.80, 0.81, 0.82, 0.83, 0.835, 0.84, 0.845, 0.85, 0.86, 0.87]
 sigma = { geomspace = [1.58e-4, 5e-3, 7] }
 seed = 1
 
-# Fig. 1a: the other sizes at the smallest stress only, and shorter.
+# Fig. 1a: the other sizes at the smallest stress only, and shorter (strain
+# 4, 1 discarded: these are not in the fit).
 [[rule]]
 when = "n != 256 and sigma > 1.6e-4"
 skip = true
 
 [[rule]]
 when = "n != 256"
-set = { strain = 6, max_strain = 6 }
+set = { strain = 4, max_strain = 4 }
 
 # Above rho_c N = 512 (the paper doubles N there too: N = 256 jams at the
 # smaller stresses within strain 20), strain 10 and on to 30 at most.
