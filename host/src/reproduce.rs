@@ -563,8 +563,6 @@ fn render_report(r: &ReportInput) -> String {
 /// own error bars (rho_c: the later work's shift of 0.002 plus margin).
 const TOLERANCE: [f64; 4] = [0.003, 0.2, 0.2, 0.1];
 
-/// The section that says which of the paper's values the fit reproduces
-/// within [`TOLERANCE`], and for those it does not, the measured reason.
 /// The total strain (the table's `strain`) of each flowing point of the
 /// collected table, sorted.
 fn flowing_strains(table_path: &Path) -> Result<Vec<f64>> {
@@ -604,6 +602,8 @@ fn run_length_line(strains: &[f64]) -> String {
     }
 }
 
+/// The section that says which of the paper's values the fit reproduces
+/// within [`TOLERANCE`], and for those it does not, the measured reason.
 fn against_targets(f: &CollapseFit, points: &[table::Point]) -> String {
     let mut s = String::from("## Against the paper's error bars\n\n");
     let _ = writeln!(
