@@ -236,19 +236,60 @@ fn parse_threads(s: &str) -> Result<usize, String> {
 /// Parses the arguments, runs, and maps the outcome to an exit code. A
 /// panic (a bug) is a failure too: exit code 1 after the panic's message.
 pub fn main() -> ExitCode {
-    let cli = Cli::parse();
+    ExitCode::from(main_with_args(std::env::args_os()))
+}
+
+/// [`main`] with the arguments given (the first is the program's name) and
+/// the exit code returned, for a program that embeds the command line (the
+/// Python package's `shearjam` command). Help, `--version` and argument
+/// errors are printed as clap prints them and give clap's codes (0, and 2
+/// for an error), without exiting the process. The caller leaves SIGINT,
+/// SIGTERM and SIGUSR1 at their defaults: `run`, `sweep run` and
+/// `reproduce` install their own handlers (see [`signals`]).
+pub fn main_with_args<I, T>(args: I) -> u8
+where
+    I: IntoIterator<Item = T>,
+    T: Into<std::ffi::OsString> + Clone,
+{
+    let cli = match Cli::try_parse_from(args) {
+        Ok(cli) => cli,
+        Err(e) => {
+            // What clap's own exit does, less the exit.
+            let _ = e.print();
+            return u8::try_from(e.exit_code()).unwrap_or(EXIT_INPUT);
+        }
+    };
     // The work runs on the main thread's ordinary stack: the neighbour
     // storage is on the heap (`HostList`) and nothing recurses deeply.
     match std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| execute(cli))) {
         Ok(code) => code,
         Err(_) => {
             eprintln!("error: the run failed with a panic (a bug; its message is above)");
-            ExitCode::from(EXIT_FAILURE)
+            EXIT_FAILURE
         }
     }
 }
 
-fn execute(cli: Cli) -> ExitCode {
+/// The program that a job script runs to get this command line again
+/// (`sweep slurm`): this executable, or the one an embedding named with
+/// [`set_program`].
+pub fn program() -> std::io::Result<PathBuf> {
+    match PROGRAM.get() {
+        Some(p) => Ok(p.clone()),
+        None => std::env::current_exe(),
+    }
+}
+
+/// Names the program for [`program`], where this process's executable is
+/// not it (the Python interpreter that runs the package's `shearjam`
+/// command). The first call wins.
+pub fn set_program(path: PathBuf) {
+    let _ = PROGRAM.set(path);
+}
+
+static PROGRAM: std::sync::OnceLock<PathBuf> = std::sync::OnceLock::new();
+
+fn execute(cli: Cli) -> u8 {
     match cli.command {
         Command::Run(args) => report(run_command(args)),
         Command::Plot(args) => report(plot_command(args).map(|_| Status::Done)),
@@ -464,28 +505,28 @@ fn run_command(args: RunArgs) -> anyhow::Result<Status> {
 }
 
 /// Prints an error as one line and chooses the exit code.
-fn report(result: anyhow::Result<Status>) -> ExitCode {
+fn report(result: anyhow::Result<Status>) -> u8 {
     match result {
-        Ok(Status::Done) | Ok(Status::Jammed) => ExitCode::SUCCESS,
-        Ok(Status::Interrupted) => ExitCode::from(EXIT_INTERRUPTED),
+        Ok(Status::Done) | Ok(Status::Jammed) => 0,
+        Ok(Status::Interrupted) => EXIT_INTERRUPTED,
         Err(e) => report_error(e),
     }
 }
 
 /// Like [`report`], for commands that choose their own exit code.
-fn report_code(result: anyhow::Result<u8>) -> ExitCode {
+fn report_code(result: anyhow::Result<u8>) -> u8 {
     match result {
-        Ok(code) => ExitCode::from(code),
+        Ok(code) => code,
         Err(e) => report_error(e),
     }
 }
 
-fn report_error(e: anyhow::Error) -> ExitCode {
+fn report_error(e: anyhow::Error) -> u8 {
     if let Some(input) = e.downcast_ref::<RunError>() {
         eprintln!("error: {input}");
-        ExitCode::from(EXIT_INPUT)
+        EXIT_INPUT
     } else {
         eprintln!("error: {}", error::one_line(&e));
-        ExitCode::from(EXIT_FAILURE)
+        EXIT_FAILURE
     }
 }
