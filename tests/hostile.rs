@@ -523,7 +523,9 @@ fn a_resume_of_a_finished_run_rewrites_a_missing_or_broken_summary() {
 
 /// A run killed before its first checkpoint could not be resumed ("no
 /// checkpoint there") although its config.toml was in the folder: it starts
-/// over from it now, and ends as the uninterrupted run, byte for byte.
+/// over from it now, and ends as the uninterrupted run, byte for byte. The
+/// first checkpoint is written before the first step, so the folder such a
+/// kill leaves is made here by removing it.
 #[test]
 fn a_run_killed_before_its_first_checkpoint_resumes_from_the_start() {
     let tmp = tempfile::tempdir().unwrap();
@@ -535,7 +537,13 @@ fn a_run_killed_before_its_first_checkpoint_resumes_from_the_start() {
     let child = spawn_run(&killed, 3, 6.0, 1e6);
     let header = shearjam::run::files::TIMESERIES_HEADER.len() as u64;
     kill_when(child, "rows in timeseries.csv", || size(&ts) > header);
-    assert!(!killed.join("checkpoint").exists());
+    assert!(
+        killed.join("checkpoint").exists(),
+        "a run checkpoints before its first step"
+    );
+    for f in ["checkpoint", "checkpoint.prev"] {
+        let _ = std::fs::remove_file(killed.join(f));
+    }
     let o = resume(&killed);
     assert!(o.status.success(), "{}", stderr(&o));
     for f in [

@@ -70,6 +70,10 @@ pub(super) fn run_loop<S: Scalar, N: Neighbours<S>>(
         // The first frame is the starting configuration.
         outputs.frame(&mut st, &v0)?;
         st.cursor.next_frame_strain = st.kin.strain_start + st.config.frame_every;
+        // The first checkpoint comes before the first step: from here on the
+        // folder resumes without reading its start file again.
+        outputs.flush()?;
+        checkpoint::save(out, &kind(st.scalar_name()), &st)?;
         outputs
     };
     let mut progress = (!opts.quiet).then(|| progress_bar(&st));

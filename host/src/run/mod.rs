@@ -14,12 +14,13 @@ mod limits;
 mod outputs;
 mod own;
 pub mod progress_file;
+pub mod start_file;
 mod state;
 mod summary;
 mod timestep;
 
 pub use own::{own_loop, OwnLoop};
-pub use state::RunState;
+pub use state::{text_hash, RunState};
 pub use summary::{failed_checks, status_in, Summary};
 pub use timestep::RECHECK_STEPS;
 
@@ -165,11 +166,22 @@ pub fn resume(dir: &Path, opts: &RunOptions, stop: &StopFlag) -> Result<Status> 
         ..opts.clone()
     };
     if !checkpoint::exists(dir) {
-        if let Some(status) = summary::status_in(dir) {
-            return Ok(status);
+        // Every run writes its first checkpoint before its first step and
+        // keeps its last one: results without one are not a run of ours.
+        if dir.join(files::SUMMARY).exists() {
+            return Err(RunError::Input(format!(
+                "--resume {}: it has a {} but no checkpoint: not a run that shearjam finished here (copied in?); start a new run in another folder",
+                dir.display(),
+                files::SUMMARY
+            ))
+            .into());
         }
         let cfg = own_config(dir)?;
-        let state = state::initial_state(&cfg)?;
+        let init_at = match &cfg.init {
+            Some(init) => Some(start_file::recorded(dir, init.as_str())?),
+            None => None,
+        };
+        let state = state::initial_state_from(&cfg, init_at.as_deref())?;
         return dispatch(state, dir, opts, stop, false);
     }
     // The scalar type is in the checkpoint's header ("run/f64", "run/f32"),
@@ -194,6 +206,33 @@ pub fn resume(dir: &Path, opts: &RunOptions, stop: &StopFlag) -> Result<Status> 
         return refinish(dir, &state);
     }
     dispatch(state, dir, opts, stop, true)
+}
+
+/// How the run in `dir` ended, as its own checkpoint says: `Some` only
+/// when `dir` is a folder (not a link), its checkpoint loads, is this
+/// folder's run (its identity is the SHA-256 of the `config.toml` there)
+/// and says that the run is done, and `summary.json` says the same. A
+/// `summary.json` alone (copied in, or left by another run) proves nothing.
+pub fn finished_in(dir: &Path) -> Option<Status> {
+    if !std::fs::symlink_metadata(dir).is_ok_and(|m| m.is_dir()) {
+        return None;
+    }
+    let said = summary::status_in(dir)?;
+    let loaded = checkpoint::load_any::<RunState>(dir, &["run/f64", "run/f32"]).ok()?;
+    let st = loaded.payload;
+    if loaded.kind != kind(st.scalar_name()) || !st.cursor.done {
+        return None;
+    }
+    let text = read_text(&dir.join(files::CONFIG)).ok()?;
+    if state::text_hash(&text) != st.identity.config_sha256 {
+        return None;
+    }
+    let own = if st.avg.jammed_at_strain.is_some() {
+        Status::Jammed
+    } else {
+        Status::Done
+    };
+    (own == said).then_some(own)
 }
 
 /// What `shearjam plot run` needs of a run beyond its time series: the
@@ -389,8 +428,19 @@ fn read_text(path: &Path) -> std::io::Result<String> {
 /// Creates the folder of a new run and writes its `config.toml`: called
 /// once everything the input decides has been checked.
 fn create_run_dir(out: &Path, cfg: &RunConfig) -> Result<()> {
+    // The start file's fingerprint before the configuration that names it
+    // (a planned point or a restart keeps the one it has: it was checked).
+    let fingerprint = match &cfg.init {
+        Some(init) if !out.join(start_file::FILE).exists() => {
+            Some(start_file::Fingerprint::take(init.path())?)
+        }
+        _ => None,
+    };
     std::fs::create_dir_all(out)
         .with_context(|| format!("cannot create the output directory {}", out.display()))?;
+    if let Some(fp) = fingerprint {
+        fp.write(out)?;
+    }
     checkpoint::write_atomic(&out.join(files::CONFIG), cfg.to_toml().as_bytes())
         .with_context(|| format!("cannot write {}", out.join(files::CONFIG).display()))?;
     Ok(())

@@ -66,8 +66,14 @@ impl Identity {
 
 /// SHA-256 of the resolved configuration's TOML, lowercase hex.
 pub(super) fn config_hash(cfg: &RunConfig) -> String {
+    text_hash(&cfg.to_toml())
+}
+
+/// SHA-256 of `text`, lowercase hex: [`config_hash`] of the configuration
+/// whose TOML it is.
+pub fn text_hash(text: &str) -> String {
     use sha2::{Digest, Sha256};
-    Sha256::digest(cfg.to_toml().as_bytes())
+    Sha256::digest(text.as_bytes())
         .iter()
         .map(|b| format!("{b:02x}"))
         .collect()
@@ -279,9 +285,15 @@ impl RunState {
 
 /// The starting configuration: read from `init`, or random from `seed`.
 pub(super) fn initial_state(cfg: &RunConfig) -> Result<RunState> {
+    initial_state_from(cfg, None)
+}
+
+/// [`initial_state`], reading the start file at `init_at` (the path its
+/// fingerprint recorded) instead of `init` as given, when it is `Some`.
+pub(super) fn initial_state_from(cfg: &RunConfig, init_at: Option<&Path>) -> Result<RunState> {
     let snap = match &cfg.init {
         Some(init) => {
-            let snap = read_init(init.path())?;
+            let snap = read_init(init_at.unwrap_or(init.path()))?;
             super::feasible::check_start_strain(cfg, init.as_str(), snap.strain)?;
             snap
         }

@@ -198,9 +198,10 @@ pub fn collect(dir: &Path) -> Result<CollectReport> {
     let mut missing = 0;
     for e in &entries {
         let path = point_dir(dir, e).join(files::SUMMARY);
-        // A summary that is not one (garbage, cut short) is an incomplete
+        // A summary that is not one (garbage, cut short), or that no
+        // finished checkpoint of this point stands behind, is an incomplete
         // point, as `sweep run` and `sweep status` see it.
-        if crate::run::status_in(&point_dir(dir, e)).is_none() {
+        if crate::run::finished_in(&point_dir(dir, e)).is_none() {
             missing += 1;
             continue;
         }

@@ -9,7 +9,7 @@
 //! sweep run ([`RunReport`], [`SweepOutcome`]), which the command line turns
 //! into an exit code.
 
-use super::manifest::{names, point_dir, read_manifest};
+use super::manifest::{names, point_dir, read_manifest, PlanSums};
 use crate::checkpoint::{self, write_atomic};
 use crate::error::{self, input};
 use crate::run::{self, files, RunOptions, Status};
@@ -39,16 +39,18 @@ pub enum PointState {
     NotStarted,
 }
 
-/// Whether the point in `pdir` is complete: its `summary.json` is there
-/// and reads as a summary (a garbage or cut one is not; the next `sweep
-/// run` resumes the point, which writes it again from the checkpoint).
+/// Whether the point in `pdir` is complete: its own checkpoint says the
+/// run is done for the `config.toml` there, and its `summary.json` reads
+/// and agrees ([`run::finished_in`]). A missing, garbage or cut summary is
+/// not (the next `sweep run` resumes the point, which writes it again from
+/// the checkpoint); nor is a summary with no checkpoint behind it.
 pub fn is_complete(pdir: &Path) -> bool {
-    run::status_in(pdir).is_some()
+    run::finished_in(pdir).is_some()
 }
 
 /// The state of one point.
 pub fn point_state(pdir: &Path) -> PointState {
-    match run::status_in(pdir) {
+    match run::finished_in(pdir) {
         Some(Status::Jammed) => return PointState::Jammed,
         Some(_) => return PointState::Done,
         None => {}
@@ -264,6 +266,7 @@ pub fn run(dir: &Path, selection: Selection, jobs: usize, stop: &StopFlag) -> Re
         ..RunReport::default()
     };
     let mut queue = Vec::new();
+    let sums = PlanSums::read(dir)?;
     for &i in &selected {
         let e = &entries[i];
         let pdir = point_dir(dir, e);
@@ -274,6 +277,7 @@ pub fn run(dir: &Path, selection: Selection, jobs: usize, stop: &StopFlag) -> Re
                 files::CONFIG
             )));
         }
+        sums.check(dir, e)?;
         if is_complete(&pdir) {
             report.already += 1;
         } else {

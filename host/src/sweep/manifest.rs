@@ -24,6 +24,8 @@ pub mod names {
     pub const MANIFEST: &str = "manifest.csv";
     /// The point folders.
     pub const POINTS: &str = "points";
+    /// The SHA-256 of every point's `config.toml` as planned.
+    pub const SUMS: &str = "plan.sha256";
     /// A point's grid values.
     pub const VALUE: &str = "value.json";
     /// The error of a point's failed attempt.
@@ -89,6 +91,91 @@ fn manifest_csv(plan: &Plan) -> Result<Vec<u8>> {
         w.write_record(&row)?;
     }
     w.into_inner().context("the manifest")
+}
+
+/// `plan.sha256`: one line per point, `<sha256>  points/<id>/config.toml`
+/// (the format of `sha256sum`, so `sha256sum -c plan.sha256` checks it).
+fn sums_text(plan: &Plan) -> String {
+    plan.points
+        .iter()
+        .map(|p| {
+            format!(
+                "{}  {}/{}/{}\n",
+                crate::run::text_hash(&p.config.to_toml()),
+                names::POINTS,
+                p.id,
+                files::CONFIG
+            )
+        })
+        .collect()
+}
+
+/// The plan's record of its points' configurations ([`names::SUMS`]): a
+/// point runs, and counts as complete, only as the plan made it.
+pub(super) struct PlanSums(std::collections::BTreeMap<String, String>);
+
+impl PlanSums {
+    /// Reads `DIR/plan.sha256`.
+    pub(super) fn read(dir: &Path) -> Result<Self> {
+        let path = dir.join(names::SUMS);
+        let text = crate::io::bounded::read_table_text(&path).map_err(|e| {
+            input(format!(
+                "cannot read {} ({e}): plan the sweep again with the same sweep file (`shearjam sweep plan SWEEP.toml --out {}`) to write it",
+                path.display(),
+                dir.display()
+            ))
+        })?;
+        let mut sums = std::collections::BTreeMap::new();
+        for (k, line) in text.lines().enumerate() {
+            let parsed = line.split_once("  ").and_then(|(h, p)| {
+                let id = p
+                    .strip_prefix(names::POINTS)?
+                    .strip_prefix('/')?
+                    .strip_suffix(files::CONFIG)?
+                    .strip_suffix('/')?;
+                (h.len() == 64 && !id.is_empty()).then(|| (id.to_owned(), h.to_owned()))
+            });
+            let Some((id, h)) = parsed else {
+                return Err(input(format!(
+                    "{} line {}: expected \"<sha256>  points/<id>/config.toml\"",
+                    path.display(),
+                    k + 1
+                )));
+            };
+            sums.insert(id, h);
+        }
+        Ok(Self(sums))
+    }
+
+    /// Refuses the point `e` of the plan in `dir` when its folder is a link
+    /// or its `config.toml` is not the one the plan wrote (edited, or put
+    /// there by hand).
+    pub(super) fn check(&self, dir: &Path, e: &Entry) -> Result<()> {
+        let pdir = point_dir(dir, e);
+        if !fs::symlink_metadata(&pdir).is_ok_and(|m| m.is_dir()) {
+            return Err(input(format!(
+                "{}: not a folder of the plan (a link, or missing): restore it, or plan the sweep into a new folder",
+                pdir.display()
+            )));
+        }
+        let path = pdir.join(files::CONFIG);
+        let text = crate::io::bounded::read_regular_text(&path, crate::io::bounded::MAX_TEXT_BYTES)
+            .map_err(|err| input(format!("cannot read {}: {err}", path.display())))?;
+        let now = crate::run::text_hash(&text);
+        match self.0.get(&e.id) {
+            Some(want) if *want == now => Ok(()),
+            Some(_) => Err(input(format!(
+                "{} is not the plan's (its SHA-256 differs from {}'s: edited since `sweep plan`?): restore it, or plan the changed sweep into a new folder",
+                path.display(),
+                dir.join(names::SUMS).display()
+            ))),
+            None => Err(input(format!(
+                "{}: point {} is not listed there: plan the sweep again with the same sweep file",
+                dir.join(names::SUMS).display(),
+                e.id
+            ))),
+        }
+    }
 }
 
 /// What `plan` did.
@@ -165,9 +252,16 @@ pub fn plan(file: &Path, out: &Path) -> Result<PlanReport> {
     for p in &plan.points {
         let dir = out.join(names::POINTS).join(&p.id);
         fs::create_dir_all(&dir).with_context(|| format!("cannot create {}", dir.display()))?;
+        // A start file's fingerprint before the configuration that names
+        // it: the point reads that file, with that content, when it runs.
+        if let Some(init) = &p.config.init {
+            let fp = crate::run::start_file::Fingerprint::take(init.path())?;
+            put(&dir.join(crate::run::start_file::FILE), &fp.bytes())?;
+        }
         put(&dir.join(files::CONFIG), p.config.to_toml().as_bytes())?;
         put(&dir.join(names::VALUE), value_json(&p.values).as_bytes())?;
     }
+    put(&out.join(names::SUMS), sums_text(&plan).as_bytes())?;
     // The manifest last: a plan is complete when it exists.
     put(&out.join(names::MANIFEST), &manifest_csv(&plan)?)?;
     Ok(PlanReport {
