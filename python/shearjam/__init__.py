@@ -2,11 +2,15 @@
 
 - ``run(**config)`` runs one state point in this process, through the code of
   ``shearjam run`` (same keys, same checks, same numbers), and returns a
-  :class:`Run`.
+  :class:`Run`; ``run(resume=DIR)`` continues an interrupted one, as
+  ``shearjam run --resume DIR``.
 - ``load_run(dir)`` reads a run folder the CLI wrote (the same :class:`Run`).
 - ``load_sweep(dir)`` reads a sweep folder (``shearjam sweep plan``/``run``):
   a pandas DataFrame, or a dict of numpy arrays without pandas.
 - ``System(**config)`` is the kernel for a loop of your own.
+
+Installing the package also installs the ``shearjam`` command: the same
+command line as the binary, run by this package's compiled module.
 
 Configuration keys are those of ``shearjam run --help`` (``n``, ``rho``,
 ``ensemble``, ``sigma``, ``rate``, ``strain``, ``dt``, ``seed``, ...); a value
@@ -84,16 +88,28 @@ def _columns(path):
     return {name: np.ascontiguousarray(table[:, i]) for i, name in enumerate(names)}
 
 
+def _resume_hint(d):
+    return "shearjam.run(resume=%r) or `shearjam run --resume %s`" % (d, d)
+
+
 def load_run(dir):
     """Reads the run folder ``dir`` (``shearjam run --out DIR``, or a sweep
     point) into a :class:`Run`. The folder must hold a finished run (its
-    ``summary.json``); floats are read exactly."""
+    ``summary.json``); floats are read exactly. FileNotFoundError if it
+    does not: the message says whether the folder is missing, holds an
+    unfinished run (with a checkpoint: how to continue it) or no run."""
     d = os.fspath(dir)
     summary_path = os.path.join(d, _SUMMARY)
+    if not os.path.isdir(d):
+        raise FileNotFoundError("%s: no such folder" % d)
     if not os.path.isfile(summary_path):
+        if os.path.isfile(os.path.join(d, "checkpoint")):
+            raise FileNotFoundError(
+                "%s: no %s there: the run has not finished; continue it with %s"
+                % (d, _SUMMARY, _resume_hint(d))
+            )
         raise FileNotFoundError(
-            "%s: no %s there: not a finished run (resume it with `shearjam run --resume %s`)"
-            % (d, _SUMMARY, d)
+            "%s: no %s and no checkpoint there: not a run folder" % (d, _SUMMARY)
         )
     with open(summary_path, encoding="utf-8") as f:
         summary = json.load(f)
@@ -116,7 +132,27 @@ def load_run(dir):
     return Run(summary, timeseries, gx, final, config, dir)
 
 
-def run(out=None, *, allow_unstable=False, allow_long=False, progress=False, **config):
+def _finish(status, where, shown):
+    """Raises the KeyboardInterrupt of a run interrupted in ``where`` (None:
+    a temporary folder, deleted)."""
+    if status == "interrupted":
+        if where is None:
+            raise KeyboardInterrupt(
+                "the run was interrupted; it ran in a temporary folder, which is deleted: "
+                "give run() an out= folder to keep an interrupted run and continue it"
+            )
+        raise KeyboardInterrupt(
+            "the run was interrupted and its checkpoint written in %s: continue it with %s"
+            % (shown, _resume_hint(shown))
+        )
+    if status == "interrupted after it finished":
+        raise KeyboardInterrupt(
+            "the run had finished when it was interrupted"
+            + ("" if where is None else ": read it with shearjam.load_run(%r)" % shown)
+        )
+
+
+def run(out=None, *, resume=None, allow_unstable=False, allow_long=False, progress=False, **config):
     """Runs one state point with these configuration keys, as ``shearjam run
     --set KEY=VALUE ...`` would, and returns its :class:`Run`.
 
@@ -127,32 +163,56 @@ def run(out=None, *, allow_unstable=False, allow_long=False, progress=False, **c
     ``--allow-long``. ``progress``: the CLI's progress line, on the
     process's stderr (in a notebook: the terminal that runs it, not the cell).
 
-    The GIL is released while it runs. Ctrl-C (KeyboardInterrupt) stops it
-    cleanly: the run writes its checkpoint, and with ``out`` it continues
-    with ``shearjam run --resume OUT``. Bad input raises ValueError with the
+    ``resume=DIR`` (without ``out`` and keys) continues the interrupted run
+    in DIR, as ``shearjam run --resume DIR`` does (the same code: the same
+    checks, the same files, the same bits as a run never interrupted).
+
+    The GIL is released while it runs. Ctrl-C stops it cleanly: the run
+    writes its checkpoint and ``run`` raises KeyboardInterrupt, whose
+    message names the folder and how to continue (``run(resume=OUT)``, or
+    ``shearjam run --resume OUT``); Ctrl-C again while the checkpoint is
+    written does not cut it short. Bad input raises ValueError with the
     CLI's message and writes nothing.
     """
+    opts = dict(allow_unstable=allow_unstable, allow_long=allow_long, progress=progress)
+    if resume is not None:
+        if out is not None or config:
+            given = (["out"] if out is not None else []) + sorted(config)
+            raise ValueError(
+                "resume=%s continues the run with the configuration it started with: "
+                "give no out= and no keys (given: %s)" % (os.fspath(resume), ", ".join(given))
+            )
+        d = os.fspath(resume)
+        _finish(_shearjam.resume_point(d, **opts), d, d)
+        return load_run(resume)
     if out is not None:
-        _shearjam.run_point(
-            os.fspath(out),
-            allow_unstable=allow_unstable,
-            allow_long=allow_long,
-            progress=progress,
-            **config,
-        )
+        d = os.fspath(out)
+        _finish(_shearjam.run_point(d, **opts, **config), d, d)
         return load_run(out)
     with tempfile.TemporaryDirectory(prefix="shearjam-") as tmp:
         where = os.path.join(tmp, "run")
-        _shearjam.run_point(
-            where,
-            allow_unstable=allow_unstable,
-            allow_long=allow_long,
-            progress=progress,
-            **config,
-        )
+        status = _shearjam.run_point(where, **opts, **config)
+        _finish(status, None, where)
         result = load_run(where)
         result.path = None
         return result
+
+
+class _Report(dict):
+    """What ``System.step`` and ``System.measure`` return: a dict, whose
+    retired keys raise a KeyError that names the new ones."""
+
+    _RETIRED = {
+        "energy": "energy_per_particle (U/N, as timeseries.csv's column and summary.json's "
+                  "energy) or energy_total (U)",
+        "contacts": "contact_number (z = 2 pairs / N, as timeseries.csv's column and "
+                    "summary.json's contacts) or contact_pairs (the overlapping pairs)",
+    }
+
+    def __missing__(self, key):
+        if key in self._RETIRED:
+            raise KeyError("%r: a System's report has %s" % (key, self._RETIRED[key]))
+        raise KeyError(key)
 
 
 def resolve_config(**config):

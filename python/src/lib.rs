@@ -118,29 +118,30 @@ fn resolve_config(config: Option<&Bound<'_, PyDict>>) -> PyResult<String> {
     Ok(resolve(config)?.to_toml())
 }
 
-/// Runs one state point into the new or empty folder `out`, as `shearjam
-/// run --out OUT` with these keys, and returns its status ("done" or
-/// "jammed"). The GIL is released while it runs; Ctrl-C (SIGINT, seen
-/// through Python's signal handling) makes the run checkpoint and stop, and
-/// raises `KeyboardInterrupt` (resume it with `shearjam run --resume OUT`).
-#[pyfunction]
-#[pyo3(signature = (out, allow_unstable=false, allow_long=false, progress=false, **config))]
-fn run_point(
-    py: Python<'_>,
-    out: PathBuf,
-    allow_unstable: bool,
-    allow_long: bool,
-    progress: bool,
-    config: Option<&Bound<'_, PyDict>>,
-) -> PyResult<&'static str> {
-    let cfg = resolve(config)?;
-    let opts = RunOptions {
+/// The options of a run from Python: the CLI's flags of the same names
+/// (`progress` is the inverse of `--quiet`).
+fn run_options(allow_unstable: bool, allow_long: bool, progress: bool) -> RunOptions {
+    RunOptions {
         allow_unstable,
         quiet: !progress,
         allow_long,
         threads: None,
         locked: false,
-    };
+    }
+}
+
+/// Runs `work` (a run of `shearjam run`'s code) on a thread of its own with
+/// the GIL released, and looks for Ctrl-C (Python's pending signals) every
+/// [`SIGNAL_POLL`]: a `KeyboardInterrupt` there makes the run checkpoint
+/// and stop, and gives `"interrupted"`; a signal handler of the user's that
+/// raises another exception stops the run too, and that exception is
+/// raised. Ctrl-C pressed again while the checkpoint is written is taken
+/// in (the checkpoint is finished first; the caller's `KeyboardInterrupt`
+/// then says where it is).
+fn drive<F>(py: Python<'_>, work: F) -> PyResult<&'static str>
+where
+    F: FnOnce(&StopFlag) -> anyhow::Result<Status> + Send + 'static,
+{
     let stop = StopFlag::new();
     let (tx, rx) = mpsc::channel::<()>();
     let worker = {
@@ -148,7 +149,7 @@ fn run_point(
         std::thread::Builder::new()
             .name("shearjam-run".into())
             .spawn(move || {
-                let result = run::start(&cfg, &out, &opts, &stop);
+                let result = work(&stop);
                 drop(tx);
                 result
             })
@@ -156,7 +157,8 @@ fn run_point(
     };
     // A Mutex only so that the waiting closure is Send (pyo3's `detach`).
     let rx = std::sync::Mutex::new(rx);
-    let mut interrupt: Option<PyErr> = None;
+    let mut interrupted = false;
+    let mut other: Option<PyErr> = None;
     loop {
         let finished = py.detach(|| {
             let rx = rx.lock().unwrap_or_else(|e| e.into_inner());
@@ -168,12 +170,14 @@ fn run_point(
         if finished {
             break;
         }
-        if interrupt.is_none() {
-            if let Err(e) = py.check_signals() {
-                // The run sees the request at its next step, checkpoints
-                // and returns; the exception is raised once it has.
-                stop.request();
-                interrupt = Some(e);
+        if let Err(e) = py.check_signals() {
+            // The run sees the request at its next step, checkpoints and
+            // returns.
+            stop.request();
+            if e.is_instance_of::<PyKeyboardInterrupt>(py) {
+                interrupted = true;
+            } else if other.is_none() {
+                other = Some(e);
             }
         }
     }
@@ -182,14 +186,70 @@ fn run_point(
         PyRuntimeError::new_err("the run failed with a panic (a bug; its message is on stderr)")
     })?;
     let status = result.map_err(py_err)?;
-    match (status, interrupt) {
-        (_, Some(e)) => Err(e),
-        (Status::Done, None) => Ok("done"),
-        (Status::Jammed, None) => Ok("jammed"),
-        (Status::Interrupted, None) => Err(PyKeyboardInterrupt::new_err(
-            "the run was interrupted and checkpointed",
-        )),
+    if let Some(e) = other {
+        return Err(e);
     }
+    Ok(match status {
+        Status::Interrupted => "interrupted",
+        // Finished before it saw the request: a complete run.
+        Status::Done if !interrupted => "done",
+        Status::Jammed if !interrupted => "jammed",
+        Status::Done | Status::Jammed => "interrupted after it finished",
+    })
+}
+
+/// Runs one state point into the new or empty folder `out`, as `shearjam
+/// run --out OUT` with these keys, and returns its status: "done",
+/// "jammed", or after Ctrl-C "interrupted" (checkpointed in `out`) or
+/// "interrupted after it finished" (complete all the same). The GIL is
+/// released while it runs.
+#[pyfunction]
+#[pyo3(signature = (out, allow_unstable=false, allow_long=false, progress=false, **config))]
+fn run_point(
+    py: Python<'_>,
+    out: PathBuf,
+    allow_unstable: bool,
+    allow_long: bool,
+    progress: bool,
+    config: Option<&Bound<'_, PyDict>>,
+) -> PyResult<&'static str> {
+    let cfg = resolve(config)?;
+    let opts = run_options(allow_unstable, allow_long, progress);
+    drive(py, move |stop| run::start(&cfg, &out, &opts, stop))
+}
+
+/// Continues the interrupted run in `dir`, as `shearjam run --resume DIR`
+/// (the same code: its checks, its one-line refusals as `ValueError`);
+/// returns as [`run_point`].
+#[pyfunction]
+#[pyo3(signature = (dir, allow_unstable=false, allow_long=false, progress=false))]
+fn resume_point(
+    py: Python<'_>,
+    dir: PathBuf,
+    allow_unstable: bool,
+    allow_long: bool,
+    progress: bool,
+) -> PyResult<&'static str> {
+    let opts = run_options(allow_unstable, allow_long, progress);
+    drive(py, move |stop| run::resume(&dir, &opts, stop))
+}
+
+/// The `shearjam` command line, run in this process: `argv` as the
+/// binary's (the first is the program's name), the exit code returned (the
+/// binary's codes; help and errors printed as the binary prints them).
+/// `program` is the file that runs this command (the package's console
+/// script), named in the job scripts `sweep slurm` writes. The GIL is
+/// released while it runs. Call it with SIGINT at its default (the
+/// package's `shearjam` command does): `run`, `sweep run` and `reproduce`
+/// install the binary's handlers, so that Ctrl-C checkpoints and exits 3,
+/// and a second Ctrl-C exits 130 at once.
+#[pyfunction]
+#[pyo3(signature = (argv, program=None))]
+fn cli_main(py: Python<'_>, argv: Vec<std::ffi::OsString>, program: Option<PathBuf>) -> u8 {
+    if let Some(p) = program {
+        shearjam::cli::set_program(p);
+    }
+    py.detach(move || shearjam::cli::main_with_args(argv))
 }
 
 /// Reads a CSV file of numbers with a header line (`timeseries.csv`,
@@ -304,6 +364,30 @@ unsafe fn view<'py>(data: &[f64], owner: Bound<'py, PyAny>) -> PyResult<Bound<'p
     Ok(a)
 }
 
+/// The energy and the contacts of a report: per particle under
+/// `timeseries.csv`'s names, with its arithmetic (the same bits), and as
+/// totals.
+fn set_energy_and_contacts(
+    d: &Bound<'_, PyDict>,
+    energy: f64,
+    contacts: u32,
+    n: usize,
+) -> PyResult<()> {
+    let inv_n = 1.0 / n as f64;
+    d.set_item("energy_per_particle", energy * inv_n)?;
+    d.set_item("energy_total", energy)?;
+    d.set_item("contact_number", 2.0 * f64::from(contacts) * inv_n)?;
+    d.set_item("contact_pairs", contacts)?;
+    Ok(())
+}
+
+/// A report as `shearjam._Report`: a dict whose retired keys (`energy`,
+/// `contacts`) raise a KeyError that names their successors.
+fn report(d: Bound<'_, PyDict>) -> PyResult<Bound<'_, PyAny>> {
+    let py = d.py();
+    py.import("shearjam")?.getattr("_Report")?.call1((d,))
+}
+
 #[pymethods]
 impl PySystem {
     /// `System(**config)`: any `shearjam run` key (`n`, `rho`, `seed`,
@@ -336,14 +420,16 @@ impl PySystem {
     }
 
     /// Takes `k` steps; returns the last step's report, a dict with the
-    /// quantities of a `timeseries.csv` row: `gamma_dot` (the strain the
-    /// step advanced, over dt), and at the step's start `energy`,
-    /// `pressure`, `p_xy`, `contacts` (pairs), `max_speed`, and
-    /// `gamma_dot_start`. The GIL is released while it steps (do not read
-    /// the views from another thread meanwhile); Ctrl-C stops it between
-    /// steps (KeyboardInterrupt), the steps taken kept.
+    /// quantities of a `timeseries.csv` row under its column names:
+    /// `gamma_dot` (the strain the step advanced, over dt), and at the
+    /// step's start `energy_per_particle` (U/N), `pressure`, `p_xy`,
+    /// `contact_number` (z = 2 pairs / N), `max_speed`; and
+    /// `gamma_dot_start`, `energy_total` (U), `contact_pairs` (overlapping
+    /// pairs). The GIL is released while it steps (do not read the views
+    /// from another thread meanwhile); Ctrl-C stops it between steps
+    /// (KeyboardInterrupt), the steps taken kept.
     #[pyo3(signature = (k=1))]
-    fn step<'py>(&mut self, py: Python<'py>, k: u64) -> PyResult<Bound<'py, PyDict>> {
+    fn step<'py>(&mut self, py: Python<'py>, k: u64) -> PyResult<Bound<'py, PyAny>> {
         if k == 0 {
             return Err(PyValueError::new_err("k = 0: step takes k >= 1 steps"));
         }
@@ -372,34 +458,35 @@ impl PySystem {
             }
         }
         let rep = last.expect("k >= 1 steps were taken");
+        let n = self.sys.len();
         let d = PyDict::new(py);
         d.set_item("gamma_dot", rep.gamma_dot)?;
         d.set_item("gamma_dot_start", rep.gamma_dot_start)?;
-        d.set_item("energy", rep.energy)?;
+        set_energy_and_contacts(&d, rep.energy, rep.contacts, n)?;
         d.set_item("pressure", rep.pressure)?;
         d.set_item("p_xy", rep.p_xy)?;
-        d.set_item("contacts", rep.contacts)?;
         d.set_item("max_speed", rep.max_speed)?;
-        Ok(d)
+        report(d)
     }
 
-    /// One force evaluation of the current state: a dict of `energy` (U),
-    /// `pressure`, `p_xy`, `contacts` (overlapping pairs), `strain` (total),
-    /// `gamma_dot` (dgamma/dt of this state in its ensemble) and
-    /// `max_speed`.
-    fn measure<'py>(&mut self, py: Python<'py>) -> PyResult<Bound<'py, PyDict>> {
+    /// One force evaluation of the current state: a dict of
+    /// `energy_per_particle` (U/N), `energy_total` (U), `pressure`, `p_xy`,
+    /// `contact_number` (z = 2 pairs / N), `contact_pairs`, `strain`
+    /// (total), `gamma_dot` (dgamma/dt of this state in its ensemble) and
+    /// `max_speed`: the names of `timeseries.csv`'s columns, and the same
+    /// bits as the row of a step that starts from this state.
+    fn measure<'py>(&mut self, py: Python<'py>) -> PyResult<Bound<'py, PyAny>> {
         let m = shearjam::dispatch::measure(&mut self.sys, &mut self.cells)
             .map_err(|e| PyRuntimeError::new_err(e.to_string()))?;
         let geom = self.sys.geometry();
         let d = PyDict::new(py);
-        d.set_item("energy", m.energy)?;
+        set_energy_and_contacts(&d, m.energy, m.contacts, self.sys.len())?;
         d.set_item("pressure", m.pressure(geom))?;
         d.set_item("p_xy", m.p_xy(geom))?;
-        d.set_item("contacts", m.contacts)?;
         d.set_item("strain", geom.total_strain())?;
         d.set_item("gamma_dot", m.gamma_dot)?;
         d.set_item("max_speed", m.max_speed)?;
-        Ok(d)
+        report(d)
     }
 
     /// Number of particles.
@@ -541,6 +628,8 @@ impl PySystem {
 #[pymodule]
 fn _shearjam(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(run_point, m)?)?;
+    m.add_function(wrap_pyfunction!(resume_point, m)?)?;
+    m.add_function(wrap_pyfunction!(cli_main, m)?)?;
     m.add_function(wrap_pyfunction!(resolve_config, m)?)?;
     m.add_function(wrap_pyfunction!(read_csv, m)?)?;
     m.add_function(wrap_pyfunction!(read_xyz, m)?)?;

@@ -141,8 +141,17 @@ def test_out_writes_the_cli_files(cli, tmp_path):
 
 
 def test_load_run_refuses_a_folder_without_a_summary(tmp_path):
-    with pytest.raises(FileNotFoundError, match="summary.json"):
+    with pytest.raises(FileNotFoundError, match="summary.json") as e:
         shearjam.load_run(tmp_path)
+    # No checkpoint either: nothing to resume.
+    assert "not a run folder" in str(e.value) and "resume" not in str(e.value)
+
+
+def test_load_run_of_a_missing_folder_says_so_and_not_to_resume(tmp_path):
+    missing = tmp_path / "no-such-run"
+    with pytest.raises(FileNotFoundError) as e:
+        shearjam.load_run(missing)
+    assert str(e.value) == "%s: no such folder" % missing
 
 
 # (keyword arguments, the same as --set arguments)

@@ -31,15 +31,18 @@ def test_steps_reproduce_the_runs_timeseries(cfg):
         assert bits(ts["time"][i]) == bits(sys.time)
         assert bits(ts["strain"][i]) == bits(m["strain"]) == bits(sys.strain)
         rep = sys.step()
-        row = dict(gamma_dot=rep["gamma_dot"], energy_per_particle=rep["energy"] * inv_n,
-                   pressure=rep["pressure"], p_xy=rep["p_xy"],
-                   contact_number=2.0 * rep["contacts"] * inv_n, max_speed=rep["max_speed"])
-        for k, v in row.items():
-            assert bits(ts[k][i]) == bits(v), "step %d: %s" % (i + 1, k)
+        # The report's names are the time series' columns, with its values.
+        for k in ["gamma_dot", "energy_per_particle", "pressure", "p_xy", "contact_number",
+                  "max_speed"]:
+            assert bits(ts[k][i]) == bits(rep[k]), "step %d: %s" % (i + 1, k)
+        assert bits(rep["energy_per_particle"]) == bits(rep["energy_total"] * inv_n)
+        assert bits(rep["contact_number"]) == bits(2.0 * rep["contact_pairs"] * inv_n)
+        assert isinstance(rep["contact_pairs"], int)
         # measure() before the step is the state the step started from,
         # bit for bit.
-        assert m["contacts"] == rep["contacts"]
-        for k in ["energy", "pressure", "p_xy", "max_speed"]:
+        assert m["contact_pairs"] == rep["contact_pairs"]
+        for k in ["energy_per_particle", "energy_total", "contact_number", "pressure", "p_xy",
+                  "max_speed"]:
             assert bits(m[k]) == bits(rep[k]), "step %d: measure()'s %s" % (i + 1, k)
         assert bits(m["gamma_dot"]) == bits(rep["gamma_dot_start"])
         if cfg.get("ensemble") == "rate":
@@ -71,13 +74,13 @@ def test_views_share_the_kernels_memory_and_are_read_only():
     pos = sys.positions
     assert pos.shape == (64, 2) and not np.shares_memory(pos, x)
     before = x.copy()
-    e0 = sys.measure()["energy"]
+    e0 = sys.measure()["energy_total"]
     sys.step(50)
     # The view shows the new state; the copy does not.
     assert not np.array_equal(x, before)
     assert_same_bits(x, sys.positions[:, 0], "x view")
     assert_same_bits(pos[:, 0], before, "copy")
-    assert sys.measure()["energy"] < e0  # a random packing relaxes
+    assert sys.measure()["energy_total"] < e0  # a random packing relaxes
     del sys
     assert np.isfinite(x).all()  # the view keeps the System alive
     radius = shearjam.System(n=16, rho=0.8).radius
@@ -115,4 +118,19 @@ def test_ctrl_c_stops_a_long_step_between_steps():
     before = sys.steps
     sys.step(2)
     assert sys.steps == before + 2
-    assert np.isfinite(sys.measure()["energy"])
+    assert np.isfinite(sys.measure()["energy_total"])
+
+
+def test_the_reports_names_say_per_particle_or_total():
+    sys = shearjam.System(n=64, rho=0.84, sigma=1e-3, seed=1)
+    for report in (sys.measure(), sys.step(3)):
+        assert isinstance(report, dict)
+        assert {"energy_per_particle", "energy_total", "contact_number",
+                "contact_pairs"} <= set(report)
+        # The names summary.json uses per particle are not totals here:
+        # asked for, they name what to ask instead.
+        for old, new in (("energy", "energy_per_particle"), ("contacts", "contact_number")):
+            assert old not in report
+            with pytest.raises(KeyError, match=new):
+                report[old]
+        assert report.get("energy") is None
