@@ -1,13 +1,13 @@
 //! The scaling-collapse fit (`shearjam analyze collapse`): recovery of known
 //! exponents from synthetic data made from a known scaling function with
-//! noise (`shearjam::analysis::synthetic`: two branches, f_- -> const and
+//! noise (`shearjam::collapse::synthetic`: two branches, f_- -> const and
 //! f_+ -> 0 at small z, both ~ z^(beta/Delta) at large z, 3% Gaussian noise on
 //! inv_eta, 5% on xi), the calibration of its error bars, and the command end
 //! to end with its exclusions and its refusals.
 
 use serde_json::Value;
-use shearjam::analysis::synthetic::{self, Truth};
-use shearjam::analysis::{analyze_collapse, FitOptions};
+use shearjam::collapse::synthetic::{self, Truth};
+use shearjam::collapse::{analyze_collapse, FitOptions};
 use shearjam::table::{CollapseFit, Estimate, Point};
 use std::path::Path;
 use std::process::{Command, Output, Stdio};

@@ -47,7 +47,7 @@ enum Command {
     /// Draw the paper's figures (SVG, PNG and their CSVs) from a sweep.
     Plot(PlotArgs),
     /// Analyse a sweep table: `analyze collapse` fits the scaling collapse.
-    Analyze(crate::analysis::AnalyzeArgs),
+    Analyze(crate::collapse::AnalyzeArgs),
     /// Sweeps: plan a grid of state points, run it (locally, as a Slurm array
     /// or with GNU parallel), and collect the results into one table.
     #[command(subcommand)]
@@ -293,7 +293,7 @@ fn execute(cli: Cli) -> u8 {
     match cli.command {
         Command::Run(args) => report(run_command(args)),
         Command::Plot(args) => report(plot_command(args).map(|_| Status::Done)),
-        Command::Analyze(args) => report(crate::analysis::command(args).map(|()| Status::Done)),
+        Command::Analyze(args) => report(crate::collapse::command(args).map(|()| Status::Done)),
         Command::Sweep(cmd) => report_code(sweep_command(cmd)),
         Command::Bench(args) => report(crate::bench::command(args).map(|()| Status::Done)),
         Command::Reproduce(args) => report(

@@ -4,10 +4,10 @@
 //! and analysis around the `no_std` kernel (`shearjam-kernel`). The `shearjam`
 //! binary is a thin wrapper around [`cli::main`].
 
-pub mod analysis;
 pub mod bench;
 pub mod checkpoint;
 pub mod cli;
+pub mod collapse;
 pub mod config;
 pub mod dispatch;
 pub mod error;

@@ -7,8 +7,8 @@
 //! and what differs and why, on one page. Running the command again continues
 //! an interrupted reproduction where it stopped.
 
-use crate::analysis::{self, FitOptions};
 use crate::checkpoint::write_atomic;
+use crate::collapse::{self, FitOptions};
 use crate::error::RunError;
 use crate::plot;
 use crate::run::Status;
@@ -322,7 +322,7 @@ pub fn command(args: ReproduceArgs, stop: &StopFlag) -> Result<Status> {
         bootstrap: if name == "tiny" { 8 } else { 100 },
         ..FitOptions::default()
     };
-    let analysis = analysis::analyze_collapse(&points, &opts);
+    let analysis = collapse::analyze_collapse(&points, &opts);
     let fit = analysis.as_ref().ok().map(|a| a.fit.clone());
     if let Some(f) = &fit {
         let json = serde_json::to_string_pretty(f)? + "\n";
@@ -382,7 +382,7 @@ struct ReportInput<'a> {
     out: &'a Path,
     points: &'a [table::Point],
     failed: usize,
-    analysis: &'a Result<analysis::CollapseAnalysis>,
+    analysis: &'a Result<collapse::CollapseAnalysis>,
     plots: &'a Result<plot::PlotReport>,
     /// The total strain each flowing point ran to, sorted.
     strains: &'a [f64],
@@ -513,7 +513,7 @@ fn render_report(r: &ReportInput) -> String {
                 f.excluded.len(),
                 f.n_bootstrap
             );
-            let _ = writeln!(s, "```\n{}```\n", analysis::report(a, r.points));
+            let _ = writeln!(s, "```\n{}```\n", collapse::report(a, r.points));
         }
         Err(e) => {
             let _ = writeln!(s, "The collapse fit failed: {e:#}\n");

@@ -13,7 +13,7 @@
 //! - jammed points and points without a positive `inv_eta` never are (they are
 //!   counted in the notes);
 //! - rows that repeat a state point (other seeds) are drawn once, averaged
-//!   as the fit averages them ([`crate::analysis::average_seeds`]);
+//!   as the fit averages them ([`crate::collapse::average_seeds`]);
 //! - Figs. 2, 3 and 4 use, at each density, the fit's main N there: the
 //!   largest N with at least half the most drawable points (the paper's
 //!   one N per density, "large enough that finite size effects are
@@ -80,7 +80,7 @@ pub fn plot_figures(
         let (d, rest): (Vec<&Point>, Vec<&Point>) = points.iter().partition(|p| is_drawable(p));
         (d, rest.into_iter().cloned().collect())
     };
-    let (averaged, merged) = crate::analysis::average_seeds(&drawable);
+    let (averaged, merged) = crate::collapse::average_seeds(&drawable);
     shown.extend(averaged);
     shown.sort_by_key(|p| p.index);
     if !merged.is_empty() {
@@ -263,7 +263,7 @@ impl<'a> Data<'a> {
     /// At each density, the drawable points of its main N (the largest N
     /// with at least half the most points there: the fit's rule).
     fn main_n_per_rho(&self) -> Vec<&'a Point> {
-        let best = crate::analysis::main_n_per_rho(&self.drawable);
+        let best = crate::collapse::main_n_per_rho(&self.drawable);
         self.drawable
             .iter()
             .copied()
