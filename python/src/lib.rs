@@ -1,10 +1,13 @@
 //! `shearjam._shearjam`: the compiled half of the Python package `shearjam`.
 //!
 //! It holds what needs the host crate: a run of one state point through the
-//! code of `shearjam run` ([`run`]), the kernel for a loop of one's own
-//! ([`PySystem`]), and exact readers of the files a run writes
-//! ([`read_csv`], [`read_xyz`]). The Python half (`shearjam/__init__.py`)
-//! builds the result objects and reads sweeps.
+//! code of `shearjam run` ([`run_point`]) and of `shearjam run --resume`
+//! ([`resume_point`]), the whole command line for the package's `shearjam`
+//! command ([`cli_main`], the host's `cli::main_with_args`), the kernel for
+//! a loop of one's own ([`PySystem`]), and exact readers of the files a run
+//! writes ([`read_csv`], [`read_xyz`]). The Python half (`shearjam/`)
+//! builds the result objects, reads sweeps and is the command's entry point
+//! (`shearjam/_cli.py`).
 //!
 //! Configuration keys arrive as a dict and become a TOML table that goes
 //! through [`shearjam::config::resolve`], the function the CLI's file and
