@@ -201,11 +201,12 @@ def test_ctrl_c_stops_the_run_with_a_checkpoint(tmp_path):
     timer.start()
     t0 = time.monotonic()
     try:
-        with pytest.raises(KeyboardInterrupt):
+        with pytest.raises(KeyboardInterrupt) as e:
             shearjam.run(out=tmp_path / "long", n=1024, strain=200.0, allow_long=True)
     finally:
         timer.cancel()
     assert time.monotonic() - t0 < 20
+    assert "checkpoint written in %s" % (tmp_path / "long") in str(e.value)
     assert (tmp_path / "long" / "checkpoint").exists()
     assert not (tmp_path / "long" / "summary.json").exists()
 
