@@ -936,3 +936,70 @@ fn links_planted_in_a_run_folder_are_never_written_through() {
     assert!(!std::fs::symlink_metadata(out.join("checkpoint.tmp"))
         .is_ok_and(|m| m.file_type().is_symlink()));
 }
+
+/// A start file with two disks on one spot was accepted: their force has
+/// no direction there, the pair never separated, and the step fell to
+/// ~5e-8 (a day's run, gigabytes written). Such a pair is refused before
+/// anything is written, naming both disks, also when the two are images of
+/// each other across the sheared boundary; a heavy but physical overlap
+/// runs.
+#[test]
+fn a_start_file_with_two_disks_on_one_spot_is_refused() {
+    let tmp = tempfile::tempdir().unwrap();
+    let d = tmp.path();
+    let grid = grid_file(d, "grid.xyz", 16, 7.0);
+    let base = xyz::read_xyz(&grid).unwrap();
+    let shifted = |name: &str, edit: &dyn Fn(&mut Snapshot)| {
+        let mut s = base.clone();
+        edit(&mut s);
+        let p = d.join(name);
+        xyz::save_xyz(&p, &s).unwrap();
+        p
+    };
+    let same = shifted("same.xyz", &|s| {
+        s.x[5] = s.x[2];
+        s.y[5] = s.y[2];
+    });
+    // Disk 3 just below the top edge, disk 9 just above the bottom one at
+    // the same reduced x (lab x = x + gamma y): one spot, seen through the
+    // Lees-Edwards image, which is offset by gamma * ly.
+    let across = shifted("across.xyz", &|s| {
+        s.gamma = 0.25;
+        s.y[3] = s.ly - 1e-9;
+        s.y[9] = 1e-9;
+        s.x[9] = s.x[3];
+    });
+    for (file, words) in [
+        (&same, ["particles 2 and 5"]),
+        (&across, ["particles 3 and 9"]),
+    ] {
+        let out = d.join(format!(
+            "out-{}",
+            file.file_stem().unwrap().to_str().unwrap()
+        ));
+        let set = format!("init={}", file.display());
+        let o = run_sets(&out, &[&set, "strain=0.01", "transient=0"]);
+        assert_refused(
+            &o,
+            &file.display().to_string(),
+            &[words[0], "contact distance"],
+        );
+        assert!(
+            !out.exists(),
+            "{}: the refused run made its folder",
+            file.display()
+        );
+    }
+    let heavy = shifted("heavy.xyz", &|s| {
+        s.x[5] = s.x[4] + 0.3;
+        s.y[5] = s.y[4];
+    });
+    let out = d.join("out-heavy");
+    let set = format!("init={}", heavy.display());
+    let o = run_sets(&out, &[&set, "strain=0.01", "transient=0"]);
+    assert!(
+        o.status.success(),
+        "a physical overlap is refused: {}",
+        stderr(&o)
+    );
+}

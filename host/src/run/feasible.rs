@@ -52,6 +52,52 @@ pub(super) fn check_start_strain(cfg: &RunConfig, init: &str, strain: f64) -> Re
     .into())
 }
 
+/// Two disks of a start file closer than this fraction of their contact
+/// distance are refused: at `r = 0` their force has no direction (it is
+/// zero, so nothing separates them), and near it the tangential stiffness
+/// `d / r` drives the stable time step towards zero (a pair on one spot
+/// took it to 5e-8). Physical packings stay far from it: at this bound a
+/// pair overlaps by 99.9 % of its contact distance.
+pub const COINCIDENT: f64 = 1e-3;
+
+/// Refuses a start file (`init` names it) with two disks closer than
+/// [`COINCIDENT`] of their contact distance, naming the first such pair.
+/// A sweep over the disks sorted by `y` compares each with those less
+/// than the largest such distance above it (the periodic box's top band
+/// with the bottom's), by the Lees-Edwards minimum image: O(N log N).
+pub(super) fn check_start_pairs(init: &str, s: &crate::io::gsd::Snapshot) -> Result<()> {
+    let n = s.x.len();
+    let Ok(geom) = shearjam_kernel::LeesEdwards::new(s.lx, s.ly, s.gamma) else {
+        return Ok(()); // the box is refused elsewhere, with its own message
+    };
+    let reach = COINCIDENT * 2.0 * s.radius.iter().fold(0.0f64, |m, &r| m.max(r));
+    let y: Vec<f64> = s.y.iter().map(|&v| geom.wrap_y(v)).collect();
+    let mut order: Vec<usize> = (0..n).collect();
+    order.sort_by(|&a, &b| y[a].total_cmp(&y[b]));
+    for (k, &i) in order.iter().enumerate() {
+        for step in 1..n {
+            let j = order[(k + step) % n];
+            if (y[j] - y[i]).rem_euclid(s.ly) >= reach {
+                break;
+            }
+            let (dx, dy) = geom.separation(s.x[i], s.y[i], s.x[j], s.y[j]);
+            let r = dx.hypot(dy);
+            let contact = s.radius[i] + s.radius[j];
+            if r < COINCIDENT * contact {
+                let (a, b) = (i.min(j), i.max(j));
+                return Err(RunError::Input(format!(
+                    "init = \"{init}\": particles {a} and {b} are {} apart, closer than {} of their contact distance {} (their force has no direction there and the time step would collapse): move one of them",
+                    sci(r),
+                    num(COINCIDENT),
+                    num(contact)
+                ))
+                .into());
+            }
+        }
+    }
+    Ok(())
+}
+
 /// `x` in its shortest exact form, or as `1e-12` where that is long.
 fn sci(x: f64) -> String {
     let plain = num(x);

@@ -295,6 +295,7 @@ pub(super) fn initial_state_from(cfg: &RunConfig, init_at: Option<&Path>) -> Res
         Some(init) => {
             let snap = read_init(init_at.unwrap_or(init.path()))?;
             super::feasible::check_start_strain(cfg, init.as_str(), snap.strain)?;
+            super::feasible::check_start_pairs(init.as_str(), &snap)?;
             snap
         }
         None => {
