@@ -638,9 +638,10 @@ def cmd_export(args):
 
 # cost of one CG iteration (Hessian-vector product over the contact list, block
 # Jacobi, vector operations) in force evaluations, measured by
-# host/examples/cg_cost.rs against the program's ROS2 step in the same minute
-# (0.23 of a ROS2 step at N = 1024; a ROS2 step is 2.7 force evaluations)
-CG_UNITS_MEASURED = 0.6
+# host/examples/cg_cost.rs against the program's ROS2 step: 153,000 against
+# 571,000 instructions (callgrind, two run lengths subtracted) at N = 1024,
+# 0.27 of a ROS2 step; a ROS2 step is 2.7 force evaluations
+CG_UNITS_MEASURED = 0.7
 ROS2_UNITS = 2.7
 
 

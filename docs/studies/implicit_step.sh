@@ -99,6 +99,13 @@ tables() {
     python3 -c "import json; print('program us per ROS2 step', ($t1 - $t0) / json.load(open('tcost/summary.json'))['steps'] * 1e6)"
     ./cg_cost net_n1024.txt 3 10000
   done
+  # the same in instructions (load-independent): two run lengths each, subtracted
+  for r in 2000 4000; do valgrind --tool=callgrind --callgrind-out-file=cg_$r.out ./cg_cost net_n1024.txt 3 $r cg 2>&1 | grep Collected; done
+  for T in 200 400; do
+    rm -rf vg$T
+    valgrind --tool=callgrind --callgrind-out-file=prog_$T.out $B run -q --out vg$T --set init=s1e-5_n1024_rho0.83_seg2/final.xyz --set sigma=1e-5 --set time=$T --set transient=0 --set frame_every=0 2>&1 | grep Collected
+    python3 -c "import json; print('steps', json.load(open('vg$T/summary.json'))['steps'])"
+  done
 }
 
 "$@"

@@ -8,7 +8,9 @@
 //! Standard library only, so it builds without the workspace:
 //! `rustc -C opt-level=3 -C target-cpu=native host/examples/cg_cost.rs -o /tmp/cg_cost`
 //! (or `cargo run --release --example cg_cost -- FILE DT REPS`).
-//! Prints microseconds per Hessian-vector product and per CG iteration.
+//! Prints microseconds per Hessian-vector product and per CG iteration;
+//! a fifth argument `hvp` or `cg` runs only that loop (for instruction
+//! counts under `perf stat` or `valgrind`, two run lengths subtracted).
 
 use std::time::Instant;
 
@@ -83,6 +85,13 @@ fn main() {
     let net = read(&args[1]);
     let dt: f64 = args.get(2).map(|s| s.parse().unwrap()).unwrap_or(3.0);
     let reps: usize = args.get(3).map(|s| s.parse().unwrap()).unwrap_or(20000);
+    // "hvp" or "cg" times only that loop (for instruction counts); default both
+    let mode = args.get(4).map(String::as_str).unwrap_or("both");
+    let (reps_hvp, reps_cg) = match mode {
+        "hvp" => (reps, 0),
+        "cg" => (0, reps),
+        _ => (reps, reps),
+    };
     let c = (1.0 + std::f64::consts::FRAC_1_SQRT_2) * dt;
     let n = net.n;
     let m = 2 * n + 1;
@@ -123,11 +132,11 @@ fn main() {
     let mut out = vec![0.0; m];
     // Hessian-vector products alone
     let t0 = Instant::now();
-    for _ in 0..reps {
+    for _ in 0..reps_hvp {
         apply(&net, c, &b, &mut out);
         b[0] += 1e-300 * out[1];
     }
-    let hvp = t0.elapsed().as_secs_f64() / reps as f64;
+    let hvp = t0.elapsed().as_secs_f64() / reps_hvp.max(1) as f64;
     // CG iterations (restarted every 50)
     let (mut x, mut r, mut z, mut p, mut ap) = (
         vec![0.0; m],
@@ -138,7 +147,7 @@ fn main() {
     );
     let mut it = 0;
     let t1 = Instant::now();
-    while it < reps {
+    while it < reps_cg {
         x.iter_mut().for_each(|v| *v = 0.0);
         r.copy_from_slice(&b);
         precond(&r, &mut z);
@@ -161,7 +170,7 @@ fn main() {
             it += 1;
         }
     }
-    let cg = t1.elapsed().as_secs_f64() / it as f64;
+    let cg = t1.elapsed().as_secs_f64() / it.max(1) as f64;
     println!(
         "{{\"n\": {}, \"contacts\": {}, \"dt\": {}, \"hvp_us\": {:.3}, \"cg_iteration_us\": {:.3}, \"x0\": {:.3e}}}",
         n,
