@@ -13,7 +13,6 @@
 use crate::error::RunError;
 use crate::neighbours::{HostList, Layout};
 use anyhow::{bail, Context, Result};
-use clap::Args;
 use rand_core::SeedableRng;
 use rand_pcg::Pcg64;
 use shearjam_kernel::{
@@ -28,47 +27,34 @@ use std::time::Instant;
 /// The LAMMPS input (a copy of the peer script's).
 const LAMMPS_INPUT: &str = include_str!("../../benches/lammps/in.shear");
 
-/// Arguments of `shearjam bench`.
-#[derive(Args, Debug)]
-pub struct BenchArgs {
-    /// Particle counts, comma separated.
-    #[arg(long, value_delimiter = ',', default_value = "1024,16384")]
-    n: Vec<usize>,
-    /// Scalar types to time, comma separated (f64, f32).
-    #[arg(long, value_delimiter = ',', default_value = "f64")]
-    scalar: Vec<String>,
-    /// Force loops to time, comma separated: auto (what a run of that N
-    /// uses), rows (pair pass and gather in rows of 8, which threads need)
-    /// and half (the half list's own loop).
-    #[arg(long, value_delimiter = ',', default_value = "auto")]
-    layout: Vec<String>,
-    /// Thread counts to time one run on, comma separated (rows only).
-    #[arg(long, value_delimiter = ',', default_value = "1")]
-    threads: Vec<usize>,
-    /// Seconds per timed run (each code, each repeat).
-    #[arg(long, default_value_t = 1.5)]
-    seconds: f64,
-    /// Times each measurement is repeated, alternating the codes.
-    #[arg(long, default_value_t = 3)]
-    repeat: usize,
-    /// Time step (both codes).
-    #[arg(long, default_value_t = 0.1)]
-    dt: f64,
-    /// Strain rate (both codes).
-    #[arg(long, default_value_t = 1e-4)]
-    rate: f64,
-    /// Also run LAMMPS (`lmp` on the PATH, or --lmp).
-    #[arg(long)]
-    lammps: bool,
+/// What `shearjam bench` times: every combination of the lists, each
+/// checked by [`command`] before anything runs.
+#[derive(Clone, Debug, PartialEq)]
+pub struct BenchOptions {
+    /// Particle counts (16 to 4194304).
+    pub n: Vec<usize>,
+    /// Scalar types: `f64`, `f32`.
+    pub scalar: Vec<String>,
+    /// Force loops: `auto` (what a run of that N uses), `rows`, `half`.
+    pub layout: Vec<String>,
+    /// Thread counts of one run (rows only; 1 to 256).
+    pub threads: Vec<usize>,
+    /// Seconds per timed run, each code, each repeat ((0, 600]).
+    pub seconds: f64,
+    /// Times each measurement is repeated, alternating the codes (1 to 100).
+    pub repeat: usize,
+    /// Time step, both codes ((0, 0.5]).
+    pub dt: f64,
+    /// Strain rate, both codes ([-1, 1]).
+    pub rate: f64,
+    /// Also run LAMMPS, as `lmp`.
+    pub lammps: bool,
     /// The LAMMPS executable.
-    #[arg(long, value_name = "PATH", default_value = "lmp")]
-    lmp: PathBuf,
+    pub lmp: PathBuf,
     /// Write the measurements as CSV here.
-    #[arg(long, value_name = "FILE")]
-    csv: Option<PathBuf>,
+    pub csv: Option<PathBuf>,
     /// Draw particle-steps/s against N (SVG and PNG) into this directory.
-    #[arg(long, value_name = "DIR")]
-    plot: Option<PathBuf>,
+    pub plot: Option<PathBuf>,
 }
 
 /// One timed run.
@@ -285,8 +271,10 @@ pub fn machine() -> String {
     format!("{model}, {}", crate::dispatch::isa())
 }
 
-/// `shearjam bench`.
-pub fn command(args: BenchArgs) -> Result<()> {
+/// The options' ranges, in the order of the flags: an input error naming
+/// the first bad value and what is accepted. Returns the force loops asked
+/// for (`None`: auto).
+fn check(args: &BenchOptions) -> Result<Vec<Option<Layout>>> {
     for &n in &args.n {
         if !(16..=1 << 22).contains(&n) {
             return Err(RunError::Input(format!(
@@ -324,26 +312,6 @@ pub fn command(args: BenchArgs) -> Result<()> {
             .into());
         }
     }
-    let variants_for = |n: usize| {
-        let mut variants = Vec::new();
-        for s in &args.scalar {
-            for layout in &layouts {
-                let layout = layout.unwrap_or_else(|| crate::neighbours::layout_for(n));
-                for &threads in &args.threads {
-                    let threads = if layout == Layout::Half { 1 } else { threads };
-                    let v = Variant {
-                        scalar: s.clone(),
-                        layout,
-                        threads,
-                    };
-                    if !variants.contains(&v) {
-                        variants.push(v);
-                    }
-                }
-            }
-        }
-        variants
-    };
     if !(args.seconds > 0.0 && args.seconds <= 600.0) {
         return Err(RunError::Input(format!(
             "--seconds {} is out of range: accepted (0, 600]",
@@ -372,6 +340,33 @@ pub fn command(args: BenchArgs) -> Result<()> {
         ))
         .into());
     }
+    Ok(layouts)
+}
+
+/// `shearjam bench`: checks the options, times every variant at every N
+/// (and LAMMPS), prints the table and writes the CSV and the plot asked for.
+pub fn command(args: &BenchOptions) -> Result<()> {
+    let layouts = check(args)?;
+    let variants_for = |n: usize| {
+        let mut variants = Vec::new();
+        for s in &args.scalar {
+            for layout in &layouts {
+                let layout = layout.unwrap_or_else(|| crate::neighbours::layout_for(n));
+                for &threads in &args.threads {
+                    let threads = if layout == Layout::Half { 1 } else { threads };
+                    let v = Variant {
+                        scalar: s.clone(),
+                        layout,
+                        threads,
+                    };
+                    if !variants.contains(&v) {
+                        variants.push(v);
+                    }
+                }
+            }
+        }
+        variants
+    };
     crate::outln!(
         "shearjam bench: rho 0.84, harmonic, rate {:e}, dt {}, skin 0.3, {} repeats; {}",
         args.rate,

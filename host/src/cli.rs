@@ -12,8 +12,11 @@
 //! more, 4: nothing failed, but some selected points were being run by
 //! another process and are not complete yet (that process finishes them).
 
+use crate::bench::BenchOptions;
+use crate::collapse::{FitOptions, LocalFit};
 use crate::config;
 use crate::error::{self, RunError};
+use crate::reproduce::Reproduction;
 use crate::run::{self, RunOptions, Status};
 use crate::signals;
 use crate::sweep;
@@ -47,17 +50,17 @@ enum Command {
     /// Draw the paper's figures (SVG, PNG and their CSVs) from a sweep.
     Plot(PlotArgs),
     /// Analyse a sweep table: `analyze collapse` fits the scaling collapse.
-    Analyze(crate::collapse::AnalyzeArgs),
+    Analyze(AnalyzeArgs),
     /// Sweeps: plan a grid of state points, run it (locally, as a Slurm array
     /// or with GNU parallel), and collect the results into one table.
     #[command(subcommand)]
     Sweep(SweepCommand),
     /// The paper's result in one command: a built-in sweep, the collapse fit,
     /// the figures and DIR/report.md (--quick: a few minutes on 2 cores).
-    Reproduce(crate::reproduce::ReproduceArgs),
+    Reproduce(ReproduceArgs),
     /// Time the Heun step (particle-steps per second) against LAMMPS on the
     /// same work (--lammps), alternating the two; prints both and the ratio.
-    Bench(crate::bench::BenchArgs),
+    Bench(BenchArgs),
 }
 
 #[derive(Args, Debug)]
@@ -233,6 +236,184 @@ fn parse_threads(s: &str) -> Result<usize, String> {
     }
 }
 
+/// `shearjam analyze ...`
+#[derive(Args, Debug)]
+struct AnalyzeArgs {
+    #[command(subcommand)]
+    command: AnalyzeCommand,
+}
+
+#[derive(Subcommand, Debug)]
+enum AnalyzeCommand {
+    /// Fit rho_c, beta, Delta (and nu) to a sweep table by a collapse-quality
+    /// measure, with bootstrap errors.
+    Collapse(CollapseArgs),
+}
+
+/// `--rho-c-range A,B`: two numbers, `A < B`.
+fn parse_range(s: &str) -> std::result::Result<(f64, f64), String> {
+    let (a, b) = s
+        .split_once(',')
+        .ok_or_else(|| format!("{s:?}: expected A,B"))?;
+    let a: f64 = a
+        .trim()
+        .parse()
+        .map_err(|_| format!("{a:?} is not a number"))?;
+    let b: f64 = b
+        .trim()
+        .parse()
+        .map_err(|_| format!("{b:?} is not a number"))?;
+    if !(a.is_finite() && b.is_finite() && a < b) {
+        return Err(format!("{s:?}: needs A < B"));
+    }
+    Ok((a, b))
+}
+
+#[derive(Args, Debug)]
+struct CollapseArgs {
+    /// The sweep table (CSV, as `shearjam sweep collect` writes it).
+    table: PathBuf,
+    /// Write the fit as JSON here.
+    #[arg(long, value_name = "FIT.json")]
+    out: Option<PathBuf>,
+    /// Search rho_c only in [A, B] (default: the range of the usable densities).
+    #[arg(long, value_name = "A,B", value_parser = parse_range)]
+    rho_c_range: Option<(f64, f64)>,
+    /// Bootstrap replicates for the errors.
+    #[arg(long, default_value_t = 100, value_name = "K")]
+    bootstrap: usize,
+    /// Seed of the bootstrap.
+    #[arg(long, default_value_t = 1, value_name = "S")]
+    seed: u64,
+    /// Leave out points with sigma above this.
+    #[arg(long, value_name = "SIGMA")]
+    sigma_max: Option<f64>,
+    /// Use only points with |rho - rho_c| below this.
+    #[arg(long, value_name = "W")]
+    rho_window: Option<f64>,
+    /// Fewest fraction of points that must overlap another density.
+    #[arg(long, default_value_t = 0.6, value_name = "F")]
+    min_overlap: f64,
+    /// Interpolation of the other densities' curves.
+    #[arg(long, value_enum, default_value_t = LocalFit::Cubic)]
+    local: LocalFit,
+}
+
+impl CollapseArgs {
+    /// The fit's options: these flags, the rest at their defaults.
+    fn options(&self) -> FitOptions {
+        FitOptions {
+            rho_c_range: self.rho_c_range,
+            bootstrap: self.bootstrap,
+            seed: self.seed,
+            sigma_max: self.sigma_max,
+            rho_window: self.rho_window,
+            min_overlap: self.min_overlap,
+            local: self.local,
+            ..FitOptions::default()
+        }
+    }
+}
+
+/// `shearjam reproduce` arguments.
+#[derive(Args, Debug)]
+struct ReproduceArgs {
+    /// Where the sweep, the table, the fit, the figures and report.md go.
+    #[arg(long, value_name = "DIR")]
+    out: PathBuf,
+    /// The quick preset: a few minutes on 2 cores (N = 256).
+    #[arg(long)]
+    quick: bool,
+    /// A preset by name: quick, full, or tiny (seconds; for tests).
+    #[arg(long, value_name = "NAME", conflicts_with = "quick")]
+    preset: Option<String>,
+    /// Worker threads (default: all cores).
+    #[arg(long, value_name = "J")]
+    jobs: Option<usize>,
+    /// The seed of every state point's random start (default 1, the
+    /// presets'); another seed repeats the reproduction independently.
+    #[arg(long, value_name = "SEED")]
+    seed: Option<u64>,
+}
+
+impl ReproduceArgs {
+    /// The request: `--quick` is `--preset quick`.
+    fn reproduction(&self) -> Reproduction<'_> {
+        Reproduction {
+            out: &self.out,
+            preset: match (&self.preset, self.quick) {
+                (Some(p), _) => Some(p.as_str()),
+                (None, true) => Some("quick"),
+                (None, false) => None,
+            },
+            jobs: self.jobs,
+            seed: self.seed,
+        }
+    }
+}
+
+/// Arguments of `shearjam bench`.
+#[derive(Args, Debug)]
+struct BenchArgs {
+    /// Particle counts, comma separated.
+    #[arg(long, value_delimiter = ',', default_value = "1024,16384")]
+    n: Vec<usize>,
+    /// Scalar types to time, comma separated (f64, f32).
+    #[arg(long, value_delimiter = ',', default_value = "f64")]
+    scalar: Vec<String>,
+    /// Force loops to time, comma separated: auto (what a run of that N
+    /// uses), rows (pair pass and gather in rows of 8, which threads need)
+    /// and half (the half list's own loop).
+    #[arg(long, value_delimiter = ',', default_value = "auto")]
+    layout: Vec<String>,
+    /// Thread counts to time one run on, comma separated (rows only).
+    #[arg(long, value_delimiter = ',', default_value = "1")]
+    threads: Vec<usize>,
+    /// Seconds per timed run (each code, each repeat).
+    #[arg(long, default_value_t = 1.5)]
+    seconds: f64,
+    /// Times each measurement is repeated, alternating the codes.
+    #[arg(long, default_value_t = 3)]
+    repeat: usize,
+    /// Time step (both codes).
+    #[arg(long, default_value_t = 0.1)]
+    dt: f64,
+    /// Strain rate (both codes).
+    #[arg(long, default_value_t = 1e-4)]
+    rate: f64,
+    /// Also run LAMMPS (`lmp` on the PATH, or --lmp).
+    #[arg(long)]
+    lammps: bool,
+    /// The LAMMPS executable.
+    #[arg(long, value_name = "PATH", default_value = "lmp")]
+    lmp: PathBuf,
+    /// Write the measurements as CSV here.
+    #[arg(long, value_name = "FILE")]
+    csv: Option<PathBuf>,
+    /// Draw particle-steps/s against N (SVG and PNG) into this directory.
+    #[arg(long, value_name = "DIR")]
+    plot: Option<PathBuf>,
+}
+
+impl From<BenchArgs> for BenchOptions {
+    fn from(a: BenchArgs) -> Self {
+        BenchOptions {
+            n: a.n,
+            scalar: a.scalar,
+            layout: a.layout,
+            threads: a.threads,
+            seconds: a.seconds,
+            repeat: a.repeat,
+            dt: a.dt,
+            rate: a.rate,
+            lammps: a.lammps,
+            lmp: a.lmp,
+            csv: a.csv,
+            plot: a.plot,
+        }
+    }
+}
+
 /// Parses the arguments, runs, and maps the outcome to an exit code. A
 /// panic (a bug) is a failure too: exit code 1 after the panic's message.
 pub fn main() -> ExitCode {
@@ -293,14 +474,24 @@ fn execute(cli: Cli) -> u8 {
     match cli.command {
         Command::Run(args) => report(run_command(args)),
         Command::Plot(args) => report(plot_command(args).map(|_| Status::Done)),
-        Command::Analyze(args) => report(crate::collapse::command(args).map(|()| Status::Done)),
+        Command::Analyze(args) => report(analyze_command(args).map(|()| Status::Done)),
         Command::Sweep(cmd) => report_code(sweep_command(cmd)),
-        Command::Bench(args) => report(crate::bench::command(args).map(|()| Status::Done)),
+        Command::Bench(args) => {
+            report(crate::bench::command(&BenchOptions::from(args)).map(|()| Status::Done))
+        }
         Command::Reproduce(args) => report(
             signals::install()
                 .map_err(anyhow::Error::from)
-                .and_then(|stop| crate::reproduce::command(args, &stop)),
+                .and_then(|stop| crate::reproduce::command(&args.reproduction(), &stop)),
         ),
+    }
+}
+
+fn analyze_command(args: AnalyzeArgs) -> anyhow::Result<()> {
+    match args.command {
+        AnalyzeCommand::Collapse(a) => {
+            crate::collapse::command(&a.table, a.out.as_deref(), &a.options())
+        }
     }
 }
 
@@ -528,5 +719,18 @@ fn report_error(e: anyhow::Error) -> u8 {
     } else {
         eprintln!("error: {}", error::one_line(&e));
         EXIT_FAILURE
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn parse_range_accepts_a_comma_pair() {
+        assert_eq!(parse_range("0.83,0.85"), Ok((0.83, 0.85)));
+        assert!(parse_range("0.85,0.83").is_err());
+        assert!(parse_range("0.85").is_err());
+        assert!(parse_range("a,b").is_err());
     }
 }

@@ -16,29 +16,21 @@ use crate::signals::StopFlag;
 use crate::sweep::{self, Selection};
 use crate::table::{self, CollapseFit, Estimate};
 use anyhow::{Context, Result};
-use clap::Args;
 use std::fmt::Write as _;
 use std::path::{Path, PathBuf};
 use std::time::Instant;
 
-/// `shearjam reproduce` arguments.
-#[derive(Args, Debug)]
-pub struct ReproduceArgs {
+/// What `shearjam reproduce` is asked for.
+#[derive(Clone, Debug, PartialEq, Eq)]
+pub struct Reproduction<'a> {
     /// Where the sweep, the table, the fit, the figures and report.md go.
-    #[arg(long, value_name = "DIR")]
-    pub out: PathBuf,
-    /// The quick preset: a few minutes on 2 cores (N = 256).
-    #[arg(long)]
-    pub quick: bool,
-    /// A preset by name: quick, full, or tiny (seconds; for tests).
-    #[arg(long, value_name = "NAME", conflicts_with = "quick")]
-    pub preset: Option<String>,
-    /// Worker threads (default: all cores).
-    #[arg(long, value_name = "J")]
+    pub out: &'a Path,
+    /// The preset by name: quick, full or tiny (`None`: full).
+    pub preset: Option<&'a str>,
+    /// Worker threads (`None`: all cores).
     pub jobs: Option<usize>,
-    /// The seed of every state point's random start (default 1, the
-    /// presets'); another seed repeats the reproduction independently.
-    #[arg(long, value_name = "SEED")]
+    /// The seed of every state point's random start (`None`: 1, the
+    /// presets').
     pub seed: Option<u64>,
 }
 
@@ -213,13 +205,8 @@ const LATER_WORK: &str = "[a] P. Olsson and S. Teitel, Phys. Rev. E 83, 030302(R
      rate; checked in its abstract). \"checked\": read in the source; \"not checked\": \
      quoted from memory of the source or from others, not confirmed against its text.";
 
-fn preset(args: &ReproduceArgs) -> Result<(&'static str, &'static str)> {
-    let name = match (&args.preset, args.quick) {
-        (Some(p), _) => p.as_str(),
-        (None, true) => "quick",
-        (None, false) => "full",
-    };
-    match name {
+fn preset(name: Option<&str>) -> Result<(&'static str, &'static str)> {
+    match name.unwrap_or("full") {
         "quick" => Ok(("quick", QUICK)),
         "full" => Ok(("full", FULL)),
         "tiny" => Ok(("tiny", TINY)),
@@ -255,9 +242,9 @@ const MAX_SEED: u64 = i64::MAX as u64;
 
 /// Runs the whole pipeline; returns `Interrupted` when a signal stopped it
 /// (run the same command again to continue).
-pub fn command(args: ReproduceArgs, stop: &StopFlag) -> Result<Status> {
+pub fn command(args: &Reproduction, stop: &StopFlag) -> Result<Status> {
     let started = Instant::now();
-    let (name, text) = preset(&args)?;
+    let (name, text) = preset(args.preset)?;
     // Every argument is checked before anything is written.
     if args.jobs == Some(0) {
         return Err(RunError::Input("--jobs 0: accepted 1 or more".into()).into());
@@ -267,7 +254,7 @@ pub fn command(args: ReproduceArgs, stop: &StopFlag) -> Result<Status> {
     }
     let text = with_seed(text, args.seed);
     let text = text.as_str();
-    let out = &args.out;
+    let out = args.out;
     let sweep_file = out.join("reproduce.toml");
     // The one `--out` rule: a new or empty folder, or one that holds a
     // reproduction (its `reproduce.toml`, as this command writes it), which
@@ -277,6 +264,9 @@ pub fn command(args: ReproduceArgs, stop: &StopFlag) -> Result<Status> {
         crate::folder::require_new_or_empty(out, "--out")?;
     }
     std::fs::create_dir_all(out).with_context(|| format!("cannot create {}", out.display()))?;
+    // One reproduction writes into its folder at a time (its report and
+    // figures, reproduce.seconds); the points have their own locks.
+    let _lock = crate::folder::lock_folder(out, "reproducing into this folder")?;
     match crate::io::bounded::read_regular_text(&sweep_file, crate::io::bounded::MAX_TEXT_BYTES) {
         Ok(old) if old != text => {
             return Err(RunError::Input(format!(

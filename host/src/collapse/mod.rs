@@ -17,7 +17,7 @@
 //!   largest stress;
 //! - `judge`: whether the data determine the fit;
 //! - [`report`]: the human-readable report;
-//! - `command`: `shearjam analyze collapse`;
+//! - `command`: `shearjam analyze collapse` over a table file;
 //! - [`synthetic`]: tables of known exponents, for tests.
 
 mod bootstrap;
@@ -32,7 +32,7 @@ pub mod synthetic;
 mod tests;
 mod window;
 
-pub use command::{command, AnalyzeArgs, MAX_BOOTSTRAP};
+pub use command::{command, MAX_BOOTSTRAP};
 pub use judge::DETERMINED_MAX_ERR;
 pub use measure::{scaled, scaled_xi, RHO_C_FADE};
 pub use report::report;
