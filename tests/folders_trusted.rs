@@ -311,3 +311,79 @@ fn a_sweep_point_refuses_a_start_file_changed_since_the_plan() {
     );
     assert!(!point.join("timeseries.csv").exists());
 }
+
+/// Holds `dir`'s lock as a running shearjam process would (`flock` on the
+/// folder itself) until dropped.
+fn hold_lock(dir: &Path) -> std::fs::File {
+    use std::os::unix::io::AsRawFd;
+    let f = std::fs::File::open(dir).unwrap();
+    // SAFETY: flock on a descriptor this test owns.
+    let r = unsafe { libc::flock(f.as_raw_fd(), libc::LOCK_EX | libc::LOCK_NB) };
+    assert_eq!(r, 0, "cannot lock {}", dir.display());
+    f
+}
+
+/// `sweep plan`, `sweep collect` and `reproduce` wrote into a folder
+/// while another process was writing it. Each takes the folder's lock now
+/// and, while another process holds it, refuses in one line and writes
+/// nothing; once it is free, each goes on.
+#[test]
+fn plan_collect_and_reproduce_refuse_a_folder_another_process_writes() {
+    let tmp = tempfile::tempdir().unwrap();
+    let dir = plan(tmp.path(), "two", TWO);
+    let file = tmp.path().join("two.toml");
+    let o = run_in(tmp.path(), &["sweep", "run", dir.to_str().unwrap()]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let held = hold_lock(&dir);
+    let o = run_in(tmp.path(), &["sweep", "collect", dir.to_str().unwrap()]);
+    assert_refused(&o, "collect", &["another process", "lock"]);
+    assert!(!dir.join("summary.csv").exists());
+    std::fs::remove_file(dir.join("plan.sha256")).unwrap();
+    let o = run_in(
+        tmp.path(),
+        &[
+            "sweep",
+            "plan",
+            file.to_str().unwrap(),
+            "--out",
+            dir.to_str().unwrap(),
+        ],
+    );
+    assert_refused(&o, "plan", &["another process", "lock"]);
+    assert!(!dir.join("plan.sha256").exists());
+    drop(held);
+    let o = run_in(
+        tmp.path(),
+        &[
+            "sweep",
+            "plan",
+            file.to_str().unwrap(),
+            "--out",
+            dir.to_str().unwrap(),
+        ],
+    );
+    assert!(o.status.success(), "{}", stderr(&o));
+    let o = run_in(tmp.path(), &["sweep", "collect", dir.to_str().unwrap()]);
+    assert!(o.status.success(), "{}", stderr(&o));
+
+    let out = tmp.path().join("repro");
+    std::fs::create_dir(&out).unwrap();
+    let held = hold_lock(&out);
+    let o = run_in(
+        tmp.path(),
+        &[
+            "reproduce",
+            "--preset",
+            "tiny",
+            "--out",
+            out.to_str().unwrap(),
+        ],
+    );
+    assert_refused(&o, "reproduce", &["another process", "reproducing"]);
+    drop(held);
+    assert_eq!(
+        std::fs::read_dir(&out).unwrap().count(),
+        0,
+        "the refused reproduction wrote into the folder"
+    );
+}

@@ -323,7 +323,8 @@ fn kill_when(mut child: Child, moment: &str, mut ready: impl FnMut() -> bool) {
     child.wait().unwrap();
 }
 
-/// A run SIGKILLed after its first checkpoint and more output after it.
+/// A run SIGKILLed after its first timed checkpoint (the one before the
+/// first step is then `checkpoint.prev`) and more output after it.
 /// Strain 200 (millions of steps) is never reached.
 fn killed_run(out: &Path, seed: u64) {
     let child = spawn_run(out, seed, 200.0, 1.0);
@@ -331,7 +332,7 @@ fn killed_run(out: &Path, seed: u64) {
     let mut at = None;
     kill_when(child, "a checkpoint and output after it", || match at {
         None => {
-            if out.join("checkpoint").exists() {
+            if out.join("checkpoint.prev").exists() {
                 at = Some(size(&ts));
             }
             false

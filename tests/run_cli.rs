@@ -545,10 +545,12 @@ fn a_killed_run_resumes_bit_for_bit() {
     let status = signal_when(
         child,
         "-KILL",
-        "its first checkpoint and more output after it",
+        "its first timed checkpoint and more output after it",
         || match at_checkpoint {
+            // The checkpoint before the first step is `checkpoint.prev`
+            // once the first timed one is written.
             None => {
-                if killed.join("checkpoint").exists() {
+                if killed.join("checkpoint.prev").exists() {
                     at_checkpoint = Some(size(&ts));
                 }
                 false

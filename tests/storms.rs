@@ -270,10 +270,12 @@ fn a_run_killed_22_times_at_seeded_moments_resumes_bit_for_bit() {
     eprintln!(
         "{KILLS} kills in {storm_s:.1} s (seed {SEED}): {seen:?}; {torn_writes} with the checkpoint's temporary file on disk; {before_first_checkpoint} before any checkpoint"
     );
-    assert!(
-        before_first_checkpoint >= 1,
-        "no kill before the first checkpoint"
-    );
+    // The first two kills hit the new run at its start and first output,
+    // which now come just after its first checkpoint (written before the
+    // first step): a kill before any checkpoint needs the moment between
+    // config.toml and that checkpoint, too short to aim at without timing.
+    // The folder such a kill leaves is made by hand in hostile.rs and
+    // folders_trusted.rs and resumed there.
     assert!(checkpoint_kills >= 1, "no kill at a checkpoint write");
     ok(&["run", "--quiet", "--resume", s(&dir)]);
     assert_same_tree(&whole, &dir);

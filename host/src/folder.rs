@@ -118,6 +118,27 @@ pub fn lock_run(dir: &Path) -> Result<Option<Lock>> {
     }
 }
 
+/// Takes `dir`'s [`Lock`] for a command that writes into the sweep or
+/// reproduction folder `dir` (`sweep plan`, `sweep collect`, `reproduce`):
+/// as [`lock_run`], with the refusal saying that another process is
+/// `doing` (e.g. "planning or collecting this sweep") now.
+pub fn lock_folder(dir: &Path, doing: &str) -> Result<Option<Lock>> {
+    match Lock::try_acquire(dir) {
+        Ok(Some(l)) => Ok(Some(l)),
+        Ok(None) => Err(input(format!(
+            "{}: another process is {doing} now (it holds the folder's lock); wait for it to end or stop it",
+            dir.display()
+        ))),
+        Err(e) => {
+            eprintln!(
+                "warning: cannot lock {} ({e}); going on without a lock",
+                dir.display()
+            );
+            Ok(None)
+        }
+    }
+}
+
 /// An exclusive advisory lock (`flock`) held while a process writes into a
 /// run's folder (`run`, `run --resume`, a sweep's point), released by the
 /// kernel when it dies, so two processes never write one run at once.

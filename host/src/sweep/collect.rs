@@ -193,6 +193,7 @@ pub struct CollectReport {
 /// text), one row per complete point in index order.
 pub fn collect(dir: &Path) -> Result<CollectReport> {
     let entries = read_manifest(dir)?;
+    let _lock = crate::folder::lock_folder(dir, "planning or collecting this sweep")?;
     let mut rows = Vec::new();
     let mut columns: Vec<String> = Vec::new();
     let mut missing = 0;

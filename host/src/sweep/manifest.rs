@@ -231,6 +231,7 @@ pub fn plan(file: &Path, out: &Path) -> Result<PlanReport> {
         Err(_) => crate::folder::require_new_or_empty(out, "--out")?,
     }
     fs::create_dir_all(out).with_context(|| format!("cannot create {}", out.display()))?;
+    let _lock = crate::folder::lock_folder(out, "planning or collecting this sweep")?;
     let mut written = 0;
     let mut put = |path: &Path, content: &[u8]| -> Result<()> {
         match crate::io::bounded::read_regular(path, crate::io::bounded::MAX_TABLE_BYTES) {
