@@ -21,8 +21,9 @@
 //! - [`collect`]: the collected table `summary.csv` (read back by
 //!   [`crate::table::read_table`]).
 //!
-//! A point is complete exactly when its `summary.json` exists and reads as a
-//! summary (the run writes it atomically, last). Nothing here ever removes or rewrites a run's
+//! A point is complete exactly when its own checkpoint says the run is done
+//! for the `config.toml` in its folder and its `summary.json` (written
+//! atomically, last) reads and agrees ([`crate::run::finished_in`]). Nothing here ever removes or rewrites a run's
 //! outputs: a complete point is skipped, a point with a checkpoint is resumed,
 //! any other point is started afresh (by the resume, from its `config.toml`).
 //!
@@ -31,8 +32,11 @@
 //! ```text
 //! DIR/sweep.toml              the sweep file, byte for byte (marks the plan's owner)
 //! DIR/manifest.csv            index,id,<point keys>: one row per point (written last)
+//! DIR/plan.sha256             <sha256>  points/<id>/config.toml: each point as planned
+//! DIR/                        flock-ed while `sweep plan` or `sweep collect` writes it
 //! DIR/points/<id>/config.toml the point's fully resolved RunConfig
 //! DIR/points/<id>/value.json  the point's grid values (glotzerlab `row` reads it)
+//! DIR/points/<id>/init.sha256 with `init`: the start file's absolute path and SHA-256
 //! DIR/points/<id>/...         the run's own outputs (summary.json, checkpoint, ...)
 //! DIR/points/<id>/failed      the last error, if the point's last attempt failed
 //! DIR/points/<id>/            flock-ed while a process runs the point
