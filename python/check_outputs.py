@@ -5,7 +5,7 @@ Usage: python3 check_outputs.py RUN_DIR [--radii 0.5,0.7] [--xyz final.xyz] [--g
 
 Opens RUN_DIR/final.xyz with ASE (``ase.io.read``) and RUN_DIR/trajectory.gsd with
 ``gsd.hoomd.open`` (C reader) and ``gsd.pygsd`` (pure-Python reader), and checks the
-conventions of shearjam's writers (host/src/io/gsd.rs and host/src/io/xyz.rs):
+conventions of shearjam's writers (host/src/io/gsd/ and host/src/io/xyz.rs):
 
 * extXYZ: ASE ``cell[1, 0] == gamma * Ly`` (gamma from the comment line's
   ``gamma=``), ``arrays["radius"]`` within the configured radii, ``pbc`` = T T F,

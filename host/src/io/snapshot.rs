@@ -2,7 +2,7 @@
 //! format sees it.
 //!
 //! This module owns [`Snapshot`], the interchange struct that the GSD
-//! (`gsd.rs`) and extended-XYZ (`xyz.rs`) modules write and read and that a
+//! (`gsd/`) and extended-XYZ (`xyz.rs`) modules write and read and that a
 //! run converts its state to and from, with what the formats share: the
 //! checks every writer relies on ([`validate_snapshot`]), the type names and
 //! type ids of small and big particles, and the wrap of a coordinate into

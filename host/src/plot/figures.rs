@@ -7,7 +7,7 @@
 //! what, the fitted guide lines, titles, legends and notes; and the CSV of
 //! exactly the numbers each figure plots, so that it can be redrawn
 //! elsewhere (matplotlib, gnuplot). The drawing itself is the chart
-//! toolkit's (`chart.rs`).
+//! toolkit's (`chart/`).
 //!
 //! What is drawn:
 //! - jammed points and points without a positive `inv_eta` never are (they are
