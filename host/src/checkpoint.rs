@@ -9,9 +9,8 @@
 //!   new one atomically (the GROMACS `_prev` and LAMMPS two-file habits);
 //! - [`load`], which verifies everything before it returns anything and falls
 //!   back to `checkpoint.prev`, loudly, when the newest file is bad;
-//! - [`write_atomic`], the tmp-file / `sync_all` / rename / directory-fsync
-//!   recipe, also used for `summary.json` and other final products, whose
-//!   existence marks a state point as done.
+//! - the re-export of [`write_atomic`] (`io/atomic.rs`), whose steps [`save`]
+//!   follows with a rotation in between.
 //!
 //! Why: runs last hours to days and are stopped by Slurm, by `--max-walltime`,
 //! by Ctrl-C or by a node crash. A restart must continue from a state that is
@@ -42,8 +41,10 @@
 //! the CRC so that a flipped byte inside the kind string is reported as
 //! corruption, not as a checkpoint of another run.
 
-use std::fs::{self, File};
-use std::io::{self, Write};
+pub use crate::io::atomic::write_atomic;
+use crate::io::atomic::{sync_dir, write_synced};
+use std::fs;
+use std::io;
 use std::path::{Path, PathBuf};
 
 use serde::de::DeserializeOwned;
@@ -447,83 +448,6 @@ pub fn decode_any<T: DeserializeOwned>(
         });
     }
     Ok((payload, program, found_kind))
-}
-
-/// Write `bytes` to `path` so that `path` holds either its old contents or
-/// all of `bytes`, whatever happens: write `PATH.tmp` in the same directory
-/// (overwriting a stray one), `sync_all` it, rename it over `path`, then fsync
-/// the directory so the rename itself is durable.
-///
-/// Assumes one writer per file at a time (one run per run directory): the
-/// temporary name is fixed, not unique.
-pub fn write_atomic(path: &Path, bytes: &[u8]) -> io::Result<()> {
-    let tmp = tmp_path(path)?;
-    write_synced(&tmp, bytes)?;
-    if let Err(e) = fs::rename(&tmp, path) {
-        let _ = fs::remove_file(&tmp);
-        return Err(e);
-    }
-    sync_dir(parent_dir(path))
-}
-
-/// `PATH.tmp`, next to `PATH`.
-fn tmp_path(path: &Path) -> io::Result<PathBuf> {
-    let name = path.file_name().ok_or_else(|| {
-        io::Error::new(
-            io::ErrorKind::InvalidInput,
-            format!("{} has no file name", path.display()),
-        )
-    })?;
-    let mut tmp = name.to_os_string();
-    tmp.push(".tmp");
-    Ok(path.with_file_name(tmp))
-}
-
-/// The directory holding `path` (`.` for a bare file name).
-fn parent_dir(path: &Path) -> &Path {
-    match path.parent() {
-        Some(p) if !p.as_os_str().is_empty() => p,
-        _ => Path::new("."),
-    }
-}
-
-/// Create (or truncate) `path`, write `bytes`, `sync_all`. Removes the file
-/// again if anything fails, so no partial file is left behind by an error.
-fn write_synced(path: &Path, bytes: &[u8]) -> io::Result<()> {
-    let result = (|| {
-        // A temporary name is the program's: made anew, never a link's target.
-        let mut f = crate::io::own_files::create_fresh(path)?;
-        f.write_all(bytes)?;
-        f.sync_all()
-    })();
-    if result.is_err() {
-        let _ = fs::remove_file(path);
-    }
-    result
-}
-
-/// fsync a directory so that renames inside it survive a crash. Filesystems
-/// that cannot fsync a directory (EINVAL/ENOTSUP, some FUSE and network
-/// mounts) are tolerated: there is nothing more we can do there.
-fn sync_dir(dir: &Path) -> io::Result<()> {
-    #[cfg(unix)]
-    {
-        match File::open(dir).and_then(|d| d.sync_all()) {
-            Ok(()) => Ok(()),
-            Err(e)
-                if e.kind() == io::ErrorKind::Unsupported
-                    || e.kind() == io::ErrorKind::InvalidInput =>
-            {
-                Ok(())
-            }
-            Err(e) => Err(e),
-        }
-    }
-    #[cfg(not(unix))]
-    {
-        let _ = dir;
-        Ok(())
-    }
 }
 
 /// Save `payload` as the newest checkpoint of `dir` (which must exist).
@@ -983,22 +907,6 @@ mod tests {
         assert!(!tmp.exists());
         let l: Loaded<State> = load(d.path(), KIND).unwrap();
         assert_eq!(l.payload, state(2));
-    }
-
-    #[test]
-    fn write_atomic_replaces_and_cleans_up() {
-        let d = tmpdir();
-        let p = d.path().join("summary.json");
-        fs::write(d.path().join("summary.json.tmp"), b"stale partial").unwrap();
-        write_atomic(&p, b"{\"a\":1}").unwrap();
-        assert_eq!(fs::read(&p).unwrap(), b"{\"a\":1}");
-        write_atomic(&p, b"{\"a\":2}").unwrap();
-        assert_eq!(fs::read(&p).unwrap(), b"{\"a\":2}");
-        assert!(!d.path().join("summary.json.tmp").exists());
-        let names: Vec<_> = fs::read_dir(d.path()).unwrap().collect();
-        assert_eq!(names.len(), 1);
-        // A directory that does not exist is an error, not a panic.
-        assert!(write_atomic(&d.path().join("nope/x.json"), b"x").is_err());
     }
 
     #[test]

@@ -7,7 +7,7 @@
 //! and what differs and why, on one page. Running the command again continues
 //! an interrupted reproduction where it stopped.
 
-use crate::checkpoint::write_atomic;
+use crate::io::atomic::write_atomic;
 use crate::collapse::{self, FitOptions};
 use crate::error::RunError;
 use crate::plot;

@@ -50,7 +50,7 @@ pub fn command(table: &Path, out: Option<&Path>, opts: &FitOptions) -> Result<()
     crate::io::stdout::text(&report(&analysis, &points))?;
     if let Some(out) = out {
         let json = serde_json::to_string_pretty(&analysis.fit)?;
-        crate::checkpoint::write_atomic(out, format!("{json}\n").as_bytes())
+        crate::io::atomic::write_atomic(out, format!("{json}\n").as_bytes())
             .with_context(|| format!("cannot write {}", out.display()))?;
         crate::outln!("fit written to {}", out.display())?;
     }

@@ -1,6 +1,7 @@
 //! File formats: GSD trajectories, extended XYZ snapshots, the snapshot type
 //! they share, and the small CSV products of a run.
 
+pub mod atomic;
 pub mod bounded;
 pub mod gsd;
 pub mod own_files;
@@ -10,7 +11,7 @@ pub mod xyz;
 
 pub use snapshot::Snapshot;
 
-use crate::checkpoint::write_atomic;
+use atomic::write_atomic;
 use crate::stats::Gx;
 use std::path::Path;
 
