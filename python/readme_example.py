@@ -1,5 +1,5 @@
 #!/usr/bin/env python3
-"""Runs the Python example of README.md as a notebook user would: the
+"""Runs the Python example of python/README.md as a notebook user would: the
 ```python blocks of its "From Python" section, in order, in one namespace,
 in a fresh temporary folder (the example writes runs/ there).
 
@@ -9,7 +9,7 @@ line names (their requirements importable), and the `shearjam` found on
 PATH being the command that the installed package put beside this Python
 (its console script), not a binary from elsewhere.
 
-Usage: python readme_example.py [README.md]
+Usage: python readme_example.py [python/README.md]
 """
 
 import os
@@ -28,7 +28,7 @@ sys.path = [p for p in sys.path if Path(p or ".").resolve() != _here]
 
 def section(readme):
     text = Path(readme).read_text(encoding="utf-8")
-    m = re.search(r"^## From Python\n(.*?)(?=^## )", text, flags=re.S | re.M)
+    m = re.search(r"^## From Python\n(.*?)(?=^## |\Z)", text, flags=re.S | re.M)
     if not m:
         sys.exit("%s: no '## From Python' section" % readme)
     return m.group(1)
@@ -87,7 +87,7 @@ def check_environment(readme):
 
 
 def main():
-    readme = Path(sys.argv[1] if len(sys.argv) > 1 else Path(__file__).parents[1] / "README.md")
+    readme = Path(sys.argv[1] if len(sys.argv) > 1 else Path(__file__).parent / "README.md")
     code = blocks(readme.resolve())
     check_environment(readme.resolve())
     with tempfile.TemporaryDirectory(prefix="shearjam-readme-") as tmp:

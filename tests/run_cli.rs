@@ -1002,7 +1002,7 @@ fn gsd_precision_f64_and_a_bad_value() {
     assert!(!bad.exists());
 }
 
-/// The README's Python example (unwrapped positions and the mean squared
+/// The Python example of docs/outputs.md (unwrapped positions and the mean squared
 /// non-affine displacement, with gsd and numpy) runs on a run's folder and
 /// prints finite numbers; the same reader mechanism as
 /// `outputs_open_in_ase_and_gsd` (SHEARJAM_PYTHON; SKIPPED without the
@@ -1010,10 +1010,10 @@ fn gsd_precision_f64_and_a_bad_value() {
 #[test]
 fn the_readme_python_example_runs() {
     let readme =
-        std::fs::read_to_string(Path::new(env!("CARGO_MANIFEST_DIR")).join("../README.md"))
+        std::fs::read_to_string(Path::new(env!("CARGO_MANIFEST_DIR")).join("../docs/outputs.md"))
             .unwrap();
-    let marker = "# README example: unwrapped positions";
-    let start = readme.find(marker).expect("the example is in README.md");
+    let marker = "# Example: unwrapped positions";
+    let start = readme.find(marker).expect("the example is in docs/outputs.md");
     let code = &readme[start..];
     let code = &code[..code.find("```").expect("the example's block ends")];
     let python = std::env::var("SHEARJAM_PYTHON").ok();
