@@ -16,6 +16,11 @@ use crate::scalar::Scalar;
 /// (`sum |F|^2`, maxima) and of the contact count.
 pub const LANES: usize = 8;
 
+/// Particles per tile: the unit of work that may go to a thread, and of the
+/// fixed-order combination of the pair sums (the forces are finished, and
+/// their norms taken, tile by tile).
+pub const TILE: usize = 512;
+
 /// What a force evaluation computes, for
 /// [`crate::Neighbours::accumulate_forces`].
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -86,7 +91,7 @@ pub(crate) fn max_abs<S: Scalar>(a: &[S], b: &[S]) -> S {
 }
 
 /// `(sum_i |F_i|^2, max_i |F_i|^2)` in [`LANES`] partial sums and maxima,
-/// made tile by tile ([`crate::TILE`] particles, each tile's lanes from
+/// made tile by tile ([`TILE`] particles, each tile's lanes from
 /// zero) and combined tile after tile in order, then lane after lane: the
 /// order a force loop that finishes its tiles on several threads also
 /// keeps ([`LaneNorms`]), so the bits are the same on every path and with or
@@ -94,7 +99,7 @@ pub(crate) fn max_abs<S: Scalar>(a: &[S], b: &[S]) -> S {
 #[inline(always)]
 pub(crate) fn force_norms<S: Scalar>(fx: &[S], fy: &[S]) -> (S, S) {
     let mut total = LaneNorms::zero();
-    for (a, b) in fx.chunks(crate::TILE).zip(fy.chunks(crate::TILE)) {
+    for (a, b) in fx.chunks(TILE).zip(fy.chunks(TILE)) {
         total.add(&LaneNorms::of(a, b));
     }
     total.finish()

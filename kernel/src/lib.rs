@@ -71,14 +71,14 @@ mod state;
 mod stiffness;
 
 pub use error::{CapacityError, ConfigError, KernelError, StepError};
-pub use forces::{ForceField, Measurement, LANES};
+pub use forces::{ForceField, Measurement, LANES, TILE};
 pub use geometry::{box_for_density, min_side, periodic_difference, wrap_into_box, LeesEdwards};
 pub use init::{bidisperse_disk_area, bidisperse_radii, random_positions, uniform01};
 pub use integrator::{Integrator, StepReport, ROS2_GAMMA};
 pub use model::{min_radius, Ensemble, Params};
 pub use neighbours::{
     finish_tiles, tile_of, two_pass, two_pass_then, BruteForce, CellList, Finish, Neighbours,
-    NoFinish, RowList, Rows, TileSums, VerletList, ROW, TILE,
+    NoFinish, RowList, Rows, TileSums, VerletList, ROW,
 };
 pub use potential::{pair_terms, PairTerms, Potential, Species};
 pub use scalar::{Fix, Scalar};

@@ -144,6 +144,14 @@ pub trait Scalar:
     }
 }
 
+/// Sets every entry to zero.
+#[inline(always)]
+pub(crate) fn zero<S: Scalar>(v: &mut [S]) {
+    for c in v.iter_mut() {
+        *c = S::zero();
+    }
+}
+
 impl Scalar for f64 {
     const NAME: &'static str = "f64";
     const MAX_MAGNITUDE: f64 = 1e150;

@@ -16,7 +16,7 @@ use crate::geometry::LeesEdwards;
 use crate::model::{check_scales, min_radius, strain_rate, Params};
 use crate::neighbours::{finish_tiles, Finish, Neighbours, NoFinish};
 use crate::potential::pair_terms;
-use crate::scalar::Scalar;
+use crate::scalar::{zero, Scalar};
 
 /// Scalars of work storage the system needs per particle.
 pub const WORK_PER_PARTICLE: usize = 8;
@@ -170,14 +170,6 @@ pub(crate) fn evaluate_then<S: Scalar, N: Neighbours<S>, F: Finish<S>>(
     });
     let part = finish_tiles(finish, fx, fy, a, b);
     (m, part)
-}
-
-/// Sets every entry to zero.
-#[inline(always)]
-pub(crate) fn zero<S: Scalar>(v: &mut [S]) {
-    for c in v.iter_mut() {
-        *c = S::zero();
-    }
 }
 
 /// The first evaluation of a step, done on each tile as its forces are

@@ -15,11 +15,11 @@ mod verlet;
 
 pub use cells::CellList;
 pub(crate) use cells::{cell_index, cells_along, Stencil};
-pub use rows::{two_pass, two_pass_then, RowList, Rows, TileSums, ROW, TILE};
+pub use rows::{two_pass, two_pass_then, RowList, Rows, TileSums, ROW};
 pub use verlet::VerletList;
 
 use crate::error::CapacityError;
-use crate::forces::{ForceField, Measurement};
+use crate::forces::{ForceField, Measurement, TILE};
 use crate::geometry::LeesEdwards;
 use crate::scalar::Scalar;
 
@@ -199,8 +199,8 @@ pub trait Neighbours<S: Scalar> {
         b: &mut [S],
         finish: &F,
     ) -> Option<(Measurement<S>, F::Part)> {
-        crate::state::zero(fx);
-        crate::state::zero(fy);
+        crate::scalar::zero(fx);
+        crate::scalar::zero(fy);
         let m = self.accumulate_forces(geom, gamma, field, x, y, radius, fx, fy)?;
         Some((m, finish_tiles(finish, fx, fy, a, b)))
     }

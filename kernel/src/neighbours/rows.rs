@@ -38,17 +38,12 @@
 pub use super::verlet::TileSums;
 use super::{tile_of, Finish, Neighbours, NoFinish, VerletList};
 use crate::error::CapacityError;
-use crate::forces::{ForceField, Measurement};
+use crate::forces::{ForceField, Measurement, TILE};
 use crate::geometry::LeesEdwards;
-use crate::scalar::Scalar;
-use crate::state::zero;
+use crate::scalar::{zero, Scalar};
 
 /// Particles per row (one vector lane each).
 pub const ROW: usize = 8;
-
-/// Particles per tile: the unit of work that may go to a thread, and of the
-/// fixed-order combination of the pair sums.
-pub const TILE: usize = 512;
 
 const ROWS_PER_TILE: usize = TILE / ROW;
 
