@@ -12,7 +12,7 @@
 
 use super::fit::{fit_nu, minimise, steps, xi_problem, Problem, XiFit};
 use super::measure::Data;
-use super::FitOptions;
+use super::types::FitOptions;
 use rand_core::{Rng, SeedableRng};
 use rand_pcg::Pcg64;
 

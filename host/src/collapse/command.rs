@@ -1,7 +1,9 @@
 //! `shearjam analyze collapse`: a sweep table in, the report out (and the
 //! fit as JSON where asked).
 
-use super::{analyze_collapse, input_error, report, FitOptions};
+use super::pipeline::analyze_collapse;
+use super::report::report;
+use super::types::{input_error, FitOptions};
 use crate::table;
 use anyhow::{Context, Result};
 use std::path::Path;

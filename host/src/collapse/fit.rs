@@ -15,7 +15,7 @@
 
 use super::measure::{evaluate, Data};
 use super::select::distinct_densities;
-use super::{input_error, FitOptions, LocalFit};
+use super::types::{input_error, FitOptions, LocalFit};
 use crate::table::Point;
 use anyhow::Result;
 use argmin::core::{CostFunction, Executor, State};

@@ -37,14 +37,18 @@
 //! (default: the range of the usable densities), `0 < beta < 10` and
 //! `0.05 < Delta < 10`.
 
-use super::select::same;
-use super::{Branch, LocalFit, MIN_XI_POINTS};
+use super::types::{Branch, LocalFit, MIN_XI_POINTS};
 use crate::table::{CollapseFit, Point};
 
 /// Floor of relative error bars.
 const REL_ERR_FLOOR: f64 = 1e-3;
 /// Relative error assumed when no point of a table has one.
 const REL_ERR_DEFAULT: f64 = 0.05;
+
+/// Whether two densities (or stresses) of a table are the same value.
+pub(super) fn same(a: f64, b: f64) -> bool {
+    (a - b).abs() <= 1e-9 * a.abs().max(b.abs())
+}
 
 /// One density: its points sorted by sigma, in its own frame (`ln sigma`,
 /// `ln y`), with the slopes of its monotone cubic interpolant.

@@ -2,7 +2,7 @@
 //! values, the window, the notes and every exclusion with its reason.
 
 use super::select::exclusion_summary;
-use super::{CollapseAnalysis, PAPER_BETA, PAPER_DELTA, PAPER_NU, PAPER_RHO_C};
+use super::types::{CollapseAnalysis, PAPER_BETA, PAPER_DELTA, PAPER_NU, PAPER_RHO_C};
 use crate::table::{Estimate, Point};
 use std::fmt::Write as _;
 

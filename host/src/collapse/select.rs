@@ -18,8 +18,8 @@
 //! other points (5% when none has one), and relative errors are floored at
 //! 0.1%, both with a note.
 
-use super::measure::Eval;
-use super::{input_error, FitOptions, MIN_POINTS};
+use super::measure::{same, Eval};
+use super::types::{input_error, FitOptions, MIN_POINTS};
 use crate::table::Point;
 use anyhow::Result;
 
@@ -30,11 +30,6 @@ pub struct Selection {
     pub usable: Vec<Point>,
     /// `(table index, reason)` of the others.
     pub excluded: Vec<(usize, String)>,
-}
-
-/// Whether two densities (or stresses) of a table are the same value.
-pub(super) fn same(a: f64, b: f64) -> bool {
-    (a - b).abs() <= 1e-9 * a.abs().max(b.abs())
 }
 
 /// Averages repeated runs of one state point (rows with the same `N`, `rho`

@@ -2,7 +2,7 @@
 //! for trying the analysis without a sweep.
 
 use super::bootstrap::gauss;
-use super::{PAPER_BETA, PAPER_DELTA, PAPER_NU, PAPER_RHO_C};
+use super::types::{PAPER_BETA, PAPER_DELTA, PAPER_NU, PAPER_RHO_C};
 use crate::table::{self, Point};
 use rand_core::SeedableRng;
 use rand_pcg::Pcg64;

@@ -1,9 +1,9 @@
 //! The pipeline's tests, and the points and data the other tests build on.
 
-use super::measure::{build_data, Data};
-use super::select::same;
+use super::measure::{build_data, same, Data};
 use super::synthetic::{self, Truth};
 use super::*;
+use crate::table::Point;
 
 /// A flowing point with a 3% error bar and area 1000.
 pub(super) fn point(index: usize, n: usize, rho: f64, sigma: f64, inv_eta: f64) -> Point {

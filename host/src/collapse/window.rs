@@ -2,9 +2,8 @@
 //! or without the largest stress.
 
 use super::fit::{minimise, nu_of, steps, Problem};
-use super::measure::Data;
-use super::select::same;
-use super::{MIN_POINTS, MIN_XI_POINTS};
+use super::measure::{same, Data};
+use super::types::{MIN_POINTS, MIN_XI_POINTS};
 use crate::table::WindowFit;
 
 /// The refits of the window error: each from the
