@@ -755,3 +755,82 @@ fn plot_run_draws_the_time_series_and_the_blocking_curve() {
     }
     assert_eq!(std::fs::read_dir(&empty).unwrap().count(), 0);
 }
+
+/// A g(x) row with an error of 1e308 made `plot` panic ("capacity
+/// overflow": billions of ticks on the stretched axis), and a fit with
+/// Delta = 0 or beta = 1e308 drew "beta/Delta = inf" and empty cells. The
+/// huge error bar now widens the axis by at most the values' own spread
+/// (the figures are written), and such a fit is refused in one line naming
+/// the value and the accepted range, before anything is written.
+#[test]
+fn a_huge_error_bar_plots_and_a_meaningless_fit_is_refused() {
+    let tmp = tempfile::tempdir().unwrap();
+    let sweep = tmp.path().join("sweep");
+    write_sweep(&sweep, true);
+    // Every point's third bin, so the inset's curves have one whichever it draws.
+    for e in std::fs::read_dir(sweep.join("points")).unwrap() {
+        let gx = e.unwrap().path().join("gx.csv");
+        let Ok(text) = std::fs::read_to_string(&gx) else {
+            continue;
+        };
+        let mut lines: Vec<String> = text.lines().map(str::to_owned).collect();
+        let cells: Vec<&str> = lines[3].split(',').collect();
+        lines[3] = format!("{},{},1e308", cells[0], cells[1]);
+        std::fs::write(&gx, lines.join("\n") + "\n").unwrap();
+    }
+    let fit = sweep.join("fit.json");
+    let figs = tmp.path().join("figs");
+    let o = run(&[
+        "plot",
+        sweep.to_str().unwrap(),
+        "--fit",
+        fit.to_str().unwrap(),
+        "--out",
+        figs.to_str().unwrap(),
+    ]);
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(o.status.success() && !err.contains("panicked"), "{err}");
+    assert!(figs.join("fig4.svg").exists());
+    let good = std::fs::read_to_string(&fit).unwrap();
+    for (name, from, to, words) in [
+        (
+            "delta0",
+            r#""delta": {"value": 1.2"#,
+            r#""delta": {"value": 0"#,
+            ["Delta = 0", "0 < Delta <= 100"],
+        ),
+        (
+            "beta-huge",
+            r#""beta": {"value": 1.6"#,
+            r#""beta": {"value": 1e308"#,
+            ["beta = 1e308", "0 < beta <= 100"],
+        ),
+        (
+            "rho-c",
+            r#""rho_c": {"value": 0.84"#,
+            r#""rho_c": {"value": 1.5"#,
+            ["rho_c = 1.5", "0 < rho_c < 1"],
+        ),
+    ] {
+        let bad = tmp.path().join(format!("{name}.json"));
+        let edited = good.replace(from, to);
+        assert_ne!(edited, good, "{name}: the fixture changed");
+        std::fs::write(&bad, edited).unwrap();
+        let out = tmp.path().join(format!("figs-{name}"));
+        let o = run(&[
+            "plot",
+            sweep.to_str().unwrap(),
+            "--fit",
+            bad.to_str().unwrap(),
+            "--out",
+            out.to_str().unwrap(),
+        ]);
+        let err = String::from_utf8_lossy(&o.stderr);
+        assert_eq!(o.status.code(), Some(2), "{name}: {err}");
+        assert_eq!(err.trim().lines().count(), 1, "{name}: {err}");
+        for w in words {
+            assert!(err.contains(w), "{name}: expected {w:?} in {err}");
+        }
+        assert!(!out.exists(), "{name}: the refused plot wrote its folder");
+    }
+}

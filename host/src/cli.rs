@@ -656,6 +656,8 @@ fn plot_command(args: PlotArgs) -> anyhow::Result<()> {
                 .map_err(|e| input(format!("--fit {}: {e}", f.display())))?;
             let fit: crate::table::CollapseFit = serde_json::from_str(&text)
                 .map_err(|e| input(format!("--fit {}: not a collapse fit: {e}", f.display())))?;
+            fit.check()
+                .map_err(|e| input(format!("--fit {}: {e}", f.display())))?;
             Some(fit)
         }
     };

@@ -89,6 +89,45 @@ pub struct CollapseFit {
     pub undetermined: bool,
 }
 
+/// The largest exponent a fit read from a file may give (`beta`, `Delta`,
+/// `nu`): far above any measured value, small enough that the figures'
+/// powers of the scaling variables stay finite.
+pub const MAX_EXPONENT: f64 = 100.0;
+
+impl CollapseFit {
+    /// Checks a fit that came from a file (`plot --fit`): `0 < rho_c < 1`,
+    /// exponents in `(0, MAX_EXPONENT]`, finite non-negative errors; the
+    /// message names the first bad value and the accepted range.
+    pub fn check(&self) -> Result<(), String> {
+        use crate::config::num;
+        let err_ok = |e: f64| e.is_finite() && e >= 0.0;
+        let rho_c = self.rho_c.value;
+        if !(rho_c > 0.0 && rho_c < 1.0) || !err_ok(self.rho_c.err) {
+            return Err(format!(
+                "rho_c = {} ± {} is out of range: accepted 0 < rho_c < 1 with a finite error",
+                num(rho_c),
+                num(self.rho_c.err)
+            ));
+        }
+        let exponents = [
+            ("beta", Some(&self.beta)),
+            ("Delta", Some(&self.delta)),
+            ("nu", self.nu.as_ref()),
+        ];
+        for (name, e) in exponents {
+            let Some(e) = e else { continue };
+            if !(e.value > 0.0 && e.value <= MAX_EXPONENT) || !err_ok(e.err) {
+                return Err(format!(
+                    "{name} = {} ± {} is out of range: accepted 0 < {name} <= {MAX_EXPONENT} with a finite error",
+                    num(e.value),
+                    num(e.err)
+                ));
+            }
+        }
+        Ok(())
+    }
+}
+
 /// A refit with part of the data left out.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub struct WindowFit {

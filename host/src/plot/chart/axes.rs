@@ -79,11 +79,14 @@ pub(super) fn panel_ranges<P: Plotted>(panel: &Panel<P>) -> Option<((f64, f64), 
     };
     let xs = rows.iter().map(|r| r.x()).collect();
     let mut ys: Vec<f64> = Vec::new();
+    let mut bars: Vec<f64> = Vec::new();
     for r in &rows {
         let y = r.y();
         ys.push(y);
-        if let Some(e) = r.y_err() {
-            // Error bars widen the range, but at most threefold on log axes.
+        if let Some(e) = r.y_err().filter(|e| e.is_finite()) {
+            // Error bars widen the range, but at most threefold on log axes
+            // and by the values' own spread on linear ones (a huge error
+            // must not flatten the values into one line).
             let (lo, hi) = (y - e, y + e);
             if panel.y.log {
                 ys.push(hi.min(3.0 * y));
@@ -91,18 +94,37 @@ pub(super) fn panel_ranges<P: Plotted>(panel: &Panel<P>) -> Option<((f64, f64), 
                     ys.push(lo.max(y / 3.0));
                 }
             } else {
-                ys.extend([lo, hi]);
+                bars.extend([lo, hi]);
             }
         }
     }
     if let Some(h) = panel.hline {
         ys.push(h);
     }
+    let finite = || ys.iter().copied().filter(|v| v.is_finite());
+    let (vlo, vhi) = (
+        finite().fold(f64::INFINITY, f64::min),
+        finite().fold(f64::NEG_INFINITY, f64::max),
+    );
+    if vlo.is_finite() {
+        let reach = (vhi - vlo).max(0.1 * vlo.abs().max(vhi.abs())).max(1e-300);
+        ys.extend(bars.iter().map(|b| b.clamp(vlo - reach, vhi + reach)));
+    }
     Some((pick(&panel.x, xs)?, pick(&panel.y, ys)?))
 }
 
 /// Major (labelled) and minor ticks in display coordinates.
 pub(super) fn ticks(axis: &Axis, (lo, hi): (f64, f64)) -> (Vec<f64>, Vec<f64>) {
+    // A range no data of ours gives (infinite, or thousands of decades or
+    // steps): no ticks rather than a list of billions.
+    let steps = if axis.log {
+        hi - lo
+    } else {
+        (hi - lo) / nice_step((hi - lo) / 6.0) * 5.0
+    };
+    if !(lo.is_finite() && hi.is_finite() && steps.is_finite() && steps <= 10_000.0) {
+        return (Vec::new(), Vec::new());
+    }
     if axis.log {
         let decades: Vec<i32> = ((lo.ceil() as i32)..=(hi.floor() as i32)).collect();
         let span = hi - lo;
