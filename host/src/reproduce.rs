@@ -7,9 +7,9 @@
 //! and what differs and why, on one page. Running the command again continues
 //! an interrupted reproduction where it stopped.
 
-use crate::io::atomic::write_atomic;
 use crate::collapse::{self, FitOptions};
 use crate::error::RunError;
+use crate::io::atomic::write_atomic;
 use crate::plot;
 use crate::run::Status;
 use crate::signals::StopFlag;

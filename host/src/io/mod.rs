@@ -11,8 +11,8 @@ pub mod xyz;
 
 pub use snapshot::Snapshot;
 
-use atomic::write_atomic;
 use crate::stats::Gx;
+use atomic::write_atomic;
 use std::path::Path;
 
 /// Writes `gx.csv` ([`gx_csv`]) atomically.
