@@ -1013,7 +1013,9 @@ fn the_readme_python_example_runs() {
         std::fs::read_to_string(Path::new(env!("CARGO_MANIFEST_DIR")).join("../docs/outputs.md"))
             .unwrap();
     let marker = "# Example: unwrapped positions";
-    let start = readme.find(marker).expect("the example is in docs/outputs.md");
+    let start = readme
+        .find(marker)
+        .expect("the example is in docs/outputs.md");
     let code = &readme[start..];
     let code = &code[..code.find("```").expect("the example's block ends")];
     let python = std::env::var("SHEARJAM_PYTHON").ok();
