@@ -9,15 +9,12 @@ use serde_json::Value;
 use shearjam::collapse::synthetic::{self, Truth};
 use shearjam::collapse::{analyze_collapse, FitOptions};
 use shearjam::table::{CollapseFit, Estimate, Point};
+use shearjam_tests::cli;
 use std::path::Path;
-use std::process::{Command, Output, Stdio};
+use std::process::Output;
 
-fn cli(args: &[&str]) -> Output {
-    Command::new(env!("CARGO_BIN_EXE_shearjam-test-cli"))
-        .args(args)
-        .stdin(Stdio::null())
-        .output()
-        .expect("the binary runs")
+fn run(args: &[&str]) -> Output {
+    cli!().args(args).output().expect("the binary runs")
 }
 
 /// `|fit - truth|` within `k` of the fit's own errors and below `abs`.
@@ -223,7 +220,7 @@ fn the_command_fits_a_table_and_writes_the_fit() {
     let dir = tempfile::tempdir().unwrap();
     let (table, points) = table_with_bad_rows(dir.path());
     let out = dir.path().join("fit.json");
-    let o = cli(&[
+    let o = run(&[
         "analyze",
         "collapse",
         table.to_str().unwrap(),
@@ -303,7 +300,7 @@ fn the_command_refuses_bad_tables_with_one_line() {
     for (path, extra, needle) in cases {
         let mut args = vec!["analyze", "collapse", path.to_str().unwrap()];
         args.extend(extra);
-        let o = cli(&args);
+        let o = run(&args);
         let err = String::from_utf8_lossy(&o.stderr);
         assert_eq!(o.status.code(), Some(2), "{args:?}: {err}");
         assert_eq!(

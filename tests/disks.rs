@@ -9,20 +9,15 @@
 //! - `--out` into a read-only file system, and `--resume` of a run folder on
 //!   one, fail in one line with a non-zero exit and no panic.
 
+use shearjam_tests::cli;
 use shearjam_tests::{copy_dir, fast_output_sets, skip_or_fail, with_sets};
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 use std::process::{Child, Command, Output, Stdio};
 use std::time::{Duration, Instant};
 
-fn cli() -> Command {
-    let mut c = Command::new(env!("CARGO_BIN_EXE_shearjam-test-cli"));
-    c.stdin(Stdio::null());
-    c
-}
-
 fn run(args: &[&str]) -> Output {
-    cli().args(args).output().expect("the binary runs")
+    cli!().args(args).output().expect("the binary runs")
 }
 
 fn s(p: &Path) -> &str {
@@ -203,7 +198,7 @@ fn a_run_that_fills_its_disk_fails_in_one_line_keeps_its_checkpoint_and_resumes_
     // shrinks to what is in use plus two pages, and the run's next writes
     // find it full.
     let dir = fs.dir.join("run");
-    let mut child = cli()
+    let mut child = cli!()
         .args(with_sets(&["run", "--quiet", "--out", s(&dir)], &sets))
         .stderr(Stdio::piped())
         .spawn()
@@ -257,7 +252,7 @@ fn out_into_and_resume_on_a_read_only_file_system_fail_in_one_line() {
     // A run folder with a checkpoint, killed once the checkpoint is there.
     let sets = fast_output_sets(STRAIN);
     let dir = fs.dir.join("run");
-    let mut child = cli()
+    let mut child = cli!()
         .args(with_sets(&["run", "--quiet", "--out", s(&dir)], &sets))
         .spawn()
         .unwrap();

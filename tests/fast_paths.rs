@@ -10,8 +10,9 @@ use shearjam::neighbours::{spatial_sort, HostList};
 use shearjam_kernel::{
     BruteForce, CapacityError, Integrator, LeesEdwards, Neighbours, Params, Scalar, VerletList,
 };
+use shearjam_tests::cli;
 use shearjam_tests::{random_system, VecSystem};
-use std::process::{Command, Output, Stdio};
+use std::process::Output;
 
 fn bits<S: Scalar>(sys: &VecSystem<S>) -> Vec<u64> {
     sys.x()
@@ -204,9 +205,9 @@ fn spatial_sort_only_renumbers() {
     );
 }
 
-fn cli(args: &[&str], path_prefix: Option<&std::path::Path>) -> Output {
-    let mut c = Command::new(env!("CARGO_BIN_EXE_shearjam-test-cli"));
-    c.args(args).stdin(Stdio::null());
+fn run(args: &[&str], path_prefix: Option<&std::path::Path>) -> Output {
+    let mut c = cli!();
+    c.args(args);
     if let Some(dir) = path_prefix {
         let path = std::env::var("PATH").unwrap_or_default();
         c.env("PATH", format!("{}:{path}", dir.display()));
@@ -243,7 +244,7 @@ echo "Loop time of 2.0 on 1 procs for $steps steps with $n atoms" > log.lammps
     std::fs::set_permissions(&fake, std::fs::Permissions::from_mode(0o755)).unwrap();
     let csv = dir.path().join("bench.csv");
     let plot = dir.path().join("fig");
-    let o = cli(
+    let o = run(
         &[
             "bench",
             "--n",
@@ -323,7 +324,7 @@ echo "Loop time of 2.0 on 1 procs for $steps steps with $n atoms" > log.lammps
     assert!(plot.join("throughput.png").is_file() && plot.join("throughput.svg").is_file());
 
     // Bad input: one line, exit 2, nothing measured.
-    let o = cli(&["bench", "--n", "5"], None);
+    let o = run(&["bench", "--n", "5"], None);
     assert_eq!(o.status.code(), Some(2));
     let err = String::from_utf8_lossy(&o.stderr);
     assert!(err.contains("--n 5") && err.contains("16"), "{err}");
@@ -332,7 +333,7 @@ echo "Loop time of 2.0 on 1 procs for $steps steps with $n atoms" > log.lammps
         ("--layout", "fast", "auto, rows or half"),
         ("--threads", "0", "1 to 256"),
     ] {
-        let o = cli(&["bench", "--n", "64", flag, bad], None);
+        let o = run(&["bench", "--n", "64", flag, bad], None);
         let err = String::from_utf8_lossy(&o.stderr);
         assert_eq!(o.status.code(), Some(2), "{err}");
         assert!(
@@ -342,7 +343,7 @@ echo "Loop time of 2.0 on 1 procs for $steps steps with $n atoms" > log.lammps
         assert_eq!(err.trim().lines().count(), 1, "{err}");
     }
     // A LAMMPS that is not there: a clear failure, not a panic.
-    let o = cli(
+    let o = run(
         &[
             "bench",
             "--n",

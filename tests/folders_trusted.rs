@@ -13,17 +13,12 @@
 
 use shearjam::io::gsd::Snapshot;
 use shearjam::io::xyz;
+use shearjam_tests::cli;
 use std::path::{Path, PathBuf};
-use std::process::{Command, Output, Stdio};
-
-fn cli() -> Command {
-    let mut c = Command::new(env!("CARGO_BIN_EXE_shearjam-test-cli"));
-    c.stdin(Stdio::null());
-    c
-}
+use std::process::Output;
 
 fn run_in(cwd: &Path, args: &[&str]) -> Output {
-    cli()
+    cli!()
         .current_dir(cwd)
         .args(args)
         .output()

@@ -5,15 +5,10 @@
 //! the command starts), and the real `/dev/full`.
 #![cfg(unix)]
 
+use shearjam_tests::cli;
 use std::os::fd::{FromRawFd, OwnedFd};
 use std::path::Path;
-use std::process::{Command, Output, Stdio};
-
-fn cli() -> Command {
-    let mut c = Command::new(env!("CARGO_BIN_EXE_shearjam-test-cli"));
-    c.stdin(Stdio::null());
-    c
-}
+use std::process::{Output, Stdio};
 
 /// The write end of a pipe whose read end is already closed: every write
 /// to it fails with EPIPE (SIGPIPE is ignored in Rust programs).
@@ -40,7 +35,7 @@ fn full_device() -> Stdio {
 }
 
 fn with_stdout(args: &[&str], out: Stdio) -> Output {
-    cli()
+    cli!()
         .args(args)
         .stdout(out)
         .output()
@@ -48,7 +43,7 @@ fn with_stdout(args: &[&str], out: Stdio) -> Output {
 }
 
 fn ok(args: &[&str]) -> String {
-    let o = cli().args(args).output().unwrap();
+    let o = cli!().args(args).output().unwrap();
     assert!(
         o.status.success(),
         "{args:?}: {}",

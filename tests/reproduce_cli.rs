@@ -2,17 +2,13 @@
 //! planned, run, collected, fitted and drawn, and report.md ties them
 //! together; a second invocation redoes nothing.
 
-use std::process::Command;
-
-fn cli() -> Command {
-    Command::new(env!("CARGO_BIN_EXE_shearjam-test-cli"))
-}
+use shearjam_tests::cli;
 
 #[test]
 fn reproduce_tiny_writes_the_report_and_resumes_without_redoing() {
     let tmp = tempfile::tempdir().unwrap();
     let out = tmp.path().join("repro");
-    let o = cli()
+    let o = cli!()
         .args([
             "reproduce",
             "--preset",
@@ -60,7 +56,7 @@ fn reproduce_tiny_writes_the_report_and_resumes_without_redoing() {
     }
     // Running it again finds every point done and rewrites only the report.
     let before = std::fs::read(out.join("sweep/summary.csv")).unwrap();
-    let o = cli()
+    let o = cli!()
         .args([
             "reproduce",
             "--preset",
@@ -76,7 +72,7 @@ fn reproduce_tiny_writes_the_report_and_resumes_without_redoing() {
         before
     );
     // Another preset into the same directory is refused.
-    let o = cli()
+    let o = cli!()
         .args(["reproduce", "--quick", "--out", out.to_str().unwrap()])
         .output()
         .unwrap();
@@ -91,7 +87,7 @@ fn reproduce_tiny_writes_the_report_and_resumes_without_redoing() {
 fn reproduce_refuses_folders_not_its_own_and_bad_arguments_before_writing() {
     let tmp = tempfile::tempdir().unwrap();
     let refused = |args: &[&str], words: &[&str]| {
-        let o = cli().args(args).output().unwrap();
+        let o = cli!().args(args).output().unwrap();
         let err = String::from_utf8_lossy(&o.stderr);
         assert_eq!(o.status.code(), Some(2), "{args:?}: {err}");
         assert_eq!(

@@ -6,18 +6,13 @@
 use serde_json::Value;
 use shearjam::io::gsd::{GsdReader, Snapshot};
 use shearjam::io::xyz;
+use shearjam_tests::cli;
 use std::path::{Path, PathBuf};
 use std::process::{Child, Command, ExitStatus, Output, Stdio};
 use std::time::{Duration, Instant};
 
-fn cli() -> Command {
-    let mut c = Command::new(env!("CARGO_BIN_EXE_shearjam-test-cli"));
-    c.stdin(Stdio::null());
-    c
-}
-
 fn run(args: &[&str]) -> Output {
-    cli().args(args).output().expect("the binary runs")
+    cli!().args(args).output().expect("the binary runs")
 }
 
 fn run_ok(out: &Path, sets: &[&str]) -> Value {
@@ -361,7 +356,7 @@ fn size(path: &Path) -> u64 {
 
 /// A `shearjam run` with `args` and `sets`, started in the background.
 fn spawn(args: &[&str], sets: &[String]) -> Child {
-    let mut c = cli();
+    let mut c = cli!();
     c.args(args);
     for s in sets {
         c.args(["--set", s]);
@@ -693,7 +688,7 @@ fn bad_input_fixtures_give_their_message_and_exit_2() {
     {
         let (file, expected) = line.split_once('\t').expect("file<TAB>message");
         let out = tmp.path().join(file);
-        let o = cli()
+        let o = cli!()
             .current_dir(&dir)
             .args(["run", "--quiet", file, "--out", out.to_str().unwrap()])
             .output()

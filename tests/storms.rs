@@ -9,12 +9,13 @@
 
 use rand_core::{Rng, SeedableRng};
 use rand_pcg::Pcg64;
+use shearjam_tests::cli;
 use shearjam_tests::{fast_output_sets, with_sets};
 use std::collections::BTreeMap;
 use std::io::{BufRead, BufReader};
 use std::os::unix::fs::MetadataExt;
 use std::path::{Path, PathBuf};
-use std::process::{Child, Command, ExitStatus, Output, Stdio};
+use std::process::{Child, ExitStatus, Output, Stdio};
 use std::sync::{Arc, Mutex};
 use std::time::{Duration, Instant};
 
@@ -27,16 +28,8 @@ const KILLS: usize = 22;
 /// runs are sized to outlast that many with room to spare.
 const CHECKPOINT_KILLS: usize = 8;
 
-fn cli() -> Command {
-    let mut c = Command::new(env!("CARGO_BIN_EXE_shearjam-test-cli"));
-    c.env_remove("SLURM_ARRAY_TASK_ID")
-        .env_remove("SLURM_ARRAY_TASK_COUNT")
-        .stdin(Stdio::null());
-    c
-}
-
 fn run(args: &[&str]) -> Output {
-    cli().args(args).output().expect("the binary runs")
+    cli!().args(args).output().expect("the binary runs")
 }
 
 fn ok(args: &[&str]) -> String {
@@ -216,12 +209,12 @@ fn a_run_killed_22_times_at_seeded_moments_resumes_bit_for_bit() {
                 // folder, which `--out` takes.
                 assert_eq!(std::fs::read_dir(&dir).unwrap().count(), 0);
             }
-            cli()
+            cli!()
                 .args(with_sets(&["run", "--quiet", "--out", s(&dir)], &sets))
                 .spawn()
                 .unwrap()
         } else {
-            cli()
+            cli!()
                 .args(["run", "--quiet", "--resume", s(&dir)])
                 .spawn()
                 .unwrap()
@@ -317,7 +310,7 @@ fn sweep_text(strain: f64) -> String {
 
 /// A `sweep run --jobs 2` whose stdout lines are collected as they come.
 fn spawn_sweep(dir: &Path) -> (Child, Arc<Mutex<Vec<String>>>) {
-    let mut child = cli()
+    let mut child = cli!()
         .args(["sweep", "run", s(dir), "--jobs", "2"])
         .stdout(Stdio::piped())
         .stderr(Stdio::null())

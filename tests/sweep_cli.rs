@@ -4,6 +4,7 @@
 //! uninterrupted one, and a real single-node Slurm running the sweep as a job
 //! array from the script `shearjam sweep slurm` prints.
 
+use shearjam_tests::cli;
 use std::collections::{BTreeMap, BTreeSet};
 use std::io::{BufRead, BufReader};
 use std::net::TcpListener;
@@ -12,17 +13,8 @@ use std::process::{Child, Command, Output, Stdio};
 use std::sync::{Arc, Mutex};
 use std::time::{Duration, Instant};
 
-fn cli() -> Command {
-    let mut c = Command::new(env!("CARGO_BIN_EXE_shearjam-test-cli"));
-    // A test run inside a Slurm array job must not select points by accident.
-    c.env_remove("SLURM_ARRAY_TASK_ID")
-        .env_remove("SLURM_ARRAY_TASK_COUNT")
-        .stdin(Stdio::null());
-    c
-}
-
 fn run(args: &[&str]) -> Output {
-    cli().args(args).output().expect("the binary runs")
+    cli!().args(args).output().expect("the binary runs")
 }
 
 fn ok(args: &[&str]) -> String {
@@ -223,7 +215,7 @@ fn shards_cover_every_point_exactly_once() {
     let dir = tmp.path().join("env");
     ok(&["sweep", "plan", s(&file), "--out", s(&dir)]);
     let with_env = |vars: &[(&str, &str)], extra: &[&str]| {
-        let mut c = cli();
+        let mut c = cli!();
         c.args(["sweep", "run", s(&dir), "--jobs", "1"]).args(extra);
         for (k, v) in vars {
             c.env(k, v);
@@ -307,7 +299,7 @@ struct Running {
 }
 
 fn spawn_run(dir: &Path) -> Running {
-    let mut child = cli()
+    let mut child = cli!()
         .args(["sweep", "run", s(dir), "--jobs", "2"])
         .stdout(Stdio::piped())
         .spawn()
@@ -1012,7 +1004,7 @@ fn status_shows_each_point_and_the_table_is_typed() {
     let ids: Vec<String> = manifest(&dir).into_iter().map(|(_, id)| id).collect();
     ok(&["sweep", "run", s(&dir), "--index", "0"]);
     // Point 1: killed once its first checkpoint (and progress.json) is written.
-    let mut child = cli()
+    let mut child = cli!()
         .args(["sweep", "run", s(&dir), "--index", "1"])
         .stdout(Stdio::null())
         .spawn()
@@ -1193,7 +1185,7 @@ fn a_slurm_task_at_its_time_limit_resubmits_or_says_how_to_continue() {
     let continuation = abs.join("continue.sh");
     for (k, resubmit) in [(1, true), (2, false)] {
         let _ = std::fs::remove_file(point(&dir, &id).join("progress.json"));
-        let mut c = cli();
+        let mut c = cli!();
         c.args(["sweep", "run", s(&dir)])
             .env("SLURM_ARRAY_TASK_ID", "0")
             .env("PATH", &path)

@@ -10,9 +10,9 @@ use shearjam::neighbours::{pool, HostList, Layout, ROWS_FROM};
 use shearjam_kernel::{
     CapacityError, ForceField, Integrator, LeesEdwards, Measurement, Neighbours, Params, Scalar,
 };
+use shearjam_tests::cli;
 use shearjam_tests::{row_list, VecSystem};
 use std::path::Path;
-use std::process::{Command, Stdio};
 
 /// A relaxed sheared state of 2048 disks (four tiles of 512) at a fixed
 /// strain rate, and a rows list for it.
@@ -264,12 +264,6 @@ fn rows_and_half_list_agree_to_rounding() {
     assert!(rows.pair_efficiency() > 0.6 && rows.pair_efficiency() <= 1.0);
 }
 
-fn cli() -> Command {
-    let mut c = Command::new(env!("CARGO_BIN_EXE_shearjam-test-cli"));
-    c.stdin(Stdio::null());
-    c
-}
-
 fn files(dir: &Path) -> Vec<(String, Vec<u8>)> {
     let mut v: Vec<(String, Vec<u8>)> = std::fs::read_dir(dir)
         .unwrap()
@@ -295,7 +289,7 @@ fn a_run_on_two_threads_writes_the_same_files() {
     let mut outs = Vec::new();
     for threads in ["1", "2"] {
         let out = tmp.path().join(format!("t{threads}"));
-        let o = cli()
+        let o = cli!()
             .args(["run", "--quiet", "--threads", threads, "--out"])
             .arg(&out)
             .args(["--set", &n, "--set", "rho=0.84", "--set", "sigma=2e-3"])
@@ -331,7 +325,7 @@ fn a_bad_thread_count_is_refused_in_one_line() {
     let tmp = tempfile::tempdir().unwrap();
     for bad in ["0", "257", "two"] {
         let out = tmp.path().join(format!("bad{bad}"));
-        let o = cli()
+        let o = cli!()
             .args(["run", "--quiet", "--threads", bad, "--out"])
             .arg(&out)
             .output()

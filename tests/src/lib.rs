@@ -320,3 +320,25 @@ pub fn copy_dir(from: &std::path::Path, to: &std::path::Path) {
         }
     }
 }
+
+/// The `shearjam` command line built for the tests
+/// (`CARGO_BIN_EXE_shearjam-test-cli`), as a [`std::process::Command`] with
+/// stdin closed and the Slurm array variables removed: a test run inside a
+/// Slurm array job must not select sweep points by accident (a test that
+/// wants them sets them on the command). A macro, because the binary's path
+/// is known only to the test targets, where it expands.
+#[macro_export]
+macro_rules! cli {
+    () => {
+        $crate::command_at(env!("CARGO_BIN_EXE_shearjam-test-cli"))
+    };
+}
+
+/// [`cli!`]'s command for the binary at `bin`.
+pub fn command_at(bin: &str) -> std::process::Command {
+    let mut c = std::process::Command::new(bin);
+    c.env_remove("SLURM_ARRAY_TASK_ID")
+        .env_remove("SLURM_ARRAY_TASK_COUNT")
+        .stdin(std::process::Stdio::null());
+    c
+}
