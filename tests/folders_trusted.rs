@@ -382,3 +382,58 @@ fn plan_collect_and_reproduce_refuse_a_folder_another_process_writes() {
         "the refused reproduction wrote into the folder"
     );
 }
+
+/// `analyze collapse --out F` replaced F when it was a FIFO or a user's
+/// file (write then rename over it). It takes a new file or a fit it wrote
+/// now; a FIFO, a folder or a file of the user's is refused in one line
+/// before the fit runs, and left as it was.
+#[test]
+fn analyze_out_is_a_new_file_or_its_own_fit() {
+    let tmp = tempfile::tempdir().unwrap();
+    let table = Path::new(env!("CARGO_MANIFEST_DIR")).join("fixtures/tables/quick-determined.csv");
+    let analyze = |out: &Path| {
+        run_in(
+            tmp.path(),
+            &[
+                "analyze",
+                "collapse",
+                table.to_str().unwrap(),
+                "--bootstrap",
+                "10",
+                "--out",
+                out.to_str().unwrap(),
+            ],
+        )
+    };
+    let fifo = tmp.path().join("fifo");
+    let c = std::ffi::CString::new(fifo.to_str().unwrap()).unwrap();
+    // SAFETY: mkfifo on a NUL-terminated path this test owns.
+    assert_eq!(unsafe { libc::mkfifo(c.as_ptr(), 0o644) }, 0);
+    let notes = tmp.path().join("notes.txt");
+    std::fs::write(&notes, "my notes\n").unwrap();
+    let folder = tmp.path().join("folder");
+    std::fs::create_dir(&folder).unwrap();
+    for (out, words) in [
+        (&fifo, ["not a regular file"]),
+        (&folder, ["not a regular file"]),
+        (&notes, ["not a collapse fit"]),
+    ] {
+        let o = analyze(out);
+        assert_refused(&o, &out.display().to_string(), &[words[0], "--out"]);
+    }
+    use std::os::unix::fs::FileTypeExt;
+    assert!(std::fs::symlink_metadata(&fifo)
+        .unwrap()
+        .file_type()
+        .is_fifo());
+    assert_eq!(std::fs::read_to_string(&notes).unwrap(), "my notes\n");
+    let fit = tmp.path().join("fit.json");
+    for _ in 0..2 {
+        let o = analyze(&fit);
+        assert!(
+            o.status.success(),
+            "a new file, then its own fit: {}",
+            stderr(&o)
+        );
+    }
+}

@@ -36,11 +36,38 @@ fn check_options(a: &FitOptions) -> Result<()> {
     Ok(())
 }
 
+/// The `--out` rule for a file: a new file, or a fit this command wrote
+/// (which it replaces). A FIFO, a device, a folder or a link, or a file
+/// that is not a collapse fit, is refused before the fit runs.
+fn check_out(out: &Path) -> Result<()> {
+    let shown = out.display();
+    let Ok(meta) = std::fs::symlink_metadata(out) else {
+        return Ok(());
+    };
+    if !meta.is_file() {
+        return Err(input_error(format!(
+            "--out {shown}: exists and is not a regular file (a FIFO, a device, a folder or a link); name a new file"
+        )));
+    }
+    let ours = crate::io::bounded::read_regular_text(out, crate::io::bounded::MAX_TEXT_BYTES)
+        .ok()
+        .is_some_and(|t| serde_json::from_str::<crate::table::CollapseFit>(&t).is_ok());
+    if !ours {
+        return Err(input_error(format!(
+            "--out {shown}: exists and is not a collapse fit shearjam wrote; name a new file"
+        )));
+    }
+    Ok(())
+}
+
 /// Fits the collapse to the sweep table at `table`, prints the report and
 /// writes the fit as JSON to `out`; input problems are
 /// [`RunError::Input`](crate::error::RunError::Input).
 pub fn command(table: &Path, out: Option<&Path>, opts: &FitOptions) -> Result<()> {
     check_options(opts)?;
+    if let Some(out) = out {
+        check_out(out)?;
+    }
     let points = table::read_table(table).map_err(|e| input_error(crate::error::one_line(&e)))?;
     let analysis = analyze_collapse(&points, opts).map_err(|e| {
         if crate::error::is_input(&e) {
