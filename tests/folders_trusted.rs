@@ -437,3 +437,41 @@ fn analyze_out_is_a_new_file_or_its_own_fit() {
         );
     }
 }
+
+/// `sweep plan` syncs its point files once, before the manifest (an fsync
+/// each made planning cost milliseconds a point). A crash before that sync
+/// can leave a point file empty: with no manifest the plan is the program's
+/// unfinished work, and planning again writes such a file anew; with the
+/// manifest there, a point file that differs is refused as before.
+#[test]
+fn planning_again_repairs_an_unfinished_plan_and_refuses_an_edited_one() {
+    let tmp = tempfile::tempdir().unwrap();
+    let dir = plan(tmp.path(), "two", TWO);
+    let file = tmp.path().join("two.toml");
+    let point = points(&dir).remove(0);
+    let good = read(&point, "config.toml");
+    let replan = || {
+        run_in(
+            tmp.path(),
+            &[
+                "sweep",
+                "plan",
+                file.to_str().unwrap(),
+                "--out",
+                dir.to_str().unwrap(),
+            ],
+        )
+    };
+    std::fs::write(point.join("config.toml"), "").unwrap();
+    let o = replan();
+    assert_refused(
+        &o,
+        "an edited finished plan",
+        &["config.toml", "differs from what this plan gives"],
+    );
+    std::fs::remove_file(dir.join("manifest.csv")).unwrap();
+    let o = replan();
+    assert!(o.status.success(), "{}", stderr(&o));
+    assert_eq!(read(&point, "config.toml"), good);
+    assert!(dir.join("manifest.csv").exists());
+}

@@ -26,6 +26,50 @@ pub fn write_atomic(path: &Path, bytes: &[u8]) -> io::Result<()> {
     sync_dir(parent_dir(path))
 }
 
+/// [`write_atomic`] without its two fsyncs, for many files at once: each
+/// file is whole or absent when read (the rename), and [`sync_batch`] makes
+/// them all durable with one call. What a crash before that call leaves
+/// may be empty files: a batch must end with a durable marker written after
+/// [`sync_batch`] (`sweep plan`'s manifest), so that an unmarked batch is
+/// known to be the program's unfinished work.
+pub fn write_batched(path: &Path, bytes: &[u8]) -> io::Result<()> {
+    let tmp = tmp_path(path)?;
+    let result = (|| {
+        let mut f = crate::io::own_files::create_fresh(&tmp)?;
+        f.write_all(bytes)
+    })();
+    if let Err(e) = result.and_then(|()| fs::rename(&tmp, path)) {
+        let _ = fs::remove_file(&tmp);
+        return Err(e);
+    }
+    Ok(())
+}
+
+/// Makes every [`write_batched`] file on `dir`'s file system durable: one
+/// `syncfs` (Linux), else one `sync`.
+pub fn sync_batch(dir: &Path) -> io::Result<()> {
+    #[cfg(target_os = "linux")]
+    {
+        use std::os::unix::io::AsRawFd;
+        let d = File::open(dir)?;
+        // SAFETY: syncfs on a descriptor we own; no memory is involved.
+        if unsafe { libc::syncfs(d.as_raw_fd()) } != 0 {
+            return Err(io::Error::last_os_error());
+        }
+    }
+    #[cfg(all(unix, not(target_os = "linux")))]
+    {
+        let _ = dir;
+        // SAFETY: sync takes no arguments and cannot fail.
+        unsafe { libc::sync() };
+    }
+    #[cfg(not(unix))]
+    {
+        let _ = dir;
+    }
+    Ok(())
+}
+
 /// `PATH.tmp`, next to `PATH`.
 fn tmp_path(path: &Path) -> io::Result<PathBuf> {
     let name = path.file_name().ok_or_else(|| {

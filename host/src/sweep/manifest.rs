@@ -233,23 +233,35 @@ pub fn plan(file: &Path, out: &Path) -> Result<PlanReport> {
     fs::create_dir_all(out).with_context(|| format!("cannot create {}", out.display()))?;
     let _lock = crate::folder::lock_folder(out, "planning or collecting this sweep")?;
     let mut written = 0;
+    // The copy first, durable: it marks the folder as this plan's.
+    if crate::io::bounded::read_regular(&copy, crate::io::bounded::MAX_TEXT_BYTES)
+        .ok()
+        .as_deref()
+        != Some(&bytes[..])
+    {
+        write_atomic(&copy, &bytes).with_context(|| format!("cannot write {}", copy.display()))?;
+        written += 1;
+    }
+    // A plan without its manifest is this program's unfinished work (the
+    // copy of the sweep file is the same): a file that differs there was
+    // cut by a crash before the batch was synced, and is written again.
+    let finished = out.join(names::MANIFEST).exists();
     let mut put = |path: &Path, content: &[u8]| -> Result<()> {
         match crate::io::bounded::read_regular(path, crate::io::bounded::MAX_TABLE_BYTES) {
             Ok(old) if old == content => Ok(()),
-            Ok(_) => Err(input(format!(
+            Ok(_) if finished => Err(input(format!(
                 "{} differs from what this plan gives (was it edited, or written by another shearjam version?); plan into another folder",
                 path.display()
             ))),
-            Err(_) => {
-                write_atomic(path, content)
+            _ => {
+                // One sync for the whole batch, before the manifest.
+                crate::io::atomic::write_batched(path, content)
                     .with_context(|| format!("cannot write {}", path.display()))?;
                 written += 1;
                 Ok(())
             }
         }
     };
-    // The copy first: it marks the folder as this plan's.
-    put(&copy, &bytes)?;
     for p in &plan.points {
         let dir = out.join(names::POINTS).join(&p.id);
         fs::create_dir_all(&dir).with_context(|| format!("cannot create {}", dir.display()))?;
@@ -263,8 +275,27 @@ pub fn plan(file: &Path, out: &Path) -> Result<PlanReport> {
         put(&dir.join(names::VALUE), value_json(&p.values).as_bytes())?;
     }
     put(&out.join(names::SUMS), sums_text(&plan).as_bytes())?;
-    // The manifest last: a plan is complete when it exists.
-    put(&out.join(names::MANIFEST), &manifest_csv(&plan)?)?;
+    drop(put);
+    let manifest = out.join(names::MANIFEST);
+    let rows = manifest_csv(&plan)?;
+    match crate::io::bounded::read_regular(&manifest, crate::io::bounded::MAX_TABLE_BYTES) {
+        Ok(old) if old == rows => {}
+        Ok(_) => {
+            return Err(input(format!(
+                "{} differs from what this plan gives (was it edited, or written by another shearjam version?); plan into another folder",
+                manifest.display()
+            )))
+        }
+        // The manifest last and durable, after the batch is: a plan is
+        // complete when it exists.
+        Err(_) => {
+            crate::io::atomic::sync_batch(out)
+                .with_context(|| format!("cannot sync {}", out.display()))?;
+            write_atomic(&manifest, &rows)
+                .with_context(|| format!("cannot write {}", manifest.display()))?;
+            written += 1;
+        }
+    }
     Ok(PlanReport {
         points: plan.points.len(),
         written,
