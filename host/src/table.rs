@@ -102,7 +102,7 @@ impl CollapseFit {
         use crate::config::num;
         let err_ok = |e: f64| e.is_finite() && e >= 0.0;
         let rho_c = self.rho_c.value;
-        if !(rho_c > 0.0 && rho_c < 1.0) || !err_ok(self.rho_c.err) {
+        if !(rho_c > 0.0 && rho_c < 1.0 && err_ok(self.rho_c.err)) {
             return Err(format!(
                 "rho_c = {} ± {} is out of range: accepted 0 < rho_c < 1 with a finite error",
                 num(rho_c),
@@ -116,7 +116,7 @@ impl CollapseFit {
         ];
         for (name, e) in exponents {
             let Some(e) = e else { continue };
-            if !(e.value > 0.0 && e.value <= MAX_EXPONENT) || !err_ok(e.err) {
+            if !(e.value > 0.0 && e.value <= MAX_EXPONENT && err_ok(e.err)) {
                 return Err(format!(
                     "{name} = {} ± {} is out of range: accepted 0 < {name} <= {MAX_EXPONENT} with a finite error",
                     num(e.value),

@@ -275,7 +275,6 @@ pub fn plan(file: &Path, out: &Path) -> Result<PlanReport> {
         put(&dir.join(names::VALUE), value_json(&p.values).as_bytes())?;
     }
     put(&out.join(names::SUMS), sums_text(&plan).as_bytes())?;
-    drop(put);
     let manifest = out.join(names::MANIFEST);
     let rows = manifest_csv(&plan)?;
     match crate::io::bounded::read_regular(&manifest, crate::io::bounded::MAX_TABLE_BYTES) {
