@@ -13,7 +13,7 @@
 
 use shearjam::io::gsd::Snapshot;
 use shearjam::io::xyz;
-use shearjam_tests::cli;
+use shearjam_tests::{assert_refused, cli, stderr};
 use std::path::{Path, PathBuf};
 use std::process::Output;
 
@@ -23,27 +23,6 @@ fn run_in(cwd: &Path, args: &[&str]) -> Output {
         .args(args)
         .output()
         .expect("the binary runs")
-}
-
-fn stderr(o: &Output) -> String {
-    String::from_utf8_lossy(&o.stderr).into_owned()
-}
-
-/// Exit code 2 with one line on stderr that contains every one of `words`,
-/// and no panic.
-fn assert_refused(o: &Output, what: &str, words: &[&str]) {
-    let err = stderr(o);
-    assert!(!err.contains("panicked"), "{what}: panicked: {err}");
-    assert_eq!(
-        o.status.code(),
-        Some(2),
-        "{what}: exit {:?}: {err}",
-        o.status
-    );
-    assert_eq!(err.trim().lines().count(), 1, "{what}: not one line: {err}");
-    for w in words {
-        assert!(err.contains(w), "{what}: expected {w:?} in {err:?}");
-    }
 }
 
 /// A start file of 16 disks on a grid in a 7 x 7 box, the grid shifted by

@@ -102,20 +102,10 @@ pub fn is_locked(dir: &Path) -> bool {
 /// the run goes on without), an input error naming the folder when another
 /// process holds it.
 pub fn lock_run(dir: &Path) -> Result<Option<Lock>> {
-    match Lock::try_acquire(dir) {
-        Ok(Some(l)) => Ok(Some(l)),
-        Ok(None) => Err(input(format!(
-            "{}: another process is running this run now (it holds the folder's lock); wait for it to end or stop it, then resume",
-            dir.display()
-        ))),
-        Err(e) => {
-            eprintln!(
-                "warning: cannot lock {} ({e}); running without a lock",
-                dir.display()
-            );
-            Ok(None)
-        }
-    }
+    lock_or_refuse(
+        dir,
+        "running this run now (it holds the folder's lock); wait for it to end or stop it, then resume",
+    )
 }
 
 /// Takes `dir`'s [`Lock`] for a command that writes into the sweep or
@@ -123,10 +113,19 @@ pub fn lock_run(dir: &Path) -> Result<Option<Lock>> {
 /// as [`lock_run`], with the refusal saying that another process is
 /// `doing` (e.g. "planning or collecting this sweep") now.
 pub fn lock_folder(dir: &Path, doing: &str) -> Result<Option<Lock>> {
+    lock_or_refuse(
+        dir,
+        &format!("{doing} now (it holds the folder's lock); wait for it to end or stop it"),
+    )
+}
+
+/// The lock, `Ok(None)` with a warning where the file system cannot lock,
+/// or "DIR: another process is {why}" when another process holds it.
+fn lock_or_refuse(dir: &Path, why: &str) -> Result<Option<Lock>> {
     match Lock::try_acquire(dir) {
         Ok(Some(l)) => Ok(Some(l)),
         Ok(None) => Err(input(format!(
-            "{}: another process is {doing} now (it holds the folder's lock); wait for it to end or stop it",
+            "{}: another process is {why}",
             dir.display()
         ))),
         Err(e) => {

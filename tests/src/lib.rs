@@ -342,3 +342,25 @@ pub fn command_at(bin: &str) -> std::process::Command {
         .stdin(std::process::Stdio::null());
     c
 }
+
+/// A finished command's standard error as text.
+pub fn stderr(o: &std::process::Output) -> String {
+    String::from_utf8_lossy(&o.stderr).into_owned()
+}
+
+/// Exit code 2 with one line on stderr that contains every one of `words`,
+/// and no panic: how the command line refuses bad input.
+pub fn assert_refused(o: &std::process::Output, what: &str, words: &[&str]) {
+    let err = stderr(o);
+    assert!(!err.contains("panicked"), "{what}: panicked: {err}");
+    assert_eq!(
+        o.status.code(),
+        Some(2),
+        "{what}: exit {:?}: {err}",
+        o.status
+    );
+    assert_eq!(err.trim().lines().count(), 1, "{what}: not one line: {err}");
+    for w in words {
+        assert!(err.contains(w), "{what}: expected {w:?} in {err:?}");
+    }
+}
