@@ -451,24 +451,9 @@ where
     }
 }
 
-/// The program that a job script runs to get this command line again
-/// (`sweep slurm`): this executable, or the one an embedding named with
-/// [`set_program`].
-pub fn program() -> std::io::Result<PathBuf> {
-    match PROGRAM.get() {
-        Some(p) => Ok(p.clone()),
-        None => std::env::current_exe(),
-    }
-}
-
-/// Names the program for [`program`], where this process's executable is
-/// not it (the Python interpreter that runs the package's `shearjam`
-/// command). The first call wins.
-pub fn set_program(path: PathBuf) {
-    let _ = PROGRAM.set(path);
-}
-
-static PROGRAM: std::sync::OnceLock<PathBuf> = std::sync::OnceLock::new();
+/// The program a job script runs to get this command line again (kept in
+/// [`crate::program`], below the commands that use it).
+pub use crate::program::{program, set_program};
 
 fn execute(cli: Cli) -> u8 {
     match cli.command {

@@ -15,6 +15,7 @@ pub mod folder;
 pub mod io;
 pub mod neighbours;
 pub mod plot;
+pub mod program;
 pub mod progress;
 pub mod reproduce;
 pub mod run;

@@ -150,7 +150,7 @@ pub fn slurm_script(dir: &Path, opts: &SlurmOptions) -> Result<String> {
             "{d}: the path has whitespace, quotes, % or backslashes, which #SBATCH lines cannot carry; move the sweep"
         )));
     }
-    let exe = crate::cli::program().context("the path of this program")?;
+    let exe = crate::program::program().context("the path of this program")?;
     let exe = fs::canonicalize(&exe).unwrap_or(exe);
     let exe = exe.to_string_lossy().into_owned();
     fs::create_dir_all(abs.join(names::LOGS))
