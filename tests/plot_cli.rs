@@ -834,3 +834,67 @@ fn a_huge_error_bar_plots_and_a_meaningless_fit_is_refused() {
         assert!(!out.exists(), "{name}: the refused plot wrote its folder");
     }
 }
+
+/// A long run's time series (here 300,000 rows appended to a real run's)
+/// was drawn point by point: a figure of tens of megabytes and minutes to
+/// draw. Each curve is now drawn with at most 8,000 points (each bucket's
+/// lowest and highest value, so a spike still shows: the unit test
+/// `a_thinned_curve_keeps_every_bucket_s_extremes` in plot/run.rs), while
+/// `run_timeseries.csv` keeps every row.
+#[test]
+fn plot_run_draws_a_long_time_series_with_a_bounded_figure() {
+    let tmp = tempfile::tempdir().unwrap();
+    let dir = tmp.path().join("run");
+    let o = run(&[
+        "run",
+        "--quiet",
+        "--out",
+        dir.to_str().unwrap(),
+        "--set",
+        "n=32",
+        "--set",
+        "rho=0.8",
+        "--set",
+        "strain=0.6",
+        "--set",
+        "transient=0.25",
+    ]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let path = dir.join("timeseries.csv");
+    let mut ts = std::fs::read_to_string(&path).unwrap();
+    let last: Vec<f64> = ts
+        .lines()
+        .last()
+        .unwrap()
+        .split(',')
+        .map(|c| c.parse().unwrap())
+        .collect();
+    let rows = 300_000;
+    for k in 1..=rows {
+        let mut r = last.clone();
+        r[0] += k as f64;
+        r[1] += 1e-5 * k as f64;
+        let line: Vec<String> = r.iter().map(|v| format!("{v:e}")).collect();
+        ts.push_str(&line.join(","));
+        ts.push('\n');
+    }
+    std::fs::write(&path, ts).unwrap();
+    let figs = tmp.path().join("figs");
+    let o = run(&[
+        "plot",
+        "run",
+        dir.to_str().unwrap(),
+        "--out",
+        figs.to_str().unwrap(),
+    ]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let svg = std::fs::metadata(figs.join("run.svg")).unwrap().len();
+    assert!(svg < 4 << 20, "run.svg is {svg} bytes");
+    let plotted = std::fs::read_to_string(figs.join("run_timeseries.csv")).unwrap();
+    let data = plotted
+        .lines()
+        .skip(1)
+        .filter(|l| !l.starts_with('#'))
+        .count();
+    assert!(data > rows, "the CSV keeps every row: {data}");
+}

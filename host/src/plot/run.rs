@@ -83,6 +83,40 @@ fn read_timeseries(path: &Path) -> Result<(Vec<String>, Vec<Vec<f64>>)> {
     Ok((header, rows))
 }
 
+/// The most points a time-series curve is drawn with: a long run's
+/// millions of rows become this many, bucket by bucket in order, keeping
+/// each bucket's lowest and highest value (every spike stays visible).
+/// `run_timeseries.csv` keeps every row.
+const MAX_CURVE_POINTS: usize = 8000;
+
+/// `pts` (in drawing order) cut to at most `max` points: the lowest and the
+/// highest `y` of each of `max / 2` equal buckets, in their order.
+fn thin_curve(pts: Vec<Point>, max: usize) -> Vec<Point> {
+    if pts.len() <= max {
+        return pts;
+    }
+    let per = pts.len().div_ceil((max / 2).max(1));
+    let mut out = Vec::with_capacity(max);
+    for bucket in pts.chunks(per) {
+        let by_y = |a: &&Point, b: &&Point| a.y.total_cmp(&b.y);
+        let lo = bucket.iter().enumerate().min_by(|a, b| by_y(&a.1, &b.1));
+        let hi = bucket.iter().enumerate().max_by(|a, b| by_y(&a.1, &b.1));
+        if let (Some((i, l)), Some((j, h))) = (lo, hi) {
+            let (first, second) = if i <= j { (l, h) } else { (h, l) };
+            let copy = |p: &Point| Point {
+                x: p.x,
+                y: p.y,
+                err: p.err,
+            };
+            out.push(copy(first));
+            if i != j {
+                out.push(copy(second));
+            }
+        }
+    }
+    out
+}
+
 /// Draws `run.svg` and `run.png` (with `run_timeseries.csv` and
 /// `run_blocking.csv`) for the run in `dir` into `out`. A folder that is not
 /// a run (no `timeseries.csv`, no checkpoint) is an input error, and nothing
@@ -122,14 +156,16 @@ pub fn plot_run(dir: &Path, out: &Path) -> Result<RunPlotReport> {
     .enumerate()
     {
         let c = col(name);
-        let pts: Vec<Point> = rows
-            .iter()
-            .map(|r| Point {
-                x: r[strain],
-                y: r[c],
-                err: None,
-            })
-            .collect();
+        let pts: Vec<Point> = thin_curve(
+            rows.iter()
+                .map(|r| Point {
+                    x: r[strain],
+                    y: r[c],
+                    err: None,
+                })
+                .collect(),
+            MAX_CURVE_POINTS,
+        );
         let (lo, hi) = pts
             .iter()
             .fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), p| {
@@ -281,4 +317,28 @@ pub fn plot_run(dir: &Path, out: &Path) -> Result<RunPlotReport> {
         levels: blocking.levels.len(),
         converged,
     })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_thinned_curve_keeps_every_bucket_s_extremes() {
+        let point = |x: f64, y: f64| Point { x, y, err: None };
+        let pts: Vec<Point> = (0..1_000_003)
+            .map(|i| match i {
+                654_321 => point(i as f64, 9.0),
+                12 => point(i as f64, -9.0),
+                _ => point(i as f64, (i as f64 * 0.001).sin()),
+            })
+            .collect();
+        let thin = thin_curve(pts, 8000);
+        assert!(thin.len() <= 8000, "{}", thin.len());
+        assert!(thin.windows(2).all(|w| w[0].x < w[1].x), "not in order");
+        assert!(thin.iter().any(|p| p.y == 9.0 && p.x == 654_321.0));
+        assert!(thin.iter().any(|p| p.y == -9.0 && p.x == 12.0));
+        let short: Vec<Point> = (0..10).map(|i| point(f64::from(i), 0.0)).collect();
+        assert_eq!(thin_curve(short, 8000).len(), 10);
+    }
 }
