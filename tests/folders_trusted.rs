@@ -13,7 +13,7 @@
 
 use shearjam::io::gsd::Snapshot;
 use shearjam::io::xyz;
-use shearjam_tests::{assert_refused, cli, stderr};
+use shearjam_tests::{assert_refused, cli, point_dirs, stderr};
 use std::path::{Path, PathBuf};
 use std::process::Output;
 
@@ -143,15 +143,6 @@ fn plan(tmp: &Path, name: &str, text: &str) -> PathBuf {
     dir
 }
 
-fn points(dir: &Path) -> Vec<PathBuf> {
-    let mut v: Vec<PathBuf> = std::fs::read_dir(dir.join("points"))
-        .unwrap()
-        .map(|e| e.unwrap().path())
-        .collect();
-    v.sort();
-    v
-}
-
 /// `sweep status`'s count of points in `state` ("done", "not started").
 fn count(dir: &Path, state: &str) -> usize {
     let o = run_in(dir, &["sweep", "status", dir.to_str().unwrap()]);
@@ -175,7 +166,7 @@ const TWO: &str = "[run]\nn = 16\nrho = 0.5\nstrain = 0.02\ntransient = 0\n[grid
 fn a_copied_summary_does_not_make_a_point_done() {
     let tmp = tempfile::tempdir().unwrap();
     let dir = plan(tmp.path(), "two", TWO);
-    let [first, second]: [PathBuf; 2] = points(&dir).try_into().unwrap();
+    let [first, second]: [PathBuf; 2] = point_dirs(&dir).try_into().unwrap();
     let o = run_in(
         tmp.path(),
         &["sweep", "run", dir.to_str().unwrap(), "--index", "0"],
@@ -214,11 +205,11 @@ fn a_point_folder_that_is_a_link_is_refused() {
     let other = plan(tmp.path(), "other", TWO);
     let o = run_in(tmp.path(), &["sweep", "run", other.to_str().unwrap()]);
     assert!(o.status.success(), "{}", stderr(&o));
-    let point = points(&dir).remove(0);
-    let target = points(&other).remove(0);
+    let point = point_dirs(&dir).remove(0);
+    let target = point_dirs(&other).remove(0);
     std::fs::remove_dir_all(&point).unwrap();
     std::os::unix::fs::symlink(&target, &point).unwrap();
-    let before: Vec<(PathBuf, Vec<u8>)> = points(&other)
+    let before: Vec<(PathBuf, Vec<u8>)> = point_dirs(&other)
         .into_iter()
         .flat_map(|p| std::fs::read_dir(p).unwrap().map(|e| e.unwrap().path()))
         .map(|p| (p.clone(), std::fs::read(&p).unwrap()))
@@ -242,7 +233,7 @@ fn a_point_folder_that_is_a_link_is_refused() {
 fn an_edited_point_configuration_is_refused() {
     let tmp = tempfile::tempdir().unwrap();
     let dir = plan(tmp.path(), "two", TWO);
-    let point = points(&dir).remove(1);
+    let point = point_dirs(&dir).remove(1);
     let cfg = std::fs::read_to_string(point.join("config.toml")).unwrap();
     assert!(cfg.contains("rho = 0.5\n"), "{cfg}");
     std::fs::write(
@@ -256,7 +247,7 @@ fn an_edited_point_configuration_is_refused() {
         "an edited point",
         &["config.toml", "is not the plan's", "plan.sha256"],
     );
-    assert!(points(&dir)
+    assert!(point_dirs(&dir)
         .iter()
         .all(|p| !p.join("timeseries.csv").exists()));
 }
@@ -273,7 +264,7 @@ fn a_sweep_point_refuses_a_start_file_changed_since_the_plan() {
         "from_file",
         "[run]\ninit = \"start.xyz\"\nsigma = 1e-3\nstrain = 0.02\ntransient = 0\n[grid]\nseed = [1]\n",
     );
-    let point = points(&dir).remove(0);
+    let point = point_dirs(&dir).remove(0);
     assert!(point.join("init.sha256").exists());
     start_file(&tmp.path().join("start.xyz"), 0.2);
     let o = run_in(tmp.path(), &["sweep", "run", dir.to_str().unwrap()]);
@@ -427,7 +418,7 @@ fn planning_again_repairs_an_unfinished_plan_and_refuses_an_edited_one() {
     let tmp = tempfile::tempdir().unwrap();
     let dir = plan(tmp.path(), "two", TWO);
     let file = tmp.path().join("two.toml");
-    let point = points(&dir).remove(0);
+    let point = point_dirs(&dir).remove(0);
     let good = read(&point, "config.toml");
     let replan = || {
         run_in(

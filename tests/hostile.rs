@@ -7,7 +7,7 @@
 
 use shearjam::io::gsd::Snapshot;
 use shearjam::io::xyz;
-use shearjam_tests::{assert_refused, copy_dir, stderr};
+use shearjam_tests::{assert_refused, copy_dir, point_dirs, stderr};
 use std::path::{Path, PathBuf};
 use std::process::{Command, Output, Stdio};
 
@@ -559,15 +559,6 @@ fn plan(tmp: &Path, name: &str, text: &str) -> PathBuf {
     ]);
     assert!(o.status.success(), "{}", stderr(&o));
     dir
-}
-
-fn point_dirs(dir: &Path) -> Vec<PathBuf> {
-    let mut v: Vec<PathBuf> = std::fs::read_dir(dir.join("points"))
-        .unwrap()
-        .map(|e| e.unwrap().path())
-        .collect();
-    v.sort();
-    v
 }
 
 /// Deleting a point's lock file while it ran let a second `sweep run` run the

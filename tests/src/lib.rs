@@ -364,3 +364,13 @@ pub fn assert_refused(o: &std::process::Output, what: &str, words: &[&str]) {
         assert!(err.contains(w), "{what}: expected {w:?} in {err:?}");
     }
 }
+
+/// The point folders of the sweep plan in `dir`, in order.
+pub fn point_dirs(dir: &std::path::Path) -> Vec<std::path::PathBuf> {
+    let mut v: Vec<std::path::PathBuf> = std::fs::read_dir(dir.join("points"))
+        .unwrap()
+        .map(|e| e.unwrap().path())
+        .collect();
+    v.sort();
+    v
+}
