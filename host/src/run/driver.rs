@@ -398,12 +398,13 @@ fn finish<S: Scalar, N: Neighbours<S>>(
     mut progress: Option<Progress>,
 ) -> Result<Status> {
     let final_energy = crate::dispatch::measure(sys, cells)?.energy.to_f64();
-    let summary = summarize(&st, status, final_energy);
     let velocity = force_velocities(sys, st.config.d);
-    outputs.finish(out, &mut st, &summary, &velocity)?;
+    outputs.last_frame(&mut st, &velocity)?;
     st.cursor.final_energy = Some(final_energy);
     st.cursor.done = true;
     checkpoint::save(out, &kind(st.scalar_name()), &st)?;
+    let summary = summarize(&st, status, final_energy);
+    super::outputs::write_products(out, &st, &summary)?;
     log_session(out, started.elapsed().as_secs_f64(), &st, status, threads);
     let checks = serde_json::to_value(&summary)
         .map(|v| super::failed_checks(&v))

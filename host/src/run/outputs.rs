@@ -194,25 +194,28 @@ impl Outputs {
         Ok(())
     }
 
-    /// The final products of a finished run: the last frame (unless the
-    /// last step wrote one), `final.xyz`, `gx.csv` and `summary.json` (last).
-    pub fn finish(
-        &mut self,
-        out: &Path,
-        st: &mut RunState,
-        summary: &Summary,
-        velocity: &[[f64; 2]],
-    ) -> Result<()> {
+    /// The last frame of a finished run, unless its last step wrote one
+    /// (before the checkpoint that marks the run done records the file).
+    pub fn last_frame(&mut self, st: &mut RunState, velocity: &[[f64; 2]]) -> Result<()> {
         if st.cursor.last_frame_step != Some(st.kin.step) {
             self.frame(st, velocity)?;
         }
-        for (name, bytes) in final_products(st, summary)? {
-            let path = out.join(name);
-            checkpoint::write_atomic(&path, &bytes)
-                .with_context(|| format!("cannot write {}", path.display()))?;
-        }
         Ok(())
     }
+}
+
+/// Writes the final products of a finished run, `final.xyz`, `gx.csv` and
+/// `summary.json` (last), each atomically. It comes after the checkpoint
+/// that marks the run done, so a `summary.json` on disk always has that
+/// checkpoint behind it; a kill in between leaves a run whose resume
+/// writes them again from the checkpoint.
+pub(super) fn write_products(out: &Path, st: &RunState, summary: &Summary) -> Result<()> {
+    for (name, bytes) in final_products(st, summary)? {
+        let path = out.join(name);
+        checkpoint::write_atomic(&path, &bytes)
+            .with_context(|| format!("cannot write {}", path.display()))?;
+    }
+    Ok(())
 }
 
 /// The bytes of the final products of a finished run, `summary.json` last
