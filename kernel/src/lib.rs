@@ -17,6 +17,9 @@
 //!   Heun, or the ROS2 W-method with the strain implicit, see
 //!   [`Integrator`]) and the [`System::stiffness_for`] estimate that bounds
 //!   a stable time step.
+//! - [`Fire`]: FIRE 2.0 energy minimisation on the same forces, the strain
+//!   optionally free, with stopping rules that work at jamming energies
+//!   ([`Stop`]); [`System::rattlers`] finds the particles that carry no load.
 //!
 //! The modules read bottom-up: scalar, geometry, potential, forces (what an
 //! evaluation produces), neighbour structures, model and state, integrator,
@@ -59,6 +62,7 @@
 extern crate std;
 
 mod error;
+mod fire;
 mod forces;
 mod geometry;
 mod init;
@@ -66,11 +70,13 @@ mod integrator;
 mod model;
 mod neighbours;
 mod potential;
+mod rattlers;
 mod scalar;
 mod state;
 mod stiffness;
 
 pub use error::{CapacityError, ConfigError, KernelError, StepError};
+pub use fire::{Fire, FireParams, FireReport, Stop, StopReason, FIRE_WORK_PER_PARTICLE};
 pub use forces::{ForceField, Measurement, LANES, TILE};
 pub use geometry::{box_for_density, min_side, periodic_difference, wrap_into_box, LeesEdwards};
 pub use init::{bidisperse_disk_area, bidisperse_radii, random_positions, uniform01};
@@ -81,6 +87,7 @@ pub use neighbours::{
     NoFinish, RowList, Rows, TileSums, VerletList, ROW,
 };
 pub use potential::{pair_terms, PairTerms, Potential, Species};
+pub use rattlers::{Rattlers, MIN_CONTACTS};
 pub use scalar::{Fix, Scalar};
 pub use state::{System, WORK_PER_PARTICLE};
 pub use stiffness::Stiffness;
