@@ -704,7 +704,21 @@ fn plot_run_draws_the_time_series_and_the_blocking_curve() {
         first[1].parse::<f64>().unwrap(),
         first_ts[2].parse::<f64>().unwrap()
     );
-    assert!(plotted.contains("# transient,2.5e-1"), "{plotted}");
+    // Clean CSV: no comment lines; the transient is the `averaged` column.
+    assert!(!plotted.lines().any(|l| l.starts_with('#')), "{plotted}");
+    assert_eq!(
+        plotted.lines().next().unwrap(),
+        "strain,gamma_dot,energy_per_particle,contact_number,averaged"
+    );
+    for row in &data {
+        let cells: Vec<&str> = row.split(',').collect();
+        assert_eq!(cells.len(), 5, "{row}");
+        let strain: f64 = cells[0].parse().unwrap();
+        assert_eq!(cells[4], (strain >= 0.25).to_string(), "{row}");
+    }
+    assert!(
+        data.iter().any(|r| r.ends_with(",false")) && data.iter().any(|r| r.ends_with(",true"))
+    );
     let stdout = String::from_utf8_lossy(&o.stdout);
     assert!(
         stdout.contains(&format!("plotted {rows} time-series rows")),
@@ -724,11 +738,16 @@ fn plot_run_draws_the_time_series_and_the_blocking_curve() {
     let svg = std::fs::read_to_string(figs.join("run.svg")).unwrap();
     assert!(svg.starts_with("<svg") && svg.trim_end().ends_with("</svg>"));
     for want in [
-        "transient (strain 2.5",
-        "blocking error of",
+        "end of the transient",
+        "error bar of the mean strain rate",
         "chosen: k = ",
         "energy per particle",
         "contact number",
+        // Units on every axis (the model's: d, eps, time d^2/(D eps)).
+        "strain γ (dimensionless)",
+        "U/N (ε)",
+        "contacts per particle",
+        "error of the mean γ̇ (D ε/d",
     ] {
         assert!(svg.contains(want), "run.svg has no {want:?}");
     }

@@ -857,7 +857,7 @@ fn run_help_lists_every_key_with_its_default_and_range() {
         assert!(cols.len() >= 4, "{row}: no default, range and meaning");
     }
     assert!(help.contains("  sigma            0.001         (0, 10]  "));
-    assert!(help.contains("  strain           5 if no time  (0, 1e7]  "));
+    assert!(help.contains("  strain           10 if no time (0, 1e7]  "));
 }
 
 /// `trajectory.gsd` carries `particles/image` and `particles/velocity`, and the

@@ -1053,7 +1053,10 @@ fn status_shows_each_point_and_the_table_is_typed() {
     assert!(c1[6] != "?" && c1[6] != "-", "an ETA: {l1}");
     assert_eq!(c2[2], "pending", "{l2}");
     assert_eq!(c2[3], "0/2000", "{l2}");
-    assert!(c2[6].starts_with('~') && l2.contains("(mean pace)"), "{l2}");
+    assert!(
+        c2[6].starts_with('~') && l2.contains("(cost model)"),
+        "{l2}"
+    );
     let total = st
         .lines()
         .find(|l| l.starts_with("sweep: "))

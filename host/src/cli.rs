@@ -36,7 +36,7 @@ pub const EXIT_BUSY: u8 = 4;
 
 /// Shear-driven jamming of athermal soft disks (Olsson & Teitel, PRL 2007).
 #[derive(Parser, Debug)]
-#[command(name = "shearjam", version, about, long_about = None)]
+#[command(name = "shearjam", version = crate::provenance::version(), about, long_about = None)]
 pub struct Cli {
     #[command(subcommand)]
     command: Command,
@@ -61,6 +61,16 @@ enum Command {
     /// Time the Heun step (particle-steps per second) against LAMMPS on the
     /// same work (--lammps), alternating the two; prints both and the ratio.
     Bench(BenchArgs),
+    /// Print a shell completion script: `shearjam completions bash >
+    /// ~/.local/share/bash-completion/completions/shearjam` (zsh: a file
+    /// `_shearjam` on $fpath; fish: ~/.config/fish/completions/shearjam.fish).
+    Completions {
+        /// The shell.
+        #[arg(value_enum)]
+        shell: crate::manual::Shell,
+    },
+    /// Print the man page (roff): `shearjam man > shearjam.1; man ./shearjam.1`.
+    Man,
 }
 
 #[derive(Args, Debug)]
@@ -464,6 +474,18 @@ fn execute(cli: Cli) -> u8 {
         Command::Bench(args) => {
             report(crate::bench::command(&BenchOptions::from(args)).map(|()| Status::Done))
         }
+        Command::Completions { shell } => report(
+            crate::manual::print(&crate::manual::completions(
+                shell,
+                <Cli as clap::CommandFactory>::command(),
+            ))
+            .map(|()| Status::Done),
+        ),
+        Command::Man => report(
+            crate::manual::man(<Cli as clap::CommandFactory>::command())
+                .and_then(|page| crate::manual::print(&page))
+                .map(|()| Status::Done),
+        ),
         Command::Reproduce(args) => report(
             signals::install()
                 .map_err(anyhow::Error::from)

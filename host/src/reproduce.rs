@@ -403,9 +403,10 @@ fn render_report(r: &ReportInput) -> String {
     );
     let _ = writeln!(
         s,
-        "- wall time: {:.1} min over all sessions, {} worker threads, on {}",
-        r.seconds / 60.0,
+        "- wall time: {} over all sessions, {} worker thread{}, on {}",
+        wall_time(r.seconds),
         r.jobs,
+        if r.jobs == 1 { "" } else { "s" },
         machine()
     );
     let _ = writeln!(s, "- the sweep file: `reproduce.toml`");
@@ -635,14 +636,54 @@ fn run_length_line(strains: &[f64]) -> String {
     let paper = "the paper's runs reached strain 1-200, typically about 10";
     let what = "each point's error bar is a blocking error of one run (see each point's \
                 `summary.json`: `error_converged`, `stationary`)";
+    let max_strain =
+        "a point with `max_strain` goes on past its `strain` until its error bar converges";
     match (strains.first(), strains.last()) {
+        (Some(lo), Some(hi)) if short_strain(*lo) == short_strain(*hi) => format!(
+            "- Run length: {} ran to strain {} ({max_strain}); {paper}; {what}.",
+            if strains.len() == 1 {
+                "the one flowing point".to_string()
+            } else {
+                format!("the {} flowing points", strains.len())
+            },
+            short_strain(*lo)
+        ),
         (Some(lo), Some(hi)) => format!(
-            "- Run length: the {} flowing points ran to strain {lo:.0}-{hi:.0} (median {:.0}; a point \
-             with `max_strain` goes on past its `strain` until its error bar converges); {paper}; {what}.",
+            "- Run length: the {} flowing points ran to strain {}-{} (median {}; {max_strain}); {paper}; {what}.",
             strains.len(),
-            strains[strains.len() / 2]
+            short_strain(*lo),
+            short_strain(*hi),
+            short_strain(strains[strains.len() / 2])
         ),
         _ => format!("- Run length: no flowing point; {paper}; {what}."),
+    }
+}
+
+/// A strain as the report gives it: whole above 10, else two significant
+/// digits (0.6, 4.1), so that a short run is not "strain 1-1".
+fn short_strain(x: f64) -> String {
+    if x.abs() >= 9.5 {
+        format!("{x:.0}")
+    } else {
+        let s = format!("{:.2}", x);
+        let s = if x.abs() >= 0.995 {
+            format!("{x:.1}")
+        } else {
+            s
+        };
+        s.trim_end_matches('0').trim_end_matches('.').to_string()
+    }
+}
+
+/// Wall time in the unit that shows it: seconds below a minute, minutes
+/// below three hours, hours above.
+fn wall_time(seconds: f64) -> String {
+    if seconds < 60.0 {
+        format!("{seconds:.1} s")
+    } else if seconds < 3.0 * 3600.0 {
+        format!("{:.1} min", seconds / 60.0)
+    } else {
+        format!("{:.2} h", seconds / 3600.0)
     }
 }
 
@@ -718,6 +759,25 @@ fn against_targets(f: &CollapseFit, points: &[table::Point]) -> String {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn small_runs_read_sensibly_in_the_report() {
+        assert_eq!(wall_time(2.04), "2.0 s");
+        assert_eq!(wall_time(90.0), "1.5 min");
+        assert_eq!(wall_time(6.0 * 3600.0), "6.00 h");
+        let one = run_length_line(&[0.6000001, 0.6000002]);
+        assert!(
+            one.contains("the 2 flowing points ran to strain 0.6 ("),
+            "{one}"
+        );
+        assert!(!one.contains("1-1"), "{one}");
+        let single = run_length_line(&[4.0]);
+        assert!(
+            single.contains("the one flowing point ran to strain 4 ("),
+            "{single}"
+        );
+        assert!(run_length_line(&[10.2, 60.0]).contains("strain 10-60 (median 60;"));
+    }
 
     #[test]
     fn the_run_length_line_reads_the_flowing_points_strains() {

@@ -263,14 +263,17 @@ pub mod host_fuzz;
 /// A run folder's file as the resume tests compare it: the bytes, except
 /// that `progress.json` loses its `wall_seconds` line (wall-clock time over
 /// the sessions, like `run.log`; the rest of it, strain done and the running
-/// inv_eta, must agree byte for byte).
+/// inv_eta, must agree byte for byte), and `summary.json` its `threads` line
+/// (the session's thread count, which gives the same bits).
 pub fn comparable(name: &str, bytes: Vec<u8>) -> Vec<u8> {
-    if name != "progress.json" {
-        return bytes;
-    }
+    let drop = match name {
+        "progress.json" => "\"wall_seconds\"",
+        "summary.json" => "\"threads\"",
+        _ => return bytes,
+    };
     String::from_utf8_lossy(&bytes)
         .lines()
-        .filter(|l| !l.trim_start().starts_with("\"wall_seconds\""))
+        .filter(|l| !l.trim_start().starts_with(drop))
         .map(|l| format!("{l}\n"))
         .collect::<String>()
         .into_bytes()

@@ -28,12 +28,12 @@ key_table! {
     sigma: f64 = 1e-3, where 0 < x <= 10;
     /// imposed strain rate; rate ensemble only
     rate: f64 = 1e-4, where 0 < x <= 10;
-    /// total strain to run; 5 if neither strain nor time is set
-    strain: Option<f64> = None, unset "5 if no time", where 0 < x <= 1e7;
+    /// total strain to run; 10 if neither strain nor time is set (then on until the error bar converges, to max_strain 60)
+    strain: Option<f64> = None, unset "10 if no time", where 0 < x <= 1e7;
     /// total time to run; the run stops at strain or time, whichever comes first
     time: Option<f64> = None, unset "not set", where 0 < x <= 1e12;
-    /// go on past strain until the result's error bar has converged (blocking), stopping at this strain at the latest
-    max_strain: Option<f64> = None, unset "not set", where 0 < x <= 1e7 as "[strain, 1e7]";
+    /// go on past strain until the result's error bar has converged (blocking), stopping at this strain at the latest; 60 if none of strain, time, max_strain is set
+    max_strain: Option<f64> = None, unset "see strain", where 0 < x <= 1e7 as "[strain, 1e7]";
     /// time step, fixed; unset = automatic, re-chosen during the run (dt_safety times the integrator's stability limit, an accuracy rule, a cap)
     dt: Option<f64> = None, unset "automatic", where 0 < x <= 1;
     /// seed of the PCG generator for the random initial positions

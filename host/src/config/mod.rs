@@ -68,7 +68,15 @@ pub(crate) use text::num;
 use text::{line_column, toml_string};
 
 /// Total strain run when neither `strain` nor `time` is given.
-pub const DEFAULT_STRAIN: f64 = 5.0;
+pub const DEFAULT_STRAIN: f64 = 10.0;
+
+/// The `max_strain` of a run that sets none of `strain`, `time` and
+/// `max_strain`: the default run goes on past [`DEFAULT_STRAIN`] until its
+/// error bar has converged, so that it passes its own checks (at N = 256,
+/// rho = 0.83, sigma = 1e-3 it converged between strain 13.8 and 27.4 for
+/// seeds 1-5, where strain 5 and 20 did not; a fixed strain 20 failed for
+/// four seeds of five). A run that sets any of the three keeps its own.
+pub const DEFAULT_MAX_STRAIN: f64 = 60.0;
 
 /// A loaded configuration and the keys the user set explicitly.
 #[derive(Clone, Debug, PartialEq)]
@@ -123,6 +131,18 @@ impl RunConfig {
         }
     }
 
+    /// The strain up to which the run goes on past its strain target until
+    /// its error bar converges: `max_strain`, or [`DEFAULT_MAX_STRAIN`] when
+    /// none of `strain`, `time` and `max_strain` is set; `None`: the run
+    /// stops at its target.
+    pub fn max_strain_target(&self) -> Option<f64> {
+        match (self.max_strain, self.strain, self.time) {
+            (Some(m), _, _) => Some(m),
+            (None, None, None) => Some(DEFAULT_MAX_STRAIN),
+            _ => None,
+        }
+    }
+
     /// The configuration as a TOML 1.0 document (Python's `tomllib` reads it),
     /// one `key = value` line per key in field order, floats bit-exact.
     ///
@@ -160,7 +180,9 @@ impl RunConfig {
                 }
                 None => {
                     let why = match key {
-                        "strain" if self.time.is_none() => "not set (runs to strain 5)",
+                        "strain" if self.time.is_none() => {
+                            "not set (runs to strain 10, then on until the error bar converges, at most 60)"
+                        }
                         "dt" => "not set (automatic)",
                         _ => "not set",
                     };

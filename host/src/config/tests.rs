@@ -274,8 +274,8 @@ fn non_finite_and_odd_numbers_are_refused_by_name() {
         "rho = { a = 1 } has the wrong type: expected a number"
     );
     assert_eq!(
-        err("transient = 5", &[]),
-        "transient = 5 must be below strain = 5 (the default when neither strain nor time is set)"
+        err("transient = 10", &[]),
+        "transient = 10 must be below strain = 10 (the default when neither strain nor time is set)"
     );
     // only time set: transient is bounded by its own range alone
     ok("time = 10\ntransient = 100", &[]);
@@ -589,7 +589,9 @@ fn to_toml_lists_keys_in_order_and_comments_inapplicable_ones() {
         .collect();
     assert_eq!(keys, expected);
     assert!(text.contains("# rate: not used when ensemble = \"stress\"\n"));
-    assert!(text.contains("# strain: not set (runs to strain 5)\n"));
+    assert!(text.contains(
+        "# strain: not set (runs to strain 10, then on until the error bar converges, at most 60)\n"
+    ));
     assert!(text.contains("jam_tol = 1e-6\n") && text.contains("sigma = 0.001\n"));
     assert!(text.contains("d = 1.0\n") && text.contains("checkpoint_every = 60.0\n"));
     let c = unusual(EnsembleKind::Rate, Some("a\"b\\c\td\u{7f}é.xyz".to_owned()));
@@ -780,8 +782,8 @@ fn printed_ranges_are_what_is_checked() {
         if doc.name == "max_strain" {
             assert_eq!(a, "[strain, 1e7]");
             assert!(
-                !accepts("4.9")
-                    && accepts("5")
+                !accepts("9.9")
+                    && accepts("10")
                     && accepts("1e7")
                     && !accepts("1.0000000000000002e7")
             );
@@ -790,7 +792,7 @@ fn printed_ranges_are_what_is_checked() {
         }
         if doc.name == "transient" {
             assert_eq!(a, "[0, strain)");
-            assert!(accepts("0") && !accepts("-5e-324") && accepts("4.9") && !accepts("5"));
+            assert!(accepts("0") && !accepts("-5e-324") && accepts("9.9") && !accepts("10"));
             ranges += 1;
             continue;
         }
@@ -919,6 +921,26 @@ fn defaults_are_valid_and_strain_target() {
     let d = RunConfig::default();
     d.validate().expect("defaults valid");
     assert_eq!(d.total_strain_target(), Some(DEFAULT_STRAIN));
+    // The default run goes on until its error bar converges; a run that sets
+    // its length keeps it (the presets set strain: their points are unchanged).
+    assert_eq!(d.max_strain_target(), Some(DEFAULT_MAX_STRAIN));
+    for set in [
+        RunConfig {
+            strain: Some(0.6),
+            ..d.clone()
+        },
+        RunConfig {
+            time: Some(3.0),
+            ..d.clone()
+        },
+    ] {
+        assert_eq!(set.max_strain_target(), None);
+    }
+    let own = RunConfig {
+        max_strain: Some(30.0),
+        ..d.clone()
+    };
+    assert_eq!(own.max_strain_target(), Some(30.0));
     let c = RunConfig {
         time: Some(3.0),
         ..d.clone()

@@ -442,9 +442,11 @@ fn fig1a(data: &Data) -> Result<Figure<Row>, String> {
     let rows = panel_rows(&panel);
     let csv = rows_csv(&rows, false);
     let notes = vec![format!(
-        "fig1a: {} points at sigma = {sigma:e} (the smallest sigma with drawable points), {} system sizes",
+        "fig1a: {} point{} at sigma = {sigma:e} (the smallest sigma with drawable points), {} system size{}",
         rows.len(),
-        ns.len()
+        if rows.len() == 1 { "" } else { "s" },
+        ns.len(),
+        if ns.len() == 1 { "" } else { "s" }
     )];
     Ok(Figure {
         name: "fig1a",

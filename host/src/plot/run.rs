@@ -5,10 +5,14 @@
 //! Four panels side by side: the driven quantity against strain (gamma-dot
 //! under stress control, p_xy under rate control), the energy per particle
 //! and the contact number, each with the transient marked by a vertical line
-//! at the strain where averaging begins; and the Flyvbjerg–Petersen blocking
+//! at the strain where averaging begins and its y axis scaled to the
+//! averaging window (the transient is drawn, clipped, but its start-up
+//! spike does not set the scale); and the Flyvbjerg–Petersen blocking
 //! error of the mean against the block level (error bars: the error's own
 //! Gaussian uncertainty), with the level the run chose marked, so a user sees
-//! whether the error reached a plateau.
+//! whether the error reached a plateau. Every axis names its unit, in the
+//! model's units (docs/model.md): lengths in the small diameter d, energies
+//! in eps, time in d^2/(D eps).
 
 use super::chart::{
     num, register_font, write_figure, Axis, Csv, Figure, Fill, Mode, Panel, Point, Series, Style,
@@ -117,6 +121,34 @@ fn thin_curve(pts: Vec<Point>, max: usize) -> Vec<Point> {
     out
 }
 
+/// The strain axis's label: strain is dimensionless.
+const STRAIN_AXIS: &str = "strain γ (dimensionless)";
+
+/// The strain rate's axis: 1/time, time in d^2/(D eps).
+const RATE_AXIS: &str = "γ̇ (D ε/d^{2})";
+
+/// The y range of column `c` over the averaging window (the rows at or past
+/// `transient` in strain), padded by a tenth of its span on each side;
+/// `None` when the window has no finite value (a run still in its
+/// transient: then the data set the range, the transient included).
+fn window_range(rows: &[Vec<f64>], strain: usize, c: usize, transient: f64) -> Option<(f64, f64)> {
+    let (lo, hi) = rows
+        .iter()
+        .filter(|r| r[strain] >= transient && r[c].is_finite())
+        .fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), r| {
+            (a.min(r[c]), b.max(r[c]))
+        });
+    if !lo.is_finite() || !hi.is_finite() {
+        return None;
+    }
+    let pad = if hi > lo {
+        0.1 * (hi - lo)
+    } else {
+        0.05 * lo.abs().max(1e-12)
+    };
+    Some((lo - pad, hi + pad))
+}
+
 /// Draws `run.svg` and `run.png` (with `run_timeseries.csv` and
 /// `run_blocking.csv`) for the run in `dir` into `out`. A folder that is not
 /// a run (no `timeseries.csv`, no checkpoint) is an input error, and nothing
@@ -137,25 +169,27 @@ pub fn plot_run(dir: &Path, out: &Path) -> Result<RunPlotReport> {
     let blocking = crate::run::run_blocking(dir)?;
     let col = |name: &str| header.iter().position(|h| h == name).unwrap_or(0);
     let strain = col("strain");
+    // (column, panel title, y axis with its unit)
     let driven = if blocking.stress {
-        ("gamma_dot", "γ̇ (stress control)")
+        ("gamma_dot", "strain rate", RATE_AXIS)
     } else {
-        ("p_xy", "p_{xy} (rate control)")
+        ("p_xy", "shear stress", "p_{xy} (ε/d^{2})")
     };
     register_font()?;
     std::fs::create_dir_all(out)
         .map_err(|e| input(format!("cannot create {}: {e}", out.display())))?;
 
     let mut panels = Vec::new();
-    for (k, (name, label)) in [
+    for (k, (name, title, y_label)) in [
         driven,
-        ("energy_per_particle", "energy per particle"),
-        ("contact_number", "contact number z"),
+        ("energy_per_particle", "energy per particle", "U/N (ε)"),
+        ("contact_number", "contact number", "contacts per particle"),
     ]
     .into_iter()
     .enumerate()
     {
         let c = col(name);
+        let window = window_range(&rows, strain, c, blocking.transient);
         let pts: Vec<Point> = thin_curve(
             rows.iter()
                 .map(|r| Point {
@@ -166,12 +200,10 @@ pub fn plot_run(dir: &Path, out: &Path) -> Result<RunPlotReport> {
                 .collect(),
             MAX_CURVE_POINTS,
         );
-        let (lo, hi) = pts
-            .iter()
-            .fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), p| {
-                (a.min(p.y), b.max(p.y))
-            });
-        let mut panel = Panel::new(label.to_string(), Axis::lin("strain"), Axis::lin(label));
+        let (lo, hi) = window.unwrap_or((f64::NAN, f64::NAN));
+        let mut y = Axis::lin(y_label);
+        y.range = window;
+        let mut panel = Panel::new(title.to_string(), Axis::lin(STRAIN_AXIS), y);
         panel.series.push(Series {
             label: name.to_string(),
             style: Style::nth(k),
@@ -183,10 +215,7 @@ pub fn plot_run(dir: &Path, out: &Path) -> Result<RunPlotReport> {
         });
         if lo.is_finite() && hi.is_finite() {
             panel.series.push(Series {
-                label: format!(
-                    "transient (strain {})",
-                    super::chart::fmt_sci(blocking.transient)
-                ),
+                label: "end of the transient".to_string(),
                 style: Style::nth(6),
                 fill: Fill::Always,
                 mode: Mode::Curve,
@@ -211,9 +240,13 @@ pub fn plot_run(dir: &Path, out: &Path) -> Result<RunPlotReport> {
     }
 
     let mut bpanel = Panel::new(
-        format!("blocking error of ⟨{}⟩", blocking.quantity),
-        Axis::lin("block level k (blocks of 2^{k} steps)"),
-        Axis::log("error of the mean"),
+        format!("error bar of the mean {}", driven.1),
+        Axis::lin("block level k (blocks of 2^{k} ticks of time)"),
+        Axis::log(if blocking.stress {
+            "error of the mean γ̇ (D ε/d^{2})"
+        } else {
+            "error of the mean p_{xy} (ε/d^{2})"
+        }),
     );
     let levels: Vec<&crate::stats::BlockLevel> = blocking
         .levels
@@ -268,18 +301,23 @@ pub fn plot_run(dir: &Path, out: &Path) -> Result<RunPlotReport> {
     bpanel.legend = super::chart::LegendAt::InsideTopRight;
     panels.push((bpanel, 0.25));
 
-    let mut ts_csv = format!("strain,{},energy_per_particle,contact_number\n", driven.0);
+    // Plain CSV: a header, then one row of numbers per time-series row; the
+    // transient is the `averaged` column (false before averaging began).
+    let mut ts_csv = format!(
+        "strain,{},energy_per_particle,contact_number,averaged\n",
+        driven.0
+    );
     for r in &rows {
         let _ = writeln!(
             ts_csv,
-            "{},{},{},{}",
+            "{},{},{},{},{}",
             num(r[strain]),
             num(r[col(driven.0)]),
             num(r[col("energy_per_particle")]),
-            num(r[col("contact_number")])
+            num(r[col("contact_number")]),
+            r[strain] >= blocking.transient
         );
     }
-    let _ = writeln!(ts_csv, "# transient,{}", num(blocking.transient));
     let mut b_csv = String::from("level,block_size,n_blocks,error,error_of_error,chosen\n");
     for l in &blocking.levels {
         let chosen = blocking.estimate.is_some_and(|e| e.level == l.level);
@@ -340,5 +378,22 @@ mod tests {
         assert!(thin.iter().any(|p| p.y == -9.0 && p.x == 12.0));
         let short: Vec<Point> = (0..10).map(|i| point(f64::from(i), 0.0)).collect();
         assert_eq!(thin_curve(short, 8000).len(), 10);
+    }
+
+    #[test]
+    fn the_y_range_is_the_averaging_window_s() {
+        // A start-up spike of 100 in the transient, then values in [1, 2].
+        let rows: Vec<Vec<f64>> = (0..100)
+            .map(|i| {
+                let s = f64::from(i) * 0.1;
+                vec![s, if i < 5 { 100.0 } else { 1.0 + f64::from(i % 2) }]
+            })
+            .collect();
+        let (lo, hi) = window_range(&rows, 0, 1, 1.0).unwrap();
+        assert!(
+            (lo - 0.9).abs() < 1e-12 && (hi - 2.1).abs() < 1e-12,
+            "{lo} {hi}"
+        );
+        assert_eq!(window_range(&rows, 0, 1, 1e9), None);
     }
 }

@@ -24,6 +24,13 @@ use std::time::Instant;
 /// Consecutive steps below the jamming tolerance that make a run jammed.
 const JAM_STEPS: u64 = 20;
 
+/// Wall seconds between two writes of `progress.json` between checkpoints
+/// (a small JSON file renamed into place: cheap at this rate).
+const PROGRESS_EVERY: f64 = 2.0;
+
+/// Steps between two looks at the clock for [`PROGRESS_EVERY`].
+const PROGRESS_TEST_STEPS: u64 = 64;
+
 /// Steps between the tests of a run past `strain` under `max_strain` (a
 /// step count, so a resumed run tests at the same steps).
 const CONVERGE_TEST_STEPS: u64 = 256;
@@ -78,6 +85,7 @@ pub(super) fn run_loop<S: Scalar, N: Neighbours<S>>(
     };
     let mut progress = (!opts.quiet).then(|| progress_bar(&st));
     let (mut last_checkpoint, started) = (Instant::now(), Instant::now());
+    let mut last_progress = Instant::now();
     let wall_before = if resumed {
         super::progress_file::read(out).map_or(0.0, |p| p.wall_seconds)
     } else {
@@ -128,6 +136,15 @@ pub(super) fn run_loop<S: Scalar, N: Neighbours<S>>(
             let wall = wall_before + started.elapsed().as_secs_f64();
             super::progress_file::write(out, &st, strain_of_run(&st, &sys), wall, false);
             last_checkpoint = Instant::now();
+            last_progress = last_checkpoint;
+        } else if st.kin.step % PROGRESS_TEST_STEPS == 0
+            && last_progress.elapsed().as_secs_f64() >= PROGRESS_EVERY
+        {
+            // Between checkpoints: what `sweep status` shows of a running
+            // point, replaced whole (a rename) but not synced.
+            let wall = wall_before + started.elapsed().as_secs_f64();
+            super::progress_file::write_between(out, &st, strain_of_run(&st, &sys), wall);
+            last_progress = Instant::now();
         }
     };
     st.sync_from(&sys);
@@ -148,13 +165,16 @@ pub(super) fn run_loop<S: Scalar, N: Neighbours<S>>(
     }
     super::progress_file::write(out, &st, strain_done, wall, true);
     let threads = super::threads_for(st.kin.x.len(), opts.threads);
+    // A sweep (which holds the point's lock) says a point's failed checks
+    // on its own line, with the point's id: the run does not say them too.
+    let say_checks = !opts.locked;
     finish(
         st,
         &mut sys,
         cells,
         &mut outputs,
         out,
-        (status, threads),
+        (status, threads, say_checks),
         started,
         progress,
     )
@@ -200,7 +220,7 @@ fn ended<S: Scalar>(st: &RunState, sys: &System<S, Vec<S>>, stop: &StopFlag) -> 
     let cfg = &st.config;
     let by_strain = cfg.total_strain_target().is_some_and(|t| {
         strain >= t
-            && cfg.max_strain.is_none_or(|m| {
+            && cfg.max_strain_target().is_none_or(|m| {
                 strain >= m || (st.kin.step % CONVERGE_TEST_STEPS == 0 && error_converged(st))
             })
     });
@@ -371,6 +391,7 @@ fn show<S: Scalar>(p: &mut Progress, st: &RunState, sys: &System<S, Vec<S>>, rep
     let time = st.kin.time - st.kin.time_start;
     let w = &st.avg.window;
     let averaging = st.avg.averaging && st.config.ensemble == EnsembleKind::Stress;
+    // The contact number per particle (summary.json's `contacts`).
     let z = 2.0 * rep.contacts as f64 / st.kin.x.len() as f64;
     let sigma = st.config.sigma;
     let t0 = w.t0 - st.kin.time_start;
@@ -380,7 +401,7 @@ fn show<S: Scalar>(p: &mut Progress, st: &RunState, sys: &System<S, Vec<S>>, rep
         } else {
             f64::NAN
         };
-        format!("inv_eta≈{inv:.3e} z={z:.2}")
+        format!("inv_eta≈{inv:.3e} contacts={z:.2}")
     });
 }
 
@@ -393,7 +414,7 @@ fn finish<S: Scalar, N: Neighbours<S>>(
     cells: &mut N,
     outputs: &mut Outputs,
     out: &Path,
-    (status, threads): (Status, usize),
+    (status, threads, say_checks): (Status, usize, bool),
     started: Instant,
     mut progress: Option<Progress>,
 ) -> Result<Status> {
@@ -403,7 +424,7 @@ fn finish<S: Scalar, N: Neighbours<S>>(
     st.cursor.final_energy = Some(final_energy);
     st.cursor.done = true;
     checkpoint::save(out, &kind(st.scalar_name()), &st)?;
-    let summary = summarize(&st, status, final_energy);
+    let summary = summarize(&st, status, final_energy, threads);
     super::outputs::write_products(out, &st, &summary)?;
     log_session(out, started.elapsed().as_secs_f64(), &st, status, threads);
     let checks = serde_json::to_value(&summary)
@@ -426,7 +447,7 @@ fn finish<S: Scalar, N: Neighbours<S>>(
     }
     // Said even with --quiet: the numbers above are not to be trusted as
     // they stand.
-    if !checks.is_empty() {
+    if say_checks && !checks.is_empty() {
         eprintln!(
             "warning: this run's own checks failed: {}",
             checks.join("; ")

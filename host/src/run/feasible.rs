@@ -221,7 +221,7 @@ mod tests {
             .unwrap_err()
             .to_string();
         assert!(
-            e.contains("strain 1e300") && e.contains("accepted |strain| up to about 2.3e10"),
+            e.contains("strain 1e300") && e.contains("accepted |strain| up to about 4.5e10"),
             "{e}"
         );
         assert!(!e.contains('\n'));

@@ -64,7 +64,9 @@ pub struct RunOptions {
     pub threads: Option<usize>,
     /// The caller holds the run folder's lock ([`crate::folder::Lock`]: a
     /// sweep holds its point's); otherwise the run takes it, and refuses a
-    /// folder another process is writing.
+    /// folder another process is writing. A caller that holds it (a sweep)
+    /// also says the run's failed checks itself, naming the point: the run
+    /// does not print its own `warning: this run's own checks failed`.
     pub locked: bool,
 }
 
@@ -203,7 +205,7 @@ pub fn resume(dir: &Path, opts: &RunOptions, stop: &StopFlag) -> Result<Status> 
     let state = loaded.payload;
     check_identity(dir, &state)?;
     if state.cursor.done {
-        return refinish(dir, &state);
+        return refinish(dir, &state, threads_for(state.kin.x.len(), opts.threads));
     }
     dispatch(state, dir, opts, stop, true)
 }
@@ -354,7 +356,7 @@ fn check_identity(dir: &Path, st: &RunState) -> Result<()> {
 /// cannot have added to them, but a copy or an edit can), and the final
 /// products (`final.xyz`, `gx.csv`, `summary.json`) rewritten from the
 /// checkpoint wherever they are missing or differ, with a warning each.
-fn refinish(dir: &Path, st: &RunState) -> Result<Status> {
+fn refinish(dir: &Path, st: &RunState, threads: usize) -> Result<Status> {
     let status = if st.avg.jammed_at_strain.is_some() {
         Status::Jammed
     } else {
@@ -367,11 +369,13 @@ fn refinish(dir: &Path, st: &RunState) -> Result<Status> {
         ))
     })?;
     drop(outputs::Outputs::open(dir, st, true)?);
-    let summary = summary::summarize(st, status, final_energy);
+    let summary = summary::summarize(st, status, final_energy, threads);
     for (name, bytes) in outputs::final_products(st, &summary)? {
         let path = dir.join(name);
         let why = match std::fs::read(&path) {
             Ok(old) if old == bytes => continue,
+            // Made by another build or on other threads, the same results.
+            Ok(old) if name == files::SUMMARY && same_results(&old, &bytes) => continue,
             Ok(_) => "it differed from the checkpoint's results",
             Err(_) => "it was missing",
         };
@@ -380,6 +384,20 @@ fn refinish(dir: &Path, st: &RunState) -> Result<Status> {
         eprintln!("warning: rewrote {} ({why})", path.display());
     }
     Ok(status)
+}
+
+/// Whether two `summary.json`s differ at most in their provenance
+/// ([`summary::PROVENANCE_KEYS`]).
+fn same_results(a: &[u8], b: &[u8]) -> bool {
+    let results = |bytes: &[u8]| {
+        let mut v: serde_json::Map<String, serde_json::Value> =
+            serde_json::from_slice(bytes).ok()?;
+        for k in summary::PROVENANCE_KEYS {
+            v.remove(k);
+        }
+        Some(v)
+    };
+    results(a).is_some_and(|x| Some(x) == results(b))
 }
 
 /// The configuration in `dir/config.toml`, which must be as shearjam wrote

@@ -278,12 +278,14 @@ pub(super) fn log_session(
     threads: usize,
 ) {
     let log = format!(
-        "shearjam {}\nwall_seconds {:.3}\nsteps_this_session {}\nscalar {}\nthreads {}\nstatus {:?}\n",
-        env!("CARGO_PKG_VERSION"),
+        "shearjam {}\nwall_seconds {:.3}\nsteps_this_session {}\nscalar {}\nthreads {}\nisa {}\nforces {}\nstatus {:?}\n",
+        crate::provenance::build(),
         wall_seconds,
         st.kin.step,
         st.scalar_name(),
         threads,
+        crate::provenance::isa(),
+        crate::provenance::forces(st.kin.x.len()),
         status
     );
     let _ = own_files::open(

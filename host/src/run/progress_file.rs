@@ -1,7 +1,9 @@
 //! `progress.json`: how far a run has got in wall-clock terms, for `shearjam
 //! sweep status`.
 //!
-//! Written atomically with every checkpoint and at the end of a run: the
+//! Written atomically with every checkpoint and at the end of a run, and
+//! between checkpoints every 2 s of wall time (renamed into place, not
+//! synced: a crash may leave the last synced one): the
 //! strain this run has done and its target, the simulated time, the wall
 //! seconds over all its sessions and the running inverse-viscosity
 //! estimate. It holds wall-clock time, so it is not one of the reproducible
@@ -68,6 +70,10 @@ pub fn read(dir: &Path) -> Option<RunProgress> {
 /// Writes `out/progress.json` for `st` after `strain` of this run and `wall`
 /// seconds; errors are ignored.
 pub(super) fn write(out: &Path, st: &RunState, strain: f64, wall: f64, done: bool) {
+    write_to(out, st, strain, wall, done, true);
+}
+
+fn write_to(out: &Path, st: &RunState, strain: f64, wall: f64, done: bool, durable: bool) {
     let cfg = &st.config;
     let time = st.kin.time - st.kin.time_start;
     let inv_eta = if !st.avg.averaging {
@@ -93,6 +99,16 @@ pub(super) fn write(out: &Path, st: &RunState, strain: f64, wall: f64, done: boo
         done,
     };
     if let Ok(text) = serde_json::to_string_pretty(&p) {
-        let _ = crate::checkpoint::write_atomic(&out.join(PROGRESS), (text + "\n").as_bytes());
+        let bytes = (text + "\n").into_bytes();
+        let _ = if durable {
+            crate::checkpoint::write_atomic(&out.join(PROGRESS), &bytes)
+        } else {
+            crate::io::atomic::write_batched(&out.join(PROGRESS), &bytes)
+        };
     }
+}
+
+/// [`write`] between checkpoints: whole when read (a rename), not synced.
+pub(super) fn write_between(out: &Path, st: &RunState, strain: f64, wall: f64) {
+    write_to(out, st, strain, wall, false, false);
 }

@@ -128,7 +128,34 @@ pub struct Summary {
     pub status: Status,
     /// shearjam version.
     pub version: &'static str,
+    /// The git commit the program was built from ("unknown" outside git).
+    pub commit: &'static str,
+    /// Whether the build's tracked files differed from `commit` (null:
+    /// unknown).
+    pub dirty: Option<bool>,
+    /// The build profile: "release" or "debug".
+    pub build_profile: &'static str,
+    /// The instruction set the step ran compiled for: "baseline", "avx2",
+    /// "avx512".
+    pub isa: &'static str,
+    /// The force loop: "half" (the half list) or "rows".
+    pub forces: &'static str,
+    /// Threads of the force evaluations in the session that finished the run.
+    pub threads: usize,
 }
+
+/// The keys of `summary.json` that say how it was made, not what the run
+/// gave: they may differ between two builds or thread counts that give the
+/// same bits. A finished run's summary that differs from its checkpoint's
+/// only in these is kept as it is.
+pub const PROVENANCE_KEYS: [&str; 6] = [
+    "commit",
+    "dirty",
+    "build_profile",
+    "isa",
+    "forces",
+    "threads",
+];
 
 /// The run's own checks that failed, one phrase each, from its summary
 /// (`summary.json` as JSON): the error bar not converged, the series not
@@ -189,7 +216,12 @@ pub(super) fn error_converged(st: &RunState) -> bool {
 
 /// The summary of `st`, which ended with `status`; `final_energy` is the
 /// energy of the last state (for the power balance's energy-change term).
-pub(super) fn summarize(st: &RunState, status: Status, final_energy: f64) -> Summary {
+pub(super) fn summarize(
+    st: &RunState,
+    status: Status,
+    final_energy: f64,
+    threads: usize,
+) -> Summary {
     let cfg = &st.config;
     let stress = cfg.ensemble == EnsembleKind::Stress;
     let strain = st.total_strain() - st.kin.strain_start;
@@ -306,6 +338,12 @@ pub(super) fn summarize(st: &RunState, status: Status, final_energy: f64) -> Sum
         integrator: cfg.integrator,
         status,
         version: env!("CARGO_PKG_VERSION"),
+        commit: crate::provenance::COMMIT,
+        dirty: crate::provenance::dirty(),
+        build_profile: crate::provenance::PROFILE,
+        isa: crate::provenance::isa(),
+        forces: crate::provenance::forces(st.kin.x.len()),
+        threads,
     }
 }
 

@@ -141,6 +141,12 @@ pub const COLUMNS: &[(&str, ColumnType, &str)] = {
         ("integrator", Text, ""),
         ("status", Text, ""),
         ("version", Text, ""),
+        ("commit", Text, ""),
+        ("dirty", Bool, ""),
+        ("build_profile", Text, ""),
+        ("isa", Text, ""),
+        ("forces", Text, ""),
+        ("threads", Int, ""),
     ]
 };
 
