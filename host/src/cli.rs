@@ -71,6 +71,88 @@ enum Command {
     },
     /// Print the man page (roff): `shearjam man > shearjam.1; man ./shearjam.1`.
     Man,
+    /// Jammed packings by O'Hern et al.'s compression protocol (FIRE, a
+    /// bisection on phi): phi_J over seeds and sizes, z, p (docs/jamming.md).
+    Jam(JamArgs),
+}
+
+/// `shearjam jam` arguments (defaults: `crate::jam::Protocol::default()`).
+#[derive(Args, Debug)]
+struct JamArgs {
+    /// The output folder (new or empty).
+    #[arg(long, value_name = "DIR")]
+    out: PathBuf,
+    /// Particle counts, comma separated.
+    #[arg(long, value_delimiter = ',', default_value = "64")]
+    n: Vec<usize>,
+    /// Packings (random starts) per size.
+    #[arg(long, default_value_t = 10)]
+    seeds: u64,
+    /// The first seed; the others follow it.
+    #[arg(long, default_value_t = 1)]
+    seed: u64,
+    /// Packing fraction of the random start.
+    #[arg(long, default_value_t = 0.80)]
+    phi_start: f64,
+    /// First compression step of the bisection.
+    #[arg(long, default_value_t = 1e-2)]
+    dphi: f64,
+    /// Jammed means U/N above --u-low; found means U/N in (--u-low, --u-high).
+    #[arg(long, default_value_t = 1e-16)]
+    u_low: f64,
+    /// The energy window's upper end (U/N).
+    #[arg(long, default_value_t = 2e-16)]
+    u_high: f64,
+    /// FIRE converges when max |F_i| <= this and the rms force <= --frms.
+    #[arg(long, default_value_t = 1e-13)]
+    fmax: f64,
+    /// FIRE's rms-force bound.
+    #[arg(long, default_value_t = 5e-14)]
+    frms: f64,
+    /// FIRE iterations per minimisation.
+    #[arg(long, default_value_t = 2_000_000)]
+    max_steps: u64,
+    /// Minimisations per packing before it is given up.
+    #[arg(long, default_value_t = 200)]
+    max_trials: u32,
+    /// phi - phi_J values at which each jammed packing is compressed and
+    /// measured (comma separated).
+    #[arg(
+        long,
+        value_delimiter = ',',
+        default_value = "1e-4,3e-4,1e-3,3e-3,1e-2"
+    )]
+    above: Vec<f64>,
+    /// Worker threads (default: all cores).
+    #[arg(long, value_name = "J")]
+    jobs: Option<usize>,
+    /// No progress lines.
+    #[arg(long)]
+    quiet: bool,
+}
+
+impl From<JamArgs> for crate::jam::JamOptions {
+    fn from(a: JamArgs) -> Self {
+        crate::jam::JamOptions {
+            out: a.out,
+            n: a.n,
+            seeds: a.seeds,
+            first_seed: a.seed,
+            protocol: crate::jam::Protocol {
+                phi_start: a.phi_start,
+                dphi: a.dphi,
+                u_low: a.u_low,
+                u_high: a.u_high,
+                max_force: a.fmax,
+                rms_force: a.frms,
+                max_steps: a.max_steps,
+                max_trials: a.max_trials,
+                above: a.above,
+            },
+            jobs: a.jobs,
+            quiet: a.quiet,
+        }
+    }
 }
 
 #[derive(Args, Debug)]
@@ -486,6 +568,9 @@ fn execute(cli: Cli) -> u8 {
                 .and_then(|page| crate::manual::print(&page))
                 .map(|()| Status::Done),
         ),
+        Command::Jam(args) => {
+            report(crate::jam::command(&crate::jam::JamOptions::from(args)).map(|()| Status::Done))
+        }
         Command::Reproduce(args) => report(
             signals::install()
                 .map_err(anyhow::Error::from)

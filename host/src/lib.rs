@@ -13,6 +13,7 @@ pub mod dispatch;
 pub mod error;
 pub mod folder;
 pub mod io;
+pub mod jam;
 pub mod manual;
 pub mod neighbours;
 pub mod plot;
