@@ -34,17 +34,23 @@ cleanup() {
   fi
 }
 trap cleanup EXIT
+wheel=""
+if [ -n "${SHEARJAM_WHEEL:-}" ]; then
+  wheel="$(cd "$(dirname "$SHEARJAM_WHEEL")" && pwd)/$(basename "$SHEARJAM_WHEEL")"
+fi
 cd "$scratch"
 t0=$(date +%s)
 say() { echo "== first hour ($(( $(date +%s) - t0 )) s): $*"; }
-# The README's `cargo run --release -- ARGS`, from this scratch folder.
-shearjam() { cargo run --quiet --release --manifest-path "$root/Cargo.toml" -- "$@"; }
+# The README's `shearjam ARGS`: the binary the build made (what `cargo
+# install --path host` would put on PATH).
+shearjam() { "${CARGO_TARGET_DIR:-$root/target}/release/shearjam" "$@"; }
 
 say "the build"
 cargo build --quiet --release --manifest-path "$root/Cargo.toml"
 
 say "the first run: cargo run --release -- run --out runs/first"
-shearjam run --out runs/first --quiet 2> first.err || { cat first.err; exit 1; }
+cargo run --quiet --release --manifest-path "$root/Cargo.toml" -- run --out runs/first --quiet \
+  2> first.err || { cat first.err; exit 1; }
 cat first.err
 if grep -q "checks failed" first.err; then
   echo "the first run failed its own checks"
@@ -105,8 +111,8 @@ shearjam man | grep -q "^\.TH"
 
 say "the Python package in a fresh venv, and python/README.md's blocks as written"
 python3 -m venv venv
-if [ -n "${SHEARJAM_WHEEL:-}" ]; then
-  venv/bin/pip install --quiet --disable-pip-version-check "$SHEARJAM_WHEEL[pandas]"
+if [ -n "$wheel" ]; then
+  venv/bin/pip install --quiet --disable-pip-version-check "$wheel[pandas]"
 else
   (cd "$root" && "$scratch/venv/bin/pip" install --quiet --disable-pip-version-check "./python[pandas]")
 fi
