@@ -513,6 +513,32 @@ pub fn load_any<T: DeserializeOwned>(
 ) -> Result<Loaded<T>, CheckpointError> {
     let path = dir.join(FILE_NAME);
     let prev = dir.join(PREV_FILE_NAME);
+    // A `checkpoint` that is a folder, a FIFO or a device can never be
+    // replaced by the next save (the rename onto it fails): falling back to
+    // `checkpoint.prev` cut the outputs back to it and then failed at the
+    // first save, a changed folder and exit 1. Refused before anything.
+    if let Ok(m) = std::fs::symlink_metadata(&path) {
+        if !m.is_file() && !m.file_type().is_symlink() {
+            use std::os::unix::fs::FileTypeExt;
+            let t = m.file_type();
+            let what = if t.is_dir() {
+                "a folder"
+            } else if t.is_fifo() {
+                "a FIFO"
+            } else if t.is_char_device() || t.is_block_device() {
+                "a device"
+            } else {
+                "not a regular file"
+            };
+            return Err(CheckpointError::Io {
+                op: "use",
+                path,
+                source: io::Error::other(format!(
+                    "{what}, and the next checkpoint is written in its place: move it away to resume"
+                )),
+            });
+        }
+    }
     let newest_err = match load_file::<T>(&path, kinds) {
         Ok(Some((payload, program_version, kind))) => {
             return Ok(Loaded {

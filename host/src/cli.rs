@@ -285,6 +285,39 @@ impl SweepRunArgs {
             (None, None, None, _) => Selection::All,
         }
     }
+
+    /// A selection taken from `SLURM_ARRAY_TASK_ID` (and `..._COUNT`)
+    /// checked against the plan with the variables' names in the message:
+    /// the user typed no `--index`, so "--index 999: ..." named an option
+    /// that was never given.
+    fn check_slurm_selection(&self) -> anyhow::Result<()> {
+        if self.shard.is_some() || self.index.is_some() {
+            return Ok(());
+        }
+        let (id, count) = (self.slurm_array_task_id, self.slurm_array_task_count);
+        let Some(id) = id else { return Ok(()) };
+        if let Some(k) = count {
+            if k == 0 || id >= k {
+                return Err(error::input(format!(
+                    "SLURM_ARRAY_TASK_ID={id} SLURM_ARRAY_TASK_COUNT={k} (from the environment): \
+                     expected 0 <= ID < COUNT (shard ID of COUNT)"
+                )));
+            }
+            return Ok(());
+        }
+        // The plan's size; an unreadable plan is sweep run's to report.
+        if let Ok(entries) = sweep::read_manifest(&self.dir) {
+            let m = entries.len();
+            if id >= m {
+                return Err(error::input(format!(
+                    "SLURM_ARRAY_TASK_ID={id} (from the environment): the plan has {m} points \
+                     (indices 0 to {}); set SLURM_ARRAY_TASK_COUNT too to run shards",
+                    m.saturating_sub(1)
+                )));
+            }
+        }
+        Ok(())
+    }
 }
 
 #[derive(Args, Debug)]
@@ -524,13 +557,12 @@ where
     I: IntoIterator<Item = T>,
     T: Into<std::ffi::OsString> + Clone,
 {
-    let cli = match Cli::try_parse_from(args) {
+    let parsed = negative_numbers(<Cli as clap::CommandFactory>::command())
+        .try_get_matches_from(args)
+        .and_then(|m| <Cli as clap::FromArgMatches>::from_arg_matches(&m));
+    let cli = match parsed {
         Ok(cli) => cli,
-        Err(e) => {
-            // What clap's own exit does, less the exit.
-            let _ = e.print();
-            return u8::try_from(e.exit_code()).unwrap_or(EXIT_INPUT);
-        }
+        Err(e) => return clap_outcome(&e),
     };
     // The work runs on the main thread's ordinary stack: the neighbour
     // storage is on the heap (`HostList`) and nothing recurses deeply.
@@ -541,6 +573,92 @@ where
             EXIT_FAILURE
         }
     }
+}
+
+/// Every option that takes a value takes a negative one too: `--seed -1`
+/// reaches the option's own range check ("accepted 0 to ...") instead of
+/// clap's "unexpected argument '-1' found" and a usage block.
+fn negative_numbers(cmd: clap::Command) -> clap::Command {
+    cmd.mut_args(|a| {
+        if a.get_action().takes_values() {
+            a.allow_negative_numbers(true)
+        } else {
+            a
+        }
+    })
+    .mut_subcommands(negative_numbers)
+}
+
+/// What a clap error becomes. `--help` and `--version` go to standard
+/// output through [`crate::io::stdout`] (clap's own print ignores a write
+/// error, so `--help >/dev/full` said nothing and exited 0): a closed pipe
+/// is quiet, a failed write one line and exit 1. A missing subcommand
+/// shows the help on standard error as clap does. Any other argument error
+/// is one line ([`one_line_clap`]) and exit 2.
+fn clap_outcome(e: &clap::Error) -> u8 {
+    use clap::error::ErrorKind;
+    match e.kind() {
+        ErrorKind::DisplayHelp | ErrorKind::DisplayVersion => {
+            match crate::io::stdout::text(&e.render().to_string()) {
+                Ok(()) => 0,
+                Err(err) => {
+                    eprintln!("error: {err}");
+                    EXIT_FAILURE
+                }
+            }
+        }
+        ErrorKind::DisplayHelpOnMissingArgumentOrSubcommand => {
+            let _ = e.print();
+            EXIT_INPUT
+        }
+        _ => {
+            eprintln!("{}", one_line_clap(&e.render().to_string()));
+            EXIT_INPUT
+        }
+    }
+}
+
+/// clap's error text (`error: ...`, a blank line, `tip: ...` lines, a
+/// `Usage: ...` line, "For more information ...") as one line: the error,
+/// the possible values (`; accepted: a, b`), each tip after a `;`, the usage in parentheses. The integer parser's
+/// own words ("invalid digit found in string") say what is accepted.
+fn one_line_clap(text: &str) -> String {
+    let mut lines = text.lines().map(str::trim).filter(|l| !l.is_empty());
+    let first = lines.next().unwrap_or("error: bad arguments");
+    let mut out = [
+        (
+            "invalid digit found in string",
+            "accepted a whole number, 0 or more",
+        ),
+        (
+            "cannot parse integer from empty string",
+            "empty: accepted a whole number, 0 or more",
+        ),
+        (
+            "number too large to fit in target type",
+            "too large for a whole number here",
+        ),
+    ]
+    .iter()
+    .find_map(|(theirs, ours)| {
+        first
+            .strip_suffix(theirs)
+            .map(|head| format!("{head}{ours}"))
+    })
+    .unwrap_or_else(|| first.to_owned());
+    for l in lines {
+        if let Some(values) = l.strip_prefix("[possible values:") {
+            out.push_str("; accepted:");
+            out.push_str(values.trim_end_matches(']'));
+        } else if l.starts_with("tip:") {
+            out.push_str("; ");
+            out.push_str(l);
+        } else if let Some(usage) = l.strip_prefix("Usage:") {
+            out.push_str(&format!(" (usage:{usage})"));
+            break;
+        }
+    }
+    out
 }
 
 /// The program a job script runs to get this command line again (kept in
@@ -614,6 +732,7 @@ fn sweep_command(cmd: SweepCommand) -> anyhow::Result<u8> {
                 Some(j) => j,
                 None => std::thread::available_parallelism().map_or(1, |n| n.get()),
             };
+            args.check_slurm_selection()?;
             let r = sweep::run(&args.dir, args.selection(), jobs, &stop)?;
             if r.outcome() == sweep::SweepOutcome::Interrupted {
                 // In a Slurm array task (the time limit's SIGUSR1): say, and

@@ -246,8 +246,15 @@ pub fn command(args: &Reproduction, stop: &StopFlag) -> Result<Status> {
     let started = Instant::now();
     let (name, text) = preset(args.preset)?;
     // Every argument is checked before anything is written.
-    if args.jobs == Some(0) {
-        return Err(RunError::Input("--jobs 0: accepted 1 or more".into()).into());
+    if let Some(j) = args
+        .jobs
+        .filter(|j| !(1..=crate::run::MAX_THREADS).contains(j))
+    {
+        return Err(RunError::Input(format!(
+            "--jobs {j}: accepted 1 to {} (points run at once)",
+            crate::run::MAX_THREADS
+        ))
+        .into());
     }
     if let Some(seed) = args.seed.filter(|&s| s > MAX_SEED) {
         return Err(RunError::Input(format!("--seed {seed}: accepted 0 to {MAX_SEED}")).into());

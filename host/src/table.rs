@@ -228,12 +228,25 @@ pub fn records(text: &str) -> Result<Vec<(u64, csv::StringRecord)>> {
     Ok(out)
 }
 
-fn parse_opt(v: &str) -> Option<f64> {
+/// The largest magnitude a number of the table may have: the fit takes
+/// squares and powers of the values, and 1e308 made them infinite (the fit
+/// then failed with a message about the densities, not the cell).
+pub const MAX_CELL: f64 = 1e150;
+
+/// A numeric cell: empty is a missing value (a JSON null in the point's
+/// `summary.json`); anything else must be a finite number of magnitude at
+/// most [`MAX_CELL`]. A `nan` or a word used to read as missing, silently.
+fn cell(line: u64, name: &str, v: &str) -> Result<Option<f64>> {
     let v = v.trim();
     if v.is_empty() {
-        None
-    } else {
-        v.parse::<f64>().ok().filter(|x| x.is_finite())
+        return Ok(None);
+    }
+    match v.parse::<f64>() {
+        Ok(x) if x.is_finite() && x.abs() <= MAX_CELL => Ok(Some(x)),
+        _ => bail!(
+            "line {line}: {name} = {v:?} is not a number of the table: accepted a finite number \
+             of magnitude at most {MAX_CELL:e}, or an empty cell for a missing value"
+        ),
     }
 }
 
@@ -251,6 +264,15 @@ pub fn parse_table(text: &str) -> Result<Vec<Point>> {
         Some((_, h)) => h.iter().map(str::to_owned).collect(),
         None => bail!("the table is empty"),
     };
+    for (i, h) in header.iter().enumerate() {
+        if let Some(j) = header[..i].iter().position(|g| g == h) {
+            bail!(
+                "the table has the column {h:?} twice (columns {} and {}): which one is meant?",
+                j + 1,
+                i + 1
+            );
+        }
+    }
     let col = |name: &str| header.iter().position(|h| *h == name);
     let need = |name: &str| col(name).with_context(|| format!("the table has no column {name:?}"));
     let (c_n, c_rho, c_sigma, c_inv) = (need("n")?, need("rho")?, need("sigma")?, need("inv_eta")?);
@@ -265,19 +287,19 @@ pub fn parse_table(text: &str) -> Result<Vec<Point>> {
             format!("line {line_no}: n = {:?} is not an integer", get(Some(c_n)))
         })?;
         let num = |c: usize, name: &str| {
-            parse_opt(get(Some(c))).with_context(|| format!("line {line_no}: {name} is missing"))
+            cell(line_no, name, get(Some(c)))?
+                .with_context(|| format!("line {line_no}: {name} is missing"))
+        };
+        let opt = |c: Option<usize>, name: &str| match c {
+            Some(i) => cell(line_no, name, get(Some(i))),
+            None => Ok(None),
         };
         let flag = |c: Option<usize>| match get(c) {
             "true" => Some(true),
             "false" => Some(false),
             _ => None,
         };
-        let area = match (c_lx, c_ly) {
-            (Some(a), Some(b)) => parse_opt(get(Some(a)))
-                .zip(parse_opt(get(Some(b))))
-                .map(|(x, y)| x * y),
-            _ => None,
-        };
+        let area = opt(c_lx, "lx")?.zip(opt(c_ly, "ly")?).map(|(x, y)| x * y);
         points.push(Point {
             index: get(c_idx).parse().unwrap_or(row),
             dir: Some(get(c_dir))
@@ -286,10 +308,10 @@ pub fn parse_table(text: &str) -> Result<Vec<Point>> {
             n,
             rho: num(c_rho, "rho")?,
             sigma: num(c_sigma, "sigma")?,
-            inv_eta: parse_opt(get(Some(c_inv))),
-            inv_eta_err: parse_opt(get(c_inv_err)),
-            xi: parse_opt(get(c_xi)),
-            xi_err: parse_opt(get(c_xi_err)),
+            inv_eta: opt(Some(c_inv), "inv_eta")?,
+            inv_eta_err: opt(c_inv_err, "inv_eta_err")?,
+            xi: opt(c_xi, "xi")?,
+            xi_err: opt(c_xi_err, "xi_err")?,
             jammed: flag(c_jam).unwrap_or(false),
             stationary: flag(c_stat),
             error_converged: flag(c_conv),

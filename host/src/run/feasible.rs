@@ -65,7 +65,22 @@ pub const COINCIDENT: f64 = 1e-3;
 /// A sweep over the disks sorted by `y` compares each with those less
 /// than the largest such distance above it (the periodic box's top band
 /// with the bottom's), by the Lees-Edwards minimum image: O(N log N).
+///
+/// First the box's tilt: a working strain `gamma` outside the window
+/// `[-Lx/(2 Ly), Lx/(2 Ly)]` that shearjam and LAMMPS keep it in (a
+/// Lattice tilt of 1e6 in a 6 x 6 box) was accepted, the folder made, and
+/// the first step failed ("moves by 4.2e3 in one step"), exit 1 and a
+/// half-written folder.
 pub(super) fn check_start_pairs(init: &str, s: &crate::io::gsd::Snapshot) -> Result<()> {
+    let window = s.lx / (2.0 * s.ly);
+    if s.gamma.is_finite() && window.is_finite() && s.gamma.abs() > window * (1.0 + 1e-9) {
+        return Err(RunError::Input(format!(
+            "init = \"{init}\": its box tilt is gamma = {} (tilt / Ly), outside the window accepted, |gamma| <= Lx/(2 Ly) = {}: remap it by a multiple of Lx/Ly (the tilt by a multiple of Lx), or start it at gamma = 0",
+            sci(s.gamma),
+            sci(window)
+        ))
+        .into());
+    }
     let n = s.x.len();
     let Ok(geom) = shearjam_kernel::LeesEdwards::new(s.lx, s.ly, s.gamma) else {
         return Ok(()); // the box is refused elsewhere, with its own message

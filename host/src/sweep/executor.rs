@@ -258,8 +258,11 @@ fn summary_json(pdir: &Path) -> Option<serde_json::Value> {
 pub fn run(dir: &Path, selection: Selection, jobs: usize, stop: &StopFlag) -> Result<RunReport> {
     let entries = read_manifest(dir)?;
     let selected = selection.indices(entries.len())?;
-    if jobs == 0 {
-        return Err(input("--jobs 0: expected at least 1"));
+    if !(1..=crate::run::MAX_THREADS).contains(&jobs) {
+        return Err(input(format!(
+            "--jobs {jobs}: accepted 1 to {} (points run at once, each on a thread of its own)",
+            crate::run::MAX_THREADS
+        )));
     }
     let mut report = RunReport {
         selected: selected.len(),

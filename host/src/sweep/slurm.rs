@@ -104,6 +104,33 @@ pub const SIGNAL_LEAD_S: u32 = 300;
 /// `--cpus-per-task` of the script; a node has no more).
 pub const MAX_POINTS_PER_TASK: usize = 256;
 
+/// Whether `t` is one of sbatch's `--time` forms: `M`, `M:S`, `H:M:S`,
+/// `D-H`, `D-H:M` or `D-H:M:S`, each field digits, the minutes and seconds
+/// after the first field below 60. Only the characters used to be checked,
+/// so `-1`, `::` or `1:2:3:4` went into the script and sbatch refused it.
+fn is_slurm_time(t: &str) -> bool {
+    let digits = |f: &str| !f.is_empty() && f.len() <= 9 && f.bytes().all(|b| b.is_ascii_digit());
+    let below_60 = |f: &str| digits(f) && f.parse::<u32>().is_ok_and(|x| x < 60);
+    let (days, rest) = match t.split_once('-') {
+        Some((d, r)) => (Some(d), r),
+        None => (None, t),
+    };
+    if days.is_some_and(|d| !digits(d)) {
+        return false;
+    }
+    let f: Vec<&str> = rest.split(':').collect();
+    match (days.is_some(), f.as_slice()) {
+        // M, M:S, H:M:S
+        (false, [m]) => digits(m),
+        (false, [m, s]) => digits(m) && below_60(s),
+        (_, [h, m, s]) => digits(h) && below_60(m) && below_60(s),
+        // D-H, D-H:M
+        (true, [h]) => digits(h),
+        (true, [h, m]) => digits(h) && below_60(m),
+        _ => false,
+    }
+}
+
 /// The sbatch script that runs the plan in `dir` as a job array. Creates
 /// `dir/logs` (Slurm does not create the output folder, and a job whose
 /// output folder is missing fails without a word) and writes the script to
@@ -123,12 +150,7 @@ pub fn slurm_script(dir: &Path, opts: &SlurmOptions) -> Result<String> {
             opts.points_per_task
         )));
     }
-    if opts.time.is_empty()
-        || !opts
-            .time
-            .chars()
-            .all(|c| c.is_ascii_digit() || c == ':' || c == '-')
-    {
+    if !is_slurm_time(&opts.time) {
         return Err(input(format!(
             "--time {:?}: expected a Slurm time such as 24:00:00, 1-00:00:00 or 90",
             opts.time
