@@ -8,7 +8,11 @@ use std::path::Path;
 use std::process::Command;
 
 fn git(dir: &Path, args: &[&str]) -> Option<String> {
+    // No optional locks: `git status` must not refresh and rewrite the
+    // index, which this script watches (a rewrite would rerun it, and
+    // rebuild the crate, on every later cargo command).
     let out = Command::new("git")
+        .env("GIT_OPTIONAL_LOCKS", "0")
         .args(args)
         .current_dir(dir)
         .output()

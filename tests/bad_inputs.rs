@@ -238,7 +238,7 @@ fn every_bad_input_is_refused_in_one_line_and_writes_nothing() {
         ("integrator = euler", vec!["integrator=euler"], "integrator"),
         (
             "transient not below strain",
-            vec!["transient=5"],
+            vec!["transient=10"],
             "transient",
         ),
         ("transient < 0", vec!["transient=-1"], "transient = -1"),
