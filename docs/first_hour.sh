@@ -67,14 +67,17 @@ if grep -q '^#' runs/first/run_timeseries.csv; then
 fi
 
 say "a small sweep, with sweep status while it runs"
+# Points of several seconds each (N = 256 to strain 60), so that a running
+# point's progress (progress.json, every 2 s) is there to be seen on a fast
+# machine too.
 cat > small.toml <<'TOML'
 [run]
-n = 64
+n = 256
 strain = 60
 transient = 1
 
 [grid]
-rho = [0.80, 0.82]
+rho = [0.80]
 sigma = [1e-3, 2e-3]
 TOML
 shearjam sweep plan small.toml --out runs/small
