@@ -1,5 +1,11 @@
 //! Lees-Edwards geometry in reduced coordinates (`docs/model.md`, section 2).
 //!
+//! The one periodic convention of shearjam (the host asks these functions,
+//! it keeps no wrap of its own): a position is wrapped into the half-open
+//! `[0, L)` ([`wrap_into_box`], [`wrap_periodic`]) and a difference into the
+//! half-open `[-L/2, L/2)` ([`periodic_difference`]); a value exactly at
+//! `L` goes to `0`, a difference exactly at `+L/2` to `-L/2`.
+//!
 //! A particle is stored at reduced coordinates `(x, y)`, both periodic in
 //! `[0, L)`; its lab position is `(x + gamma y, y)`. The separation of a pair is
 //! `r = ([x_i - x_j + gamma [y_i - y_j]]_Lx, [y_i - y_j]_Ly)` with `[.]_L` the
@@ -32,10 +38,17 @@ pub fn periodic_difference<S: Scalar>(d: S, l: S, inv_l: S) -> S {
     d.periodic(l, inv_l)
 }
 
-/// `v` wrapped into `[0, L)`, given `L` and `1/L`.
+/// `v` wrapped into `[0, L)`, given `L` and `1/L` (never `L`, never `-0`).
 #[inline(always)]
 pub fn wrap_into_box<S: Scalar>(v: S, l: S, inv_l: S) -> S {
     v.wrap_period(l, inv_l)
+}
+
+/// [`wrap_into_box`] given `L` alone (it computes `1/L`): the form for a
+/// caller that wraps a few values (a file's positions) rather than a loop.
+#[inline]
+pub fn wrap_periodic<S: Scalar>(v: S, l: S) -> S {
+    wrap_into_box(v, l, S::one() / l)
 }
 
 impl<S: Scalar> LeesEdwards<S> {

@@ -78,7 +78,9 @@ mod stiffness;
 pub use error::{CapacityError, ConfigError, KernelError, StepError};
 pub use fire::{Fire, FireParams, FireReport, Stop, StopReason, FIRE_WORK_PER_PARTICLE};
 pub use forces::{ForceField, Measurement, LANES, TILE};
-pub use geometry::{box_for_density, min_side, periodic_difference, wrap_into_box, LeesEdwards};
+pub use geometry::{
+    box_for_density, min_side, periodic_difference, wrap_into_box, wrap_periodic, LeesEdwards,
+};
 pub use init::{bidisperse_disk_area, bidisperse_radii, random_positions, uniform01};
 pub use integrator::{Integrator, StepReport, ROS2_GAMMA};
 pub use model::{min_radius, Ensemble, Params};

@@ -39,16 +39,6 @@ pub struct Snapshot {
 /// Particle type names shared by all formats: `A` = small, `B` = big.
 pub const TYPE_NAMES: [&str; 2] = ["A", "B"];
 
-/// Wraps `v` into `[0, l)` (`l > 0`), returning `+0.0` rather than `-0.0` and never `l`.
-pub fn wrap_into(v: f64, l: f64) -> f64 {
-    let r = v.rem_euclid(l) + 0.0;
-    if r >= l {
-        0.0
-    } else {
-        r
-    }
-}
-
 /// Type id of each particle: 0 (`A`, small) when its radius is below the mean of
 /// the smallest and largest radius, else 1 (`B`, big). A monodisperse system is all `A`.
 pub fn type_ids(radius: &[f64]) -> Vec<u32> {
@@ -120,12 +110,17 @@ mod tests {
         assert_eq!(type_ids(&[]), Vec::<u32>::new());
     }
 
+    /// The formats wrap with the kernel's one convention, `[0, l)`: never
+    /// `l`, never `-0` (a file would show `-0e0`).
     #[test]
-    fn wrap_into_is_half_open() {
-        assert_eq!(wrap_into(-1e-300, 2.0), 0.0);
-        assert_eq!(wrap_into(-0.0, 2.0).to_bits(), 0.0f64.to_bits());
-        assert_eq!(wrap_into(2.0, 2.0), 0.0);
-        assert_eq!(wrap_into(-0.5, 2.0), 1.5);
-        assert!(wrap_into(-1e-17, 1.0) < 1.0);
+    fn the_kernel_s_wrap_is_half_open() {
+        use shearjam_kernel::wrap_periodic;
+        assert_eq!(wrap_periodic(-1e-300, 2.0f64).to_bits(), 0.0f64.to_bits());
+        assert_eq!(wrap_periodic(-0.0, 2.0f64).to_bits(), 0.0f64.to_bits());
+        assert_eq!(wrap_periodic(2.0, 2.0), 0.0);
+        assert_eq!(wrap_periodic(-0.5, 2.0), 1.5);
+        assert_eq!(wrap_periodic(4.25, 2.0), 0.25);
+        assert!(wrap_periodic(-1e-17, 1.0) < 1.0);
+        assert!(wrap_periodic(1.0 - f64::EPSILON / 2.0, 1.0) < 1.0);
     }
 }

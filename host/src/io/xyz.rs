@@ -50,7 +50,8 @@ use std::fs::File;
 use std::io::{self, BufWriter, Write};
 use std::path::{Path, PathBuf};
 
-use super::snapshot::{type_ids, validate_snapshot, wrap_into, Snapshot, TYPE_NAMES};
+use super::snapshot::{type_ids, validate_snapshot, Snapshot, TYPE_NAMES};
+use shearjam_kernel::wrap_periodic;
 
 /// Element symbols written as `species` for type ids 0 (small) and 1 (big).
 pub const SPECIES: [&str; 2] = ["H", "He"];
@@ -804,8 +805,8 @@ impl Atoms {
                 (x, y)
             }
             None => (
-                wrap_into(lab_x - h.gamma * lab_y, h.lx),
-                wrap_into(lab_y, h.ly),
+                wrap_periodic(lab_x - h.gamma * lab_y, h.lx),
+                wrap_periodic(lab_y, h.ly),
             ),
         };
         self.x.push(x);

@@ -272,6 +272,6 @@ pub fn jam(p: &Protocol, n: usize, seed: u64) -> Result<Packing> {
 /// `v / s`, kept inside `[0, l)` against rounding.
 fn wrap_all(v: &[f64], s: f64, l: f64) -> Vec<f64> {
     v.iter()
-        .map(|&a| crate::io::snapshot::wrap_into(a / s, l))
+        .map(|&a| shearjam_kernel::wrap_periodic(a / s, l))
         .collect()
 }

@@ -448,10 +448,10 @@ fn read_init(path: &Path) -> Result<Snapshot> {
                     s.lx = lx;
                     s.ly = ly;
                     for v in s.x.iter_mut() {
-                        *v = crate::io::gsd::wrap_into(*v, lx);
+                        *v = shearjam_kernel::wrap_periodic(*v, lx);
                     }
                     for v in s.y.iter_mut() {
-                        *v = crate::io::gsd::wrap_into(*v, ly);
+                        *v = shearjam_kernel::wrap_periodic(*v, ly);
                     }
                 }
             }

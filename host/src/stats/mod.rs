@@ -23,6 +23,7 @@
 use rand_core::{Rng, SeedableRng};
 use rand_pcg::Pcg64;
 use serde::{Deserialize, Serialize};
+use shearjam_kernel::{periodic_difference, wrap_into_box};
 
 // ---------------------------------------------------------------------------
 // Blocking
@@ -364,29 +365,6 @@ pub fn stationarity(series: &[f64]) -> Stationarity {
 /// many, so it always holds between 32 and 63 complete blocks.
 pub const GX_MIN_BLOCKS: usize = 32;
 
-/// Periodic difference into (-l/2, l/2].
-#[inline]
-fn wrap(d: f64, l: f64) -> f64 {
-    d - l * ceil(d / l - 0.5)
-}
-
-/// `t.ceil()` for `|t| < 2^62` (else `t.ceil()` itself), by a conversion
-/// to an integer: the same value, but inlined where `f64::ceil` is a call
-/// into libm (x86-64 before SSE4.1, which this crate's baseline is). It
-/// returns `+0` where `ceil` gives `-0` (for `-1 < t < 0`), which changes no
-/// difference it is used in.
-#[inline(always)]
-fn ceil(t: f64) -> f64 {
-    if t.abs() < 4.6e18 {
-        // Truncation, then one up where it went down; without a branch
-        // (which the data would make unpredictable).
-        let c = t as i64 as f64;
-        c + f64::from(u8::from(c < t))
-    } else {
-        t.ceil()
-    }
-}
-
 /// Strips of g(x)'s sample per unit of work ([`Gx::add_sample_on`]).
 pub const GX_STRIPS_PER_JOB: usize = 8;
 
@@ -594,6 +572,8 @@ impl Gx {
         let inv_h = self.n_bins as f64 / (0.5 * lx);
         let n_bins = self.n_bins;
         let half_slab = 0.5 * self.slab;
+        // The kernel's periodic convention: differences in [-L/2, L/2).
+        let (inv_lx, inv_ly) = (1.0 / lx, 1.0 / ly);
 
         let blk = &mut self.current;
         for &v in vy {
@@ -603,9 +583,9 @@ impl Gx {
 
         let pair = |sum: &mut [f64], count: &mut [u64], a: usize, b: usize| {
             let (i, j) = if a < b { (a, b) } else { (b, a) };
-            let dy = wrap(y[j] - y[i], ly);
+            let dy = periodic_difference(y[j] - y[i], ly, inv_ly);
             if dy.abs() < half_slab {
-                let dx = wrap(x[j] - x[i] + gamma * dy, lx);
+                let dx = periodic_difference(x[j] - x[i] + gamma * dy, lx, inv_lx);
                 let bin = ((dx.abs() * inv_h) as usize).min(n_bins - 1);
                 sum[bin] += vy[i] * vy[j];
                 count[bin] += 1;
@@ -627,7 +607,7 @@ impl Gx {
             let inv_hs = n_strips as f64 / ly;
             let strip: Vec<usize> = y
                 .iter()
-                .map(|&yi| ((yi.rem_euclid(ly) * inv_hs) as usize).min(n_strips - 1))
+                .map(|&yi| ((wrap_into_box(yi, ly, inv_ly) * inv_hs) as usize).min(n_strips - 1))
                 .collect();
             let mut start = vec![0usize; n_strips + 1];
             for &s in &strip {

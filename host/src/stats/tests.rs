@@ -292,10 +292,10 @@ fn brute(gx: &Gx, ly: f64, gamma: f64, x: &[f64], y: &[f64], vy: &[f64]) -> (Vec
     let h = gx.bin_width();
     for i in 0..x.len() {
         for j in i + 1..x.len() {
-            let dy = wrap(y[j] - y[i], ly);
+            let dy = periodic_difference(y[j] - y[i], ly, 1.0 / ly);
             if dy.abs() < gx.slab() / 2.0 {
-                let dx = wrap(x[j] - x[i] + gamma * dy, lx);
-                assert!(dx.abs() <= lx / 2.0);
+                let dx = periodic_difference(x[j] - x[i] + gamma * dy, lx, 1.0 / lx);
+                assert!(dx >= -lx / 2.0 && dx < lx / 2.0);
                 let b = ((dx.abs() / h) as usize).min(nb - 1);
                 s[b] += vy[i] * vy[j];
                 c[b] += 1;
@@ -397,30 +397,6 @@ fn gx_on_threads_is_gx_on_one() {
     }
     assert!(one.total().pair_count.iter().sum::<u64>() > 0);
     assert!(one == many);
-}
-
-/// The inlined ceil is `f64::ceil` (up to the sign of a zero).
-#[test]
-fn fast_ceil_is_ceil() {
-    let mut rng = Pcg64::seed_from_u64(3);
-    let mut cases = vec![0.0, -0.0, 0.5, -0.5, 1.0, -1.0, 2.5, -2.5, 1e-300, -1e-300];
-    cases.extend([
-        4.5e18,
-        -4.5e18,
-        1e19,
-        -1e19,
-        f64::MAX,
-        f64::MIN,
-        3.0e15 + 0.5,
-    ]);
-    for _ in 0..10_000 {
-        let t = (unif(&mut rng) - 0.5) * 10f64.powi((unif(&mut rng) * 40.0) as i32 - 20);
-        cases.push(t);
-    }
-    for t in cases {
-        assert!(ceil(t) == t.ceil(), "{t}: {} vs {}", ceil(t), t.ceil());
-    }
-    assert!(ceil(f64::NAN).is_nan());
 }
 
 #[test]
@@ -610,11 +586,15 @@ fn parabola_vertex() {
     assert_eq!(min_position(&g, h), Some((1.5, false)));
 }
 
+/// g(x) takes the kernel's periodic difference, in `[-l/2, l/2)`: a pair
+/// exactly half a box apart is at `-l/2` (its own old wrap said `+l/2`).
 #[test]
-fn wrap_range() {
-    assert_eq!(wrap(5.0, 10.0), 5.0);
-    assert_eq!(wrap(-5.0, 10.0), 5.0);
-    assert!((wrap(14.0, 10.0) - 4.0).abs() < 1e-12);
-    assert!((wrap(-16.0, 10.0) - 4.0).abs() < 1e-12);
-    assert_eq!(wrap(0.0, 10.0), 0.0);
+fn gx_differences_are_the_kernel_s() {
+    let d = |v: f64| periodic_difference(v, 10.0, 0.1);
+    assert_eq!(d(5.0), -5.0);
+    assert_eq!(d(-5.0), -5.0);
+    assert_eq!(d(4.0), 4.0);
+    assert!((d(14.0) - 4.0).abs() < 1e-12);
+    assert!((d(-16.0) - 4.0).abs() < 1e-12);
+    assert_eq!(d(0.0), 0.0);
 }

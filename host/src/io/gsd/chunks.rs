@@ -79,13 +79,13 @@ pub(super) fn frame_shift(s: &Snapshot) -> (bool, i64) {
 /// count is odd (see [`frame_shift`]), with the boxes that wrap removed
 /// (1 or 0).
 pub(super) fn frame_x(lx: f64, x: f64, half: bool) -> (f64, i32) {
-    let x = wrap_into(x, lx);
+    let x = wrap_periodic(x, lx);
     if !half {
         return (x, 0);
     }
     let xs = x - 0.5 * lx;
     if xs < 0.0 {
-        (wrap_into(xs + lx, lx), 1)
+        (wrap_periodic(xs + lx, lx), 1)
     } else {
         (xs, 0)
     }
@@ -96,7 +96,7 @@ pub(super) fn frame_x(lx: f64, x: f64, half: bool) -> (f64, i32) {
 /// otherwise land on `+Ly/2`).
 pub(super) fn centred_position(s: &Snapshot, x: f64, y: f64, half: bool) -> [f64; 3] {
     let (x, _) = frame_x(s.lx, x, half);
-    let y = wrap_into(y, s.ly);
+    let y = wrap_periodic(y, s.ly);
     let yc = y - 0.5 * s.ly;
     let xc = (x - 0.5 * s.lx) + s.gamma * yc;
     [xc, yc, 0.0]

@@ -52,7 +52,8 @@
 //! * Positions are f32: a trajectory frame is for analysis and viewing. Bit-exact
 //!   state belongs in the checkpoint (or the extended-XYZ `reduced` column).
 
-pub use super::snapshot::{type_ids, validate_snapshot, wrap_into, Snapshot, TYPE_NAMES};
+pub use super::snapshot::{type_ids, validate_snapshot, Snapshot, TYPE_NAMES};
+use shearjam_kernel::wrap_periodic;
 use std::collections::HashMap;
 use std::fs::{File, OpenOptions};
 use std::io::{self, Read, Seek, SeekFrom, Write};

@@ -367,8 +367,8 @@ impl GsdReader {
                 if !(px.is_finite() && py.is_finite()) {
                     return Err(self.bad(frame, pn, "non-finite position"));
                 }
-                y.push(wrap_into(py + 0.5 * ly, ly));
-                x.push(wrap_into(px + 0.5 * lx - gamma * py + shift, lx));
+                y.push(wrap_periodic(py + 0.5 * ly, ly));
+                x.push(wrap_periodic(px + 0.5 * lx - gamma * py + shift, lx));
             }
             // HOOMD's default diameter is 1.
             radius = vec![0.5; x.len()];
