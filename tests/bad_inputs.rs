@@ -10,6 +10,7 @@
 
 #![cfg(unix)]
 
+use shearjam_tests::cli;
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 use std::process::{Command, Output, Stdio};
@@ -21,9 +22,8 @@ const DEADLINE: Duration = Duration::from_secs(60);
 /// Runs the command line with `args`; `None` when it ran past [`DEADLINE`]
 /// (it is killed).
 fn run(args: &[String]) -> Option<Output> {
-    let mut child = Command::new(env!("CARGO_BIN_EXE_shearjam-test-cli"))
+    let mut child = cli!()
         .args(args)
-        .stdin(Stdio::null())
         .stdout(Stdio::piped())
         .stderr(Stdio::piped())
         .spawn()

@@ -13,7 +13,7 @@
 
 use shearjam::io::gsd::Snapshot;
 use shearjam::io::xyz;
-use shearjam_tests::{assert_refused, cli, point_dirs, stderr};
+use shearjam_tests::{assert_refused, cli, plan_sweep, point_dirs, stderr};
 use std::path::{Path, PathBuf};
 use std::process::Output;
 
@@ -126,21 +126,9 @@ fn a_resume_without_a_checkpoint_reads_the_start_file_the_run_was_made_from() {
 }
 
 fn plan(tmp: &Path, name: &str, text: &str) -> PathBuf {
-    let file = tmp.join(format!("{name}.toml"));
-    std::fs::write(&file, text).unwrap();
-    let dir = tmp.join(name);
-    let o = run_in(
-        tmp,
-        &[
-            "sweep",
-            "plan",
-            file.to_str().unwrap(),
-            "--out",
-            dir.to_str().unwrap(),
-        ],
-    );
-    assert!(o.status.success(), "{}", stderr(&o));
-    dir
+    let mut command = cli!();
+    command.current_dir(tmp);
+    plan_sweep(command, tmp, name, text)
 }
 
 /// `sweep status`'s count of points in `state` ("done", "not started").

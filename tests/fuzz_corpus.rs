@@ -171,7 +171,7 @@ fn host_fuzz_bodies_hold_on_real_files_cut_and_flipped() {
     }
     let tmp = tempfile::tempdir().unwrap();
     let dir = tmp.path().join("run");
-    let o = std::process::Command::new(env!("CARGO_BIN_EXE_shearjam-test-cli"))
+    let o = shearjam_tests::cli!()
         .args(["run", "--quiet", "--out", dir.to_str().unwrap()])
         .args([
             "--set",

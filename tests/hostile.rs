@@ -7,18 +7,12 @@
 
 use shearjam::io::gsd::Snapshot;
 use shearjam::io::xyz;
-use shearjam_tests::{assert_refused, copy_dir, point_dirs, stderr};
+use shearjam_tests::{assert_refused, cli, copy_dir, plan_sweep, point_dirs, stderr};
 use std::path::{Path, PathBuf};
 use std::process::{Command, Output, Stdio};
 
-fn cli() -> Command {
-    let mut c = Command::new(env!("CARGO_BIN_EXE_shearjam-test-cli"));
-    c.stdin(Stdio::null());
-    c
-}
-
 fn run(args: &[&str]) -> Output {
-    cli().args(args).output().expect("the binary runs")
+    cli!().args(args).output().expect("the binary runs")
 }
 
 /// `shearjam run --quiet --out OUT --set ...`.
@@ -268,7 +262,7 @@ fn size(path: &Path) -> u64 {
 /// A run of N = 256 (seed `seed`, strain `strain`, a checkpoint every
 /// `every` seconds) in `out`, started in the background.
 fn spawn_run(out: &Path, seed: u64, strain: f64, every: f64) -> Child {
-    let mut c = cli();
+    let mut c = cli!();
     c.args(["run", "--quiet", "--out", out.to_str().unwrap()]);
     for s in [
         "n=256".to_owned(),
@@ -546,21 +540,6 @@ fn a_run_killed_before_its_first_checkpoint_resumes_from_the_start() {
 // Sweeps
 // ---------------------------------------------------------------------------
 
-fn plan(tmp: &Path, name: &str, text: &str) -> PathBuf {
-    let file = tmp.join(format!("{name}.toml"));
-    std::fs::write(&file, text).unwrap();
-    let dir = tmp.join(name);
-    let o = run(&[
-        "sweep",
-        "plan",
-        file.to_str().unwrap(),
-        "--out",
-        dir.to_str().unwrap(),
-    ]);
-    assert!(o.status.success(), "{}", stderr(&o));
-    dir
-}
-
 /// Deleting a point's lock file while it ran let a second `sweep run` run the
 /// same point at once (NUL bytes, an unreadable GSD). The lock is on the
 /// point's folder now; the second runner skips the point and, having only
@@ -569,13 +548,14 @@ fn plan(tmp: &Path, name: &str, text: &str) -> PathBuf {
 #[test]
 fn a_deleted_lock_does_not_let_a_second_runner_in_and_busy_is_not_complete() {
     let tmp = tempfile::tempdir().unwrap();
-    let dir = plan(
+    let dir = plan_sweep(
+        cli!(),
         tmp.path(),
         "long",
         "[run]\nn = 256\nrho = 0.82\nsigma = 2e-3\nstrain = 200\ntransient = 0.5\ncheckpoint_every = 1\n[grid]\nseed = [1]\n",
     );
     let point = point_dirs(&dir).remove(0);
-    let first = cli()
+    let first = cli!()
         .args(["sweep", "run", dir.to_str().unwrap()])
         .stdout(Stdio::null())
         .spawn()
@@ -586,7 +566,7 @@ fn a_deleted_lock_does_not_let_a_second_runner_in_and_busy_is_not_complete() {
         std::thread::sleep(Duration::from_millis(10));
     }
     let _ = std::fs::remove_file(point.join("lock"));
-    let mut second = cli()
+    let mut second = cli!()
         .args(["sweep", "run", dir.to_str().unwrap()])
         .stdout(Stdio::piped())
         .stderr(Stdio::piped())
@@ -639,7 +619,8 @@ fn a_deleted_lock_does_not_let_a_second_runner_in_and_busy_is_not_complete() {
 #[test]
 fn a_cut_manifest_is_detected() {
     let tmp = tempfile::tempdir().unwrap();
-    let dir = plan(
+    let dir = plan_sweep(
+        cli!(),
         tmp.path(),
         "four",
         "[run]\nn = 16\nrho = 0.5\nstrain = 0.01\ntransient = 0\n[grid]\nseed = [1, 2, 3, 4]\n",
@@ -671,7 +652,8 @@ fn a_cut_manifest_is_detected() {
 #[test]
 fn a_sweep_point_with_a_broken_summary_is_not_done() {
     let tmp = tempfile::tempdir().unwrap();
-    let dir = plan(
+    let dir = plan_sweep(
+        cli!(),
         tmp.path(),
         "two",
         "[run]\nn = 16\nrho = 0.5\nstrain = 0.02\ntransient = 0\n[grid]\nseed = [1, 2]\n",
@@ -736,7 +718,8 @@ fn accepted_values_that_meant_nothing_are_refused() {
         "{err}"
     );
 
-    let dir = plan(
+    let dir = plan_sweep(
+        cli!(),
         tmp.path(),
         "slurm",
         "[run]\nn = 16\nrho = 0.5\nstrain = 0.01\ntransient = 0\n[grid]\nsigma = [1e-3]\n",
@@ -801,7 +784,7 @@ fn a_second_writer_on_a_running_folder_is_refused() {
     // Stopped (killed: the kernel released the lock), the folder resumes:
     // its time series grows past where the killed run left it.
     let killed_at = size(&out.join("timeseries.csv"));
-    let mut again = cli();
+    let mut again = cli!();
     again.args(["run", "--quiet", "--resume", out.to_str().unwrap()]);
     let mut again = again.spawn().unwrap();
     let start = Instant::now();
@@ -817,13 +800,14 @@ fn a_second_writer_on_a_running_folder_is_refused() {
     again.wait().unwrap();
 
     // A sweep's point while `sweep run` runs it.
-    let dir = plan(
+    let dir = plan_sweep(
+        cli!(),
         tmp.path(),
         "busy",
         "[run]\nn = 256\nrho = 0.82\nsigma = 2e-3\nstrain = 200\ntransient = 0\ncheckpoint_every = 1\n[grid]\nseed = [1]\n",
     );
     let point = point_dirs(&dir).remove(0);
-    let mut sweep = cli()
+    let mut sweep = cli!()
         .args(["sweep", "run", dir.to_str().unwrap(), "--jobs", "1"])
         .stdout(Stdio::null())
         .spawn()
@@ -884,7 +868,7 @@ fn links_planted_in_a_run_folder_are_never_written_through() {
     symlink(&victim, out.join("checkpoint.tmp")).unwrap();
     let ts = out.join("timeseries.csv");
     let at = size(&ts);
-    let mut child = cli()
+    let mut child = cli!()
         .args(["run", "--quiet", "--resume", out.to_str().unwrap()])
         .spawn()
         .unwrap();

@@ -3,7 +3,7 @@
 //! pass does it, through the command line, with the exit code, the one-line
 //! message and what is (not) on disk checked.
 
-use shearjam_tests::{assert_refused, cli, stderr};
+use shearjam_tests::{assert_refused, cli, plan_sweep, stderr};
 use std::collections::BTreeMap;
 use std::fs::File;
 use std::path::{Path, PathBuf};
@@ -60,22 +60,12 @@ fn full() -> Stdio {
 
 /// A plan of 4 tiny points in `tmp/s`.
 fn plan(tmp: &Path) -> PathBuf {
-    let file = tmp.join("s.toml");
-    std::fs::write(
-        &file,
+    plan_sweep(
+        cli!(),
+        tmp,
+        "s",
         "[run]\nn = 16\nstrain = 0.05\ntransient = 0\n[grid]\nrho = [0.6, 0.7]\nsigma = [1e-2, 2e-2]\n",
     )
-    .unwrap();
-    let dir = tmp.join("s");
-    let o = run(&[
-        "sweep",
-        "plan",
-        file.to_str().unwrap(),
-        "--out",
-        dir.to_str().unwrap(),
-    ]);
-    assert!(o.status.success(), "{}", stderr(&o));
-    dir
 }
 
 /// With standard error on a full device, `eprintln!` panicked (the run's

@@ -113,7 +113,7 @@ enum Moment {
     /// `k` more blocks of output reached the disk in this session.
     Output(u64),
     /// A checkpoint is being written: its temporary file appeared, or the
-    /// checkpoint was replaced (polled without sleeping).
+    /// checkpoint was replaced (polled every 100 µs).
     CheckpointWrite,
     /// A checkpoint was written and output written after it.
     AfterCheckpoint,
@@ -131,8 +131,9 @@ fn pick(rng: &mut Pcg64, checkpoint_kills: usize) -> Moment {
     }
 }
 
-/// Waits until `ready` holds, polling fast (the checkpoint's temporary file
-/// lives for milliseconds), then SIGKILLs `child`. A run that ends first is
+/// Waits until `ready` holds, polling every 100 µs (the checkpoint's
+/// temporary file lives for milliseconds; a busy loop would take a core
+/// from the run it watches), then SIGKILLs `child`. A run that ends first is
 /// a failure saying to make it longer; the only clock guards against a
 /// hang.
 fn kill_when(child: &mut Child, what: &str, mut ready: impl FnMut() -> bool) -> ExitStatus {
@@ -145,7 +146,7 @@ fn kill_when(child: &mut Child, what: &str, mut ready: impl FnMut() -> bool) -> 
             t0.elapsed() < Duration::from_secs(300),
             "hung: no sign of {what} in five minutes"
         );
-        std::thread::yield_now();
+        std::thread::sleep(Duration::from_micros(100));
     }
     child.kill().unwrap();
     let status = child.wait().unwrap();

@@ -346,6 +346,30 @@ pub fn command_at(bin: &str) -> std::process::Command {
     c
 }
 
+/// Writes the sweep file `text` to `tmp/NAME.toml`, plans it into
+/// `tmp/NAME` with `command` (the test's [`cli!`], with whatever it set:
+/// a working folder, an environment) and returns that folder; a failed plan
+/// fails the test with its message.
+pub fn plan_sweep(
+    mut command: std::process::Command,
+    tmp: &std::path::Path,
+    name: &str,
+    text: &str,
+) -> std::path::PathBuf {
+    let file = tmp.join(format!("{name}.toml"));
+    std::fs::write(&file, text).unwrap();
+    let dir = tmp.join(name);
+    let o = command
+        .args(["sweep", "plan"])
+        .arg(&file)
+        .arg("--out")
+        .arg(&dir)
+        .output()
+        .expect("the binary runs");
+    assert!(o.status.success(), "sweep plan {name}: {}", stderr(&o));
+    dir
+}
+
 /// A finished command's standard error as text.
 pub fn stderr(o: &std::process::Output) -> String {
     String::from_utf8_lossy(&o.stderr).into_owned()
