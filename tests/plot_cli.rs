@@ -917,3 +917,75 @@ fn plot_run_draws_a_long_time_series_with_a_bounded_figure() {
         .count();
     assert!(data > rows, "the CSV keeps every row: {data}");
 }
+
+/// `plot run` looks the time series' columns up by name: a file without
+/// one of them (here each in turn, the others kept) is refused in one line
+/// that names the column and the file, exit 2, nothing drawn. It used to
+/// plot column 0 (time) in place of a missing column, silently.
+#[test]
+fn plot_run_refuses_a_time_series_without_a_column_naming_it() {
+    let tmp = tempfile::tempdir().unwrap();
+    let dir = tmp.path().join("run");
+    let o = shearjam_tests::cli!()
+        .args(["run", "--quiet", "--out", dir.to_str().unwrap()])
+        .args([
+            "--set",
+            "n=16",
+            "--set",
+            "strain=0.2",
+            "--set",
+            "transient=0.05",
+        ])
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let ts = dir.join("timeseries.csv");
+    let whole = std::fs::read_to_string(&ts).unwrap();
+    let header: Vec<String> = whole
+        .lines()
+        .next()
+        .unwrap()
+        .split(',')
+        .map(str::to_owned)
+        .collect();
+    assert_eq!(header.len(), 10, "{header:?}");
+    for (k, column) in header.iter().enumerate() {
+        // The file with column k cut out of every line.
+        let cut: String = whole
+            .lines()
+            .map(|l| {
+                let cells: Vec<&str> = l.split(',').collect();
+                let kept: Vec<&str> = [&cells[..k], &cells[k + 1..]].concat();
+                kept.join(",") + "\n"
+            })
+            .collect();
+        std::fs::write(&ts, cut).unwrap();
+        let figs = tmp.path().join(format!("figs{k}"));
+        let o = shearjam_tests::cli!()
+            .args(["plot", "run", dir.to_str().unwrap()])
+            .args(["--out", figs.to_str().unwrap()])
+            .output()
+            .unwrap();
+        let err = String::from_utf8_lossy(&o.stderr);
+        assert_eq!(o.status.code(), Some(2), "without {column}: {err}");
+        assert_eq!(err.trim().lines().count(), 1, "{err}");
+        assert!(
+            err.contains(&format!("no column \"{column}\"")) && err.contains(ts.to_str().unwrap()),
+            "without {column}: {err}"
+        );
+        assert!(
+            !figs.exists(),
+            "without {column}, {} was made",
+            figs.display()
+        );
+    }
+    // The whole file again: it plots.
+    std::fs::write(&ts, &whole).unwrap();
+    let figs = tmp.path().join("figs");
+    let o = shearjam_tests::cli!()
+        .args(["plot", "run", dir.to_str().unwrap()])
+        .args(["--out", figs.to_str().unwrap()])
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+}

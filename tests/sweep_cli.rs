@@ -1092,7 +1092,7 @@ fn status_shows_each_point_and_the_table_is_typed() {
     let text = std::fs::read_to_string(dir.join("summary.csv")).unwrap();
     let mut lines = text.lines();
     let header: Vec<&str> = lines.next().unwrap().split(',').collect();
-    let documented: Vec<&str> = shearjam::sweep::COLUMNS.iter().map(|c| c.0).collect();
+    let documented: Vec<&str> = shearjam::sweep::columns().map(|c| c.name).collect();
     assert_eq!(header, documented);
     // summary.json has exactly the documented keys, in the same order.
     let sj: serde_json::Map<String, serde_json::Value> = serde_json::from_str(

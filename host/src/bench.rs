@@ -12,9 +12,11 @@
 
 use crate::error::RunError;
 use crate::neighbours::{HostList, Layout};
+use crate::table::{self, Plain, Sci};
 use anyhow::{bail, Context, Result};
 use rand_core::SeedableRng;
 use rand_pcg::Pcg64;
+use serde::{Deserialize, Serialize};
 use shearjam_kernel::{
     bidisperse_radii, box_for_density, random_positions, Integrator, LeesEdwards, Params, Scalar,
     System, WORK_PER_PARTICLE,
@@ -122,6 +124,43 @@ pub fn sheared_state<S: Scalar>(
             .context("relaxing the random start")?;
     }
     Ok((sys, list))
+}
+
+/// One row of `bench --csv`'s table: one code's timings at one N.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct BenchRow {
+    /// Particles.
+    pub n: usize,
+    /// `f64` or `f32`.
+    pub scalar: String,
+    /// The force loop.
+    pub layout: String,
+    /// Threads of the one run.
+    pub threads: usize,
+    /// shearjam's median particle-steps per second over the repeats.
+    pub shearjam_particle_steps_per_s: Sci,
+    /// The slowest repeat's.
+    pub shearjam_min: Sci,
+    /// The fastest repeat's.
+    pub shearjam_max: Sci,
+    /// LAMMPS's median (empty without `--lammps`).
+    pub lammps_particle_steps_per_s: Option<Sci>,
+    /// Its slowest.
+    pub lammps_min: Option<Sci>,
+    /// Its fastest.
+    pub lammps_max: Option<Sci>,
+    /// shearjam's median over LAMMPS's.
+    pub ratio: Option<Sci>,
+    /// Bytes of the state and the neighbour list per particle.
+    pub bytes_per_particle: Plain,
+    /// Listed pairs per particle.
+    pub pairs_per_particle: Plain,
+    /// The neighbour list's pair efficiency.
+    pub pair_efficiency: Plain,
+    /// Neighbour-list builds over the repeats.
+    pub builds: u64,
+    /// Steps over the repeats.
+    pub steps: u64,
 }
 
 /// How one code is timed: scalar type, force loop, threads.
@@ -387,9 +426,7 @@ pub fn command(args: &BenchOptions) -> Result<()> {
         "eff",
         "builds"
     )?;
-    let mut csv = String::from(
-        "n,scalar,layout,threads,shearjam_particle_steps_per_s,shearjam_min,shearjam_max,lammps_particle_steps_per_s,lammps_min,lammps_max,ratio,bytes_per_particle,pairs_per_particle,pair_efficiency,builds,steps\n",
-    );
+    let mut csv: Vec<BenchRow> = Vec::new();
     let mut curves: Vec<crate::plot::Curve> = Vec::new();
     let mut lammps_curve = Vec::new();
     for &n in &args.n {
@@ -449,24 +486,27 @@ pub fn command(args: &BenchOptions) -> Result<()> {
                 last.pair_efficiency,
                 builds
             )?;
-            let opt = |v: Option<f64>| v.map(|v| format!("{v:e}")).unwrap_or_default();
             let lrange = |f: fn(f64, f64) -> f64, init: f64| {
-                (!lammps_rates.is_empty()).then(|| lammps_rates.iter().cloned().fold(init, f))
+                (!lammps_rates.is_empty()).then(|| Sci(lammps_rates.iter().cloned().fold(init, f)))
             };
-            let _ = writeln!(
-                csv,
-                "{n},{},{},{},{ours:e},{lo:e},{hi:e},{},{},{},{},{},{},{},{builds},{steps}",
-                v.scalar,
-                v.layout.name(),
-                v.threads,
-                opt(lammps),
-                opt(lrange(f64::min, f64::INFINITY)),
-                opt(lrange(f64::max, 0.0)),
-                opt(ratio),
-                last.bytes_per_particle,
-                last.pairs_per_particle,
-                last.pair_efficiency
-            );
+            csv.push(BenchRow {
+                n,
+                scalar: v.scalar.clone(),
+                layout: v.layout.name().to_string(),
+                threads: v.threads,
+                shearjam_particle_steps_per_s: Sci(ours),
+                shearjam_min: Sci(lo),
+                shearjam_max: Sci(hi),
+                lammps_particle_steps_per_s: lammps.map(Sci),
+                lammps_min: lrange(f64::min, f64::INFINITY),
+                lammps_max: lrange(f64::max, 0.0),
+                ratio: ratio.map(Sci),
+                bytes_per_particle: Plain(last.bytes_per_particle),
+                pairs_per_particle: Plain(last.pairs_per_particle),
+                pair_efficiency: Plain(last.pair_efficiency),
+                builds,
+                steps,
+            });
             let label = format!("shearjam {name} (Heun)");
             match curves.iter_mut().find(|(l, _)| *l == label) {
                 Some((_, c)) => c.push((n as f64, ours, lo, hi)),
@@ -478,7 +518,8 @@ pub fn command(args: &BenchOptions) -> Result<()> {
         curves.push(("LAMMPS (Euler, one force evaluation)".into(), lammps_curve));
     }
     if let Some(path) = &args.csv {
-        std::fs::write(path, &csv).with_context(|| format!("cannot write {}", path.display()))?;
+        std::fs::write(path, table::write_rows(&csv)?)
+            .with_context(|| format!("cannot write {}", path.display()))?;
         crate::outln!("wrote {}", path.display())?;
     }
     if let Some(dir) = &args.plot {

@@ -620,17 +620,17 @@ const TOLERANCE: [f64; 4] = [0.003, 0.2, 0.2, 0.1];
 fn flowing_strains(table_path: &Path) -> Result<Vec<f64>> {
     let text = crate::io::bounded::read_table_text(table_path)
         .with_context(|| format!("cannot read {}", table_path.display()))?;
-    let mut rows = table::records(&text)?.into_iter();
-    let Some((_, header)) = rows.next() else {
-        return Ok(Vec::new());
-    };
-    let col = |name: &str| header.iter().position(|h| h == name);
-    let (Some(c_strain), Some(c_jam)) = (col("strain"), col("jammed")) else {
-        return Ok(Vec::new());
-    };
+    /// The two columns of the table this needs.
+    #[derive(serde::Deserialize)]
+    struct Row {
+        strain: Option<f64>,
+        jammed: Option<bool>,
+    }
+    let rows: Vec<Row> = table::read_rows(&text, table_path)?;
     let mut strains: Vec<f64> = rows
-        .filter(|(_, r)| r.get(c_jam) == Some("false"))
-        .filter_map(|(_, r)| r.get(c_strain)?.parse::<f64>().ok())
+        .iter()
+        .filter(|r| r.jammed == Some(false))
+        .filter_map(|r| r.strain)
         .filter(|x| x.is_finite())
         .collect();
     strains.sort_by(f64::total_cmp);

@@ -8,8 +8,9 @@ use super::protocol::{Packing, Protocol, State};
 use crate::io::atomic::write_atomic;
 use crate::io::gsd::GsdWriter;
 use crate::io::Snapshot;
+use crate::table::{self, Sci};
 use anyhow::{Context, Result};
-use serde::Serialize;
+use serde::{Deserialize, Serialize};
 use std::path::Path;
 
 /// File names in a jam folder.
@@ -21,11 +22,6 @@ pub mod files {
     /// The statistics and fits.
     pub const SUMMARY: &str = "summary.json";
 }
-
-/// `jam.csv`'s header.
-pub const TABLE_HEADER: &str = "n,seed,found,phi_j,energy_per_particle,pressure,contacts,rattlers,backbone_contacts,z,z_backbone,max_force,fire_stop,minimisations,fire_steps\n";
-/// `above.csv`'s header.
-pub const ABOVE_HEADER: &str = "n,seed,dphi,phi,energy_per_particle,pressure,contacts,rattlers,backbone_contacts,z,z_backbone,dz_backbone,max_force,fire_stop\n";
 
 /// The isostatic contact number of frictionless disks, `2d`.
 pub const Z_ISO: f64 = 4.0;
@@ -357,62 +353,125 @@ pub fn summarise(packings: &[Packing], ns: &[usize], protocol: ProtocolRecord) -
     }
 }
 
-fn num(v: f64) -> String {
-    format!("{v:e}")
+/// One row of `jam.csv`: a packing at its phi_J.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct JamRow {
+    /// Particles.
+    pub n: usize,
+    /// The random start's seed.
+    pub seed: u64,
+    /// The bisection ended inside the energy window.
+    pub found: bool,
+    /// The jamming packing fraction.
+    pub phi_j: Sci,
+    /// U/N there.
+    pub energy_per_particle: Sci,
+    /// Pressure.
+    pub pressure: Sci,
+    /// Contacts.
+    pub contacts: u32,
+    /// Rattlers (fewer than 3 contacts, recursively).
+    pub rattlers: usize,
+    /// Contacts of the backbone (rattlers left out).
+    pub backbone_contacts: u32,
+    /// Contact number.
+    pub z: Sci,
+    /// Contact number of the backbone.
+    pub z_backbone: Sci,
+    /// The largest force left.
+    pub max_force: Sci,
+    /// Why FIRE stopped.
+    pub fire_stop: String,
+    /// Minimisations of the bisection.
+    pub minimisations: u32,
+    /// FIRE steps over them.
+    pub fire_steps: u64,
 }
 
-/// `jam.csv`'s text.
-pub fn table(packings: &[Packing]) -> String {
-    let mut t = String::from(TABLE_HEADER);
-    for p in packings {
-        let j = &p.jammed;
-        t.push_str(&format!(
-            "{},{},{},{},{},{},{},{},{},{},{},{},{},{},{}\n",
-            p.n,
-            p.seed,
-            p.found,
-            num(j.phi),
-            num(j.u_per_particle),
-            num(j.pressure),
-            j.contacts,
-            j.rattlers,
-            j.backbone_contacts,
-            num(j.z),
-            num(j.z_backbone),
-            num(j.max_force),
-            j.reason.name(),
-            p.trials,
-            p.steps
-        ));
-    }
-    t
+/// One row of `above.csv`: a packing compressed by `dphi` above its phi_J.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct AboveRow {
+    /// Particles.
+    pub n: usize,
+    /// The random start's seed.
+    pub seed: u64,
+    /// `phi - phi_J`.
+    pub dphi: Sci,
+    /// The packing fraction.
+    pub phi: Sci,
+    /// U/N.
+    pub energy_per_particle: Sci,
+    /// Pressure.
+    pub pressure: Sci,
+    /// Contacts.
+    pub contacts: u32,
+    /// Rattlers.
+    pub rattlers: usize,
+    /// Contacts of the backbone.
+    pub backbone_contacts: u32,
+    /// Contact number.
+    pub z: Sci,
+    /// Contact number of the backbone.
+    pub z_backbone: Sci,
+    /// Its rise above phi_J's.
+    pub dz_backbone: Sci,
+    /// The largest force left.
+    pub max_force: Sci,
+    /// Why FIRE stopped.
+    pub fire_stop: String,
 }
 
-/// `above.csv`'s text.
-pub fn above_table(packings: &[Packing], dphis: &[f64]) -> String {
-    let mut t = String::from(ABOVE_HEADER);
+/// `jam.csv`'s rows.
+pub fn table_rows(packings: &[Packing]) -> Vec<JamRow> {
+    packings
+        .iter()
+        .map(|p| {
+            let j = &p.jammed;
+            JamRow {
+                n: p.n,
+                seed: p.seed,
+                found: p.found,
+                phi_j: Sci(j.phi),
+                energy_per_particle: Sci(j.u_per_particle),
+                pressure: Sci(j.pressure),
+                contacts: j.contacts,
+                rattlers: j.rattlers,
+                backbone_contacts: j.backbone_contacts,
+                z: Sci(j.z),
+                z_backbone: Sci(j.z_backbone),
+                max_force: Sci(j.max_force),
+                fire_stop: j.reason.name().to_string(),
+                minimisations: p.trials,
+                fire_steps: p.steps,
+            }
+        })
+        .collect()
+}
+
+/// `above.csv`'s rows.
+pub fn above_rows(packings: &[Packing], dphis: &[f64]) -> Vec<AboveRow> {
+    let mut rows = Vec::new();
     for p in packings {
         for (s, d) in p.above.iter().zip(dphis) {
-            t.push_str(&format!(
-                "{},{},{},{},{},{},{},{},{},{},{},{},{},{}\n",
-                p.n,
-                p.seed,
-                num(*d),
-                num(s.phi),
-                num(s.u_per_particle),
-                num(s.pressure),
-                s.contacts,
-                s.rattlers,
-                s.backbone_contacts,
-                num(s.z),
-                num(s.z_backbone),
-                num(s.z_backbone - p.jammed.z_backbone),
-                num(s.max_force),
-                s.reason.name()
-            ));
+            rows.push(AboveRow {
+                n: p.n,
+                seed: p.seed,
+                dphi: Sci(*d),
+                phi: Sci(s.phi),
+                energy_per_particle: Sci(s.u_per_particle),
+                pressure: Sci(s.pressure),
+                contacts: s.contacts,
+                rattlers: s.rattlers,
+                backbone_contacts: s.backbone_contacts,
+                z: Sci(s.z),
+                z_backbone: Sci(s.z_backbone),
+                dz_backbone: Sci(s.z_backbone - p.jammed.z_backbone),
+                max_force: Sci(s.max_force),
+                fire_stop: s.reason.name().to_string(),
+            });
         }
     }
-    t
+    rows
 }
 
 /// The packing as a snapshot, with its results as log entries.
@@ -471,17 +530,20 @@ pub fn write_all(dir: &Path, packings: &[Packing], ns: &[usize], summary: &Summa
         let path = dir.join(&xyz);
         write_atomic(&path, &text).with_context(|| format!("cannot write {}", path.display()))?;
     }
-    for (name, text) in [
-        (files::TABLE, table(packings)),
-        (files::ABOVE, above_table(packings, &summary.protocol.above)),
+    for (name, bytes) in [
+        (files::TABLE, table::write_rows(&table_rows(packings))?),
+        (
+            files::ABOVE,
+            table::write_rows(&above_rows(packings, &summary.protocol.above))?,
+        ),
         (
             files::SUMMARY,
-            serde_json::to_string_pretty(summary).expect("the summary serialises") + "\n",
+            (serde_json::to_string_pretty(summary).expect("the summary serialises") + "\n")
+                .into_bytes(),
         ),
     ] {
         let path = dir.join(name);
-        write_atomic(&path, text.as_bytes())
-            .with_context(|| format!("cannot write {}", path.display()))?;
+        write_atomic(&path, &bytes).with_context(|| format!("cannot write {}", path.display()))?;
     }
     Ok(())
 }
@@ -503,5 +565,63 @@ mod tests {
         let p = fit_power(&x, &y).unwrap();
         assert!((p.exponent - 0.5).abs() < 1e-12 && (p.prefactor - 3.0).abs() < 1e-10);
         assert!(fit_power(&[1.0], &[1.0]).is_none());
+    }
+
+    /// The two tables' headers, and their rows read back as written.
+    #[test]
+    fn jam_tables_round_trip() {
+        assert_eq!(
+            table::header::<JamRow>(),
+            "n,seed,found,phi_j,energy_per_particle,pressure,contacts,rattlers,backbone_contacts,z,z_backbone,max_force,fire_stop,minimisations,fire_steps\n"
+        );
+        assert_eq!(
+            table::header::<AboveRow>(),
+            "n,seed,dphi,phi,energy_per_particle,pressure,contacts,rattlers,backbone_contacts,z,z_backbone,dz_backbone,max_force,fire_stop\n"
+        );
+        let jam = [JamRow {
+            n: 64,
+            seed: 3,
+            found: true,
+            phi_j: Sci(0.8412),
+            energy_per_particle: Sci(1.5e-16),
+            pressure: Sci(2e-8),
+            contacts: 120,
+            rattlers: 5,
+            backbone_contacts: 118,
+            z: Sci(3.75),
+            z_backbone: Sci(4.0),
+            max_force: Sci(1e-14),
+            fire_stop: "force".into(),
+            minimisations: 40,
+            fire_steps: 123_456,
+        }];
+        let text = String::from_utf8(table::write_rows(&jam).unwrap()).unwrap();
+        assert!(
+            text.ends_with(
+                "\n64,3,true,8.412e-1,1.5e-16,2e-8,120,5,118,3.75e0,4e0,1e-14,force,40,123456\n"
+            ),
+            "{text}"
+        );
+        let back: Vec<JamRow> = table::read_rows(&text, Path::new("jam.csv")).unwrap();
+        assert_eq!(back, jam);
+        let above = [AboveRow {
+            n: 64,
+            seed: 3,
+            dphi: Sci(1e-4),
+            phi: Sci(0.8413),
+            energy_per_particle: Sci(1e-9),
+            pressure: Sci(1e-4),
+            contacts: 130,
+            rattlers: 2,
+            backbone_contacts: 129,
+            z: Sci(4.0625),
+            z_backbone: Sci(4.1),
+            dz_backbone: Sci(0.1),
+            max_force: Sci(1e-14),
+            fire_stop: "force".into(),
+        }];
+        let text = String::from_utf8(table::write_rows(&above).unwrap()).unwrap();
+        let back: Vec<AboveRow> = table::read_rows(&text, Path::new("above.csv")).unwrap();
+        assert_eq!(back, above);
     }
 }

@@ -23,11 +23,13 @@
 //!   points the fit did not use are drawn faded in Fig. 3.
 
 use super::chart::{
-    fmt_sci, guides_csv, num, register_font, sig, write_figure, Axis, Csv, Figure, Fill, Guide,
+    fmt_sci, guides_csv, register_font, sig, write_figure, Axis, Csv, Figure, Fill, Guide,
     LegendAt, Mode, Panel, Plotted, Series, Shape, Style, BASE, PALETTE,
 };
-use crate::table::{CollapseFit, Estimate, Point};
-use anyhow::{anyhow, bail, Context, Result};
+use crate::io::GxRow;
+use crate::table::{self, CollapseFit, Estimate, Point, Sci};
+use anyhow::{bail, Context, Result};
+use serde::{Deserialize, Serialize};
 use std::collections::BTreeMap;
 use std::fmt::Write as _;
 use std::path::{Path, PathBuf};
@@ -332,28 +334,95 @@ fn fmt_estimate(e: Estimate) -> String {
     format!("{:.d$} ± {:.d$}", e.value, e.err)
 }
 
-fn rows_csv(rows: &[&Row], with_used: bool) -> String {
-    let mut s = String::from("index,rho,sigma,n,branch,x,y,y_err");
-    s.push_str(if with_used { ",used\n" } else { "\n" });
-    for r in rows {
-        let _ = write!(
-            s,
-            "{},{},{},{},{},{},{},{}",
-            r.index,
-            num(r.rho),
-            num(r.sigma),
-            r.n,
-            r.branch.name(),
-            num(r.x),
-            num(r.y),
-            r.y_err.map(num).unwrap_or_default()
-        );
-        if with_used {
-            let _ = write!(s, ",{}", r.used.map(|u| u.to_string()).unwrap_or_default());
+/// One row of a figure's CSV (`fig1a.csv`, ...): a plotted point, with its
+/// table identity.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+struct PlottedRow {
+    index: usize,
+    rho: Option<Sci>,
+    sigma: Option<Sci>,
+    n: usize,
+    /// `below`, `above`, `at`, or empty without a fit.
+    branch: String,
+    x: Option<Sci>,
+    y: Option<Sci>,
+    y_err: Option<Sci>,
+}
+
+/// [`PlottedRow`] with whether the fit used the point (`fig3.csv`).
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+struct PlottedUsedRow {
+    index: usize,
+    rho: Option<Sci>,
+    sigma: Option<Sci>,
+    n: usize,
+    branch: String,
+    x: Option<Sci>,
+    y: Option<Sci>,
+    y_err: Option<Sci>,
+    /// Used by the fit; empty when unknown.
+    used: Option<bool>,
+}
+
+impl PlottedRow {
+    fn of(r: &Row) -> PlottedRow {
+        PlottedRow {
+            index: r.index,
+            rho: Sci::finite(r.rho),
+            sigma: Sci::finite(r.sigma),
+            n: r.n,
+            branch: r.branch.name().to_string(),
+            x: Sci::finite(r.x),
+            y: Sci::finite(r.y),
+            y_err: r.y_err.and_then(Sci::finite),
         }
-        s.push('\n');
     }
-    s
+    fn with_used(self, used: Option<bool>) -> PlottedUsedRow {
+        let PlottedRow {
+            index,
+            rho,
+            sigma,
+            n,
+            branch,
+            x,
+            y,
+            y_err,
+        } = self;
+        PlottedUsedRow {
+            index,
+            rho,
+            sigma,
+            n,
+            branch,
+            x,
+            y,
+            y_err,
+            used,
+        }
+    }
+}
+
+/// A table's bytes as the text of a [`Csv`] (rows of numbers and plain
+/// words: nothing fails).
+fn text(bytes: Result<Vec<u8>>) -> String {
+    bytes
+        .ok()
+        .and_then(|b| String::from_utf8(b).ok())
+        .unwrap_or_default()
+}
+
+fn rows_csv(rows: &[&Row], with_used: bool) -> String {
+    let plotted = rows.iter().map(|r| PlottedRow::of(r));
+    if with_used {
+        let rows: Vec<PlottedUsedRow> = rows
+            .iter()
+            .zip(plotted)
+            .map(|(r, p)| p.with_used(r.used))
+            .collect();
+        text(table::write_rows(&rows))
+    } else {
+        text(table::write_rows(&plotted.collect::<Vec<_>>()))
+    }
 }
 
 fn panel_rows(panel: &Panel<Row>) -> Vec<&Row> {
@@ -759,37 +828,37 @@ fn fig3(data: &Data) -> Result<Figure<Row>, String> {
     })
 }
 
-/// One `gx.csv`: `(x, g, err)` rows where g is defined.
+/// One `gx.csv` ([`GxRow`], its columns by name): `(x, g, err)` rows where
+/// g is defined.
 fn read_gx(path: &Path) -> Result<Vec<(f64, f64, Option<f64>)>> {
     let text = crate::io::bounded::read_table_text(path)?;
-    let mut lines = text.lines();
-    let header: Vec<&str> = lines
-        .next()
-        .unwrap_or("")
-        .split(',')
-        .map(str::trim)
+    let rows: Vec<GxRow> = table::read_rows(&text, path)?;
+    let out: Vec<(f64, f64, Option<f64>)> = rows
+        .iter()
+        .filter_map(|r| {
+            let (x, g) = (r.x.0, r.g?.0);
+            (x.is_finite() && g.is_finite())
+                .then(|| (x, g, r.err.map(|e| e.0).filter(|e| e.is_finite())))
+        })
         .collect();
-    let col = |name: &str| {
-        header
-            .iter()
-            .position(|h| *h == name)
-            .ok_or_else(|| anyhow!("no column {name}"))
-    };
-    let (cx, cg, ce) = (col("x")?, col("g")?, col("err").ok());
-    let mut out = Vec::new();
-    for line in lines.filter(|l| !l.trim().is_empty()) {
-        let cells: Vec<&str> = line.split(',').map(str::trim).collect();
-        let get = |c: usize| cells.get(c).and_then(|s| s.parse::<f64>().ok());
-        if let (Some(x), Some(g)) = (get(cx), get(cg)) {
-            if x.is_finite() && g.is_finite() {
-                out.push((x, g, ce.and_then(get).filter(|e| e.is_finite())));
-            }
-        }
-    }
     if out.is_empty() {
         bail!("no defined g(x)");
     }
     Ok(out)
+}
+
+/// One row of `fig4_gx.csv`: a point of a g(x) curve (`kind` = `curve`) or
+/// the marked minimum xi (`xi`, no error), with its table identity.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+struct GxPanelRow {
+    index: usize,
+    rho: Option<Sci>,
+    sigma: Option<Sci>,
+    n: usize,
+    kind: String,
+    x: Option<Sci>,
+    g: Option<Sci>,
+    g_err: Option<Sci>,
 }
 
 /// g(x) at `x` by linear interpolation.
@@ -804,6 +873,16 @@ fn interpolate(curve: &[(f64, f64, Option<f64>)], x: f64) -> Option<f64> {
 /// (N, sigma) with most densities that have `gx.csv` and xi (below `rho_c`
 /// when there is a fit, as in the paper's inset).
 fn gx_panel(data: &Data, sweep_dir: &Path, notes: &mut Vec<String>) -> (Panel<Row>, String) {
+    let (panel, rows) = gx_panel_rows(data, sweep_dir, notes);
+    (panel, text(table::write_rows(&rows)))
+}
+
+/// [`gx_panel`] with the rows of its CSV.
+fn gx_panel_rows(
+    data: &Data,
+    sweep_dir: &Path,
+    notes: &mut Vec<String>,
+) -> (Panel<Row>, Vec<GxPanelRow>) {
     let mut panel = Panel::new(
         "g(x)/g(0) along the flow".into(),
         Axis::lin("x"),
@@ -811,7 +890,7 @@ fn gx_panel(data: &Data, sweep_dir: &Path, notes: &mut Vec<String>) -> (Panel<Ro
     );
     panel.legend = LegendAt::InsideTopRight;
     panel.hline = Some(0.0);
-    let mut csv = String::from("index,rho,sigma,n,kind,x,g,g_err\n");
+    let mut csv: Vec<GxPanelRow> = Vec::new();
     let below = |p: &Point| data.fit.is_none_or(|f| p.rho < f.rho_c.value);
     let gx_path = |p: &Point| p.dir.as_ref().map(|d| sweep_dir.join(d).join("gx.csv"));
     let candidates: Vec<&Point> = data
@@ -878,19 +957,16 @@ fn gx_panel(data: &Data, sweep_dir: &Path, notes: &mut Vec<String>) -> (Panel<Ro
             .iter()
             .map(|&(x, g, err)| Row::new(p, data.fit, x, g, err))
             .collect();
-        for r in &rows {
-            let _ = writeln!(
-                csv,
-                "{},{},{},{},curve,{},{},{}",
-                r.index,
-                num(r.rho),
-                num(r.sigma),
-                r.n,
-                num(r.x),
-                num(r.y),
-                r.y_err.map(num).unwrap_or_default()
-            );
-        }
+        csv.extend(rows.iter().map(|r| GxPanelRow {
+            index: r.index,
+            rho: Sci::finite(r.rho),
+            sigma: Sci::finite(r.sigma),
+            n: r.n,
+            kind: "curve".into(),
+            x: Sci::finite(r.x),
+            g: Sci::finite(r.y),
+            g_err: r.y_err.and_then(Sci::finite),
+        }));
         xmax = xmax.max(curve.last().map(|c| c.0).unwrap_or(0.0));
         panel.series.push(Series {
             label: data.rho_label(p.rho),
@@ -903,16 +979,16 @@ fn gx_panel(data: &Data, sweep_dir: &Path, notes: &mut Vec<String>) -> (Panel<Ro
         });
         let xi = p.xi.unwrap_or(0.0);
         if let Some(g) = interpolate(&curve, xi) {
-            let _ = writeln!(
-                csv,
-                "{},{},{},{},xi,{},{},",
-                p.index,
-                num(p.rho),
-                num(p.sigma),
-                p.n,
-                num(xi),
-                num(g)
-            );
+            csv.push(GxPanelRow {
+                index: p.index,
+                rho: Sci::finite(p.rho),
+                sigma: Sci::finite(p.sigma),
+                n: p.n,
+                kind: "xi".into(),
+                x: Sci::finite(xi),
+                g: Sci::finite(g),
+                g_err: None,
+            });
             panel.series.push(Series {
                 label: "ξ".into(),
                 style,

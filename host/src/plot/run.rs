@@ -15,12 +15,13 @@
 //! in eps, time in d^2/(D eps).
 
 use super::chart::{
-    num, register_font, write_figure, Axis, Csv, Figure, Fill, Mode, Panel, Point, Series, Style,
-    BASE,
+    register_font, write_figure, Axis, Csv, Figure, Fill, Mode, Panel, Point, Series, Style, BASE,
 };
 use crate::error::RunError;
+use crate::run::TimeseriesRow;
+use crate::table::{self, Sci};
 use anyhow::Result;
-use std::fmt::Write as _;
+use serde::{Deserialize, Serialize};
 use std::path::{Path, PathBuf};
 
 /// What `plot_run` drew.
@@ -40,51 +41,22 @@ fn input(msg: String) -> anyhow::Error {
     RunError::Input(msg).into()
 }
 
-/// The columns of `timeseries.csv` (`time,strain,gamma_dot,...`) as rows of
-/// numbers; an input error naming the file and line for anything else.
-fn read_timeseries(path: &Path) -> Result<(Vec<String>, Vec<Vec<f64>>)> {
+/// The rows of `timeseries.csv` ([`TimeseriesRow`], its columns by name);
+/// an input error in one line naming the file (and the missing column, or
+/// the line and column of a cell that is not a number) for anything else.
+fn read_timeseries(path: &Path) -> Result<Vec<TimeseriesRow>> {
     let text = crate::io::bounded::read_regular_text(path, 4 << 30)
         .map_err(|e| input(format!("{}: {e}", path.display())))?;
-    let mut lines = text.lines();
-    let header: Vec<String> = lines
-        .next()
-        .unwrap_or("")
-        .split(',')
-        .map(str::to_owned)
-        .collect();
-    for need in [
-        "strain",
-        "gamma_dot",
-        "energy_per_particle",
-        "p_xy",
-        "contact_number",
-    ] {
-        if !header.iter().any(|h| h == need) {
-            return Err(input(format!(
-                "{}: no {need} column: not a shearjam time series",
-                path.display()
-            )));
-        }
-    }
-    let mut rows = Vec::new();
-    for (k, line) in lines.enumerate() {
-        let row: Option<Vec<f64>> = line.split(',').map(|c| c.parse().ok()).collect();
-        match row {
-            Some(r) if r.len() == header.len() => rows.push(r),
-            _ => {
-                return Err(input(format!(
-                    "{} line {}: not {} numbers",
-                    path.display(),
-                    k + 2,
-                    header.len()
-                )))
-            }
-        }
-    }
+    let rows: Vec<TimeseriesRow> = table::read_rows(&text, path).map_err(|e| {
+        input(format!(
+            "{}: not a shearjam time series",
+            crate::error::one_line(&e)
+        ))
+    })?;
     if rows.is_empty() {
         return Err(input(format!("{}: no rows yet", path.display())));
     }
-    Ok((header, rows))
+    Ok(rows)
 }
 
 /// The most points a time-series curve is drawn with: a long run's
@@ -127,16 +99,16 @@ const STRAIN_AXIS: &str = "strain γ (dimensionless)";
 /// The strain rate's axis: 1/time, time in d^2/(D eps).
 const RATE_AXIS: &str = "γ̇ (D ε/d^{2})";
 
-/// The y range of column `c` over the averaging window (the rows at or past
-/// `transient` in strain), padded by a tenth of its span on each side;
-/// `None` when the window has no finite value (a run still in its
+/// The y range of the values `(strain, y)` over the averaging window (those
+/// at or past `transient` in strain), padded by a tenth of its span on each
+/// side; `None` when the window has no finite value (a run still in its
 /// transient: then the data set the range, the transient included).
-fn window_range(rows: &[Vec<f64>], strain: usize, c: usize, transient: f64) -> Option<(f64, f64)> {
-    let (lo, hi) = rows
+fn window_range(pts: &[(f64, f64)], transient: f64) -> Option<(f64, f64)> {
+    let (lo, hi) = pts
         .iter()
-        .filter(|r| r[strain] >= transient && r[c].is_finite())
-        .fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), r| {
-            (a.min(r[c]), b.max(r[c]))
+        .filter(|(s, y)| *s >= transient && y.is_finite())
+        .fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), (_, y)| {
+            (a.min(*y), b.max(*y))
         });
     if !lo.is_finite() || !hi.is_finite() {
         return None;
@@ -147,6 +119,41 @@ fn window_range(rows: &[Vec<f64>], strain: usize, c: usize, transient: f64) -> O
         0.05 * lo.abs().max(1e-12)
     };
     Some((lo - pad, hi + pad))
+}
+
+/// One row of `run_timeseries.csv`: the plotted numbers of a time-series
+/// row. Its second column is named after the driven quantity
+/// (`gamma_dot` or `p_xy`), so the header is [`run_series_header`].
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+struct RunSeriesRow {
+    strain: Option<Sci>,
+    driven: Option<Sci>,
+    energy_per_particle: Option<Sci>,
+    contact_number: Option<Sci>,
+    /// False before averaging began (the transient).
+    averaged: bool,
+}
+
+/// `run_timeseries.csv`'s header: [`RunSeriesRow`]'s columns with
+/// `driven` named.
+fn run_series_header(driven: &str) -> String {
+    let names: Vec<&str> = table::columns::<RunSeriesRow>()
+        .iter()
+        .map(|c| if *c == "driven" { driven } else { c })
+        .collect();
+    names.join(",") + "\n"
+}
+
+/// One row of `run_blocking.csv`: a block level of the error analysis.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+struct BlockingRow {
+    level: u32,
+    block_size: u64,
+    n_blocks: u64,
+    error: Option<Sci>,
+    error_of_error: Option<Sci>,
+    /// The level the run chose.
+    chosen: bool,
 }
 
 /// Draws `run.svg` and `run.png` (with `run_timeseries.csv` and
@@ -165,38 +172,46 @@ pub fn plot_run(dir: &Path, out: &Path) -> Result<RunPlotReport> {
             crate::run::files::TIMESERIES
         )));
     }
-    let (header, rows) = read_timeseries(&ts)?;
+    let rows = read_timeseries(&ts)?;
     let blocking = crate::run::run_blocking(dir)?;
-    let col = |name: &str| header.iter().position(|h| h == name).unwrap_or(0);
-    let strain = col("strain");
-    // (column, panel title, y axis with its unit)
-    let driven = if blocking.stress {
-        ("gamma_dot", "strain rate", RATE_AXIS)
+    type Column = fn(&TimeseriesRow) -> f64;
+    // (column, its value, panel title, y axis with its unit)
+    let driven: (&str, Column, &str, &str) = if blocking.stress {
+        ("gamma_dot", |r| r.gamma_dot.0, "strain rate", RATE_AXIS)
     } else {
-        ("p_xy", "shear stress", "p_{xy} (ε/d^{2})")
+        ("p_xy", |r| r.p_xy.0, "shear stress", "p_{xy} (ε/d^{2})")
     };
     register_font()?;
     std::fs::create_dir_all(out)
         .map_err(|e| input(format!("cannot create {}: {e}", out.display())))?;
 
     let mut panels = Vec::new();
-    for (k, (name, title, y_label)) in [
+    let energy: Column = |r| r.energy_per_particle.0;
+    let contacts: Column = |r| r.contact_number.0;
+    for (k, (name, value, title, y_label)) in [
         driven,
-        ("energy_per_particle", "energy per particle", "U/N (ε)"),
-        ("contact_number", "contact number", "contacts per particle"),
+        (
+            "energy_per_particle",
+            energy,
+            "energy per particle",
+            "U/N (ε)",
+        ),
+        (
+            "contact_number",
+            contacts,
+            "contact number",
+            "contacts per particle",
+        ),
     ]
     .into_iter()
     .enumerate()
     {
-        let c = col(name);
-        let window = window_range(&rows, strain, c, blocking.transient);
+        let values: Vec<(f64, f64)> = rows.iter().map(|r| (r.strain.0, value(r))).collect();
+        let window = window_range(&values, blocking.transient);
         let pts: Vec<Point> = thin_curve(
-            rows.iter()
-                .map(|r| Point {
-                    x: r[strain],
-                    y: r[c],
-                    err: None,
-                })
+            values
+                .iter()
+                .map(|&(x, y)| Point { x, y, err: None })
                 .collect(),
             MAX_CURVE_POINTS,
         );
@@ -240,7 +255,7 @@ pub fn plot_run(dir: &Path, out: &Path) -> Result<RunPlotReport> {
     }
 
     let mut bpanel = Panel::new(
-        format!("error bar of the mean {}", driven.1),
+        format!("error bar of the mean {}", driven.2),
         Axis::lin("block level k (blocks of 2^{k} ticks of time)"),
         Axis::log(if blocking.stress {
             "error of the mean γ̇ (D ε/d^{2})"
@@ -303,35 +318,29 @@ pub fn plot_run(dir: &Path, out: &Path) -> Result<RunPlotReport> {
 
     // Plain CSV: a header, then one row of numbers per time-series row; the
     // transient is the `averaged` column (false before averaging began).
-    let mut ts_csv = format!(
-        "strain,{},energy_per_particle,contact_number,averaged\n",
-        driven.0
-    );
+    let mut ts_csv = run_series_header(driven.0).into_bytes();
     for r in &rows {
-        let _ = writeln!(
-            ts_csv,
-            "{},{},{},{},{}",
-            num(r[strain]),
-            num(r[col(driven.0)]),
-            num(r[col("energy_per_particle")]),
-            num(r[col("contact_number")]),
-            r[strain] >= blocking.transient
-        );
+        ts_csv.extend(table::row_bytes(&RunSeriesRow {
+            strain: Sci::finite(r.strain.0),
+            driven: Sci::finite((driven.1)(r)),
+            energy_per_particle: Sci::finite(r.energy_per_particle.0),
+            contact_number: Sci::finite(r.contact_number.0),
+            averaged: r.strain.0 >= blocking.transient,
+        })?);
     }
-    let mut b_csv = String::from("level,block_size,n_blocks,error,error_of_error,chosen\n");
-    for l in &blocking.levels {
-        let chosen = blocking.estimate.is_some_and(|e| e.level == l.level);
-        let _ = writeln!(
-            b_csv,
-            "{},{},{},{},{},{}",
-            l.level,
-            l.block_size,
-            l.n_blocks,
-            num(l.error),
-            num(l.error_of_error),
-            chosen
-        );
-    }
+    let b_rows: Vec<BlockingRow> = blocking
+        .levels
+        .iter()
+        .map(|l| BlockingRow {
+            level: l.level,
+            block_size: l.block_size,
+            n_blocks: l.n_blocks,
+            error: Sci::finite(l.error),
+            error_of_error: Sci::finite(l.error_of_error),
+            chosen: blocking.estimate.is_some_and(|e| e.level == l.level),
+        })
+        .collect();
+    let b_csv = table::write_rows(&b_rows)?;
     let fig = Figure {
         name: "run",
         size: (BASE.0 * 2.0, BASE.1 * 0.75),
@@ -339,11 +348,11 @@ pub fn plot_run(dir: &Path, out: &Path) -> Result<RunPlotReport> {
         csvs: vec![
             Csv {
                 name: "run_timeseries.csv".into(),
-                text: ts_csv,
+                text: String::from_utf8(ts_csv)?,
             },
             Csv {
                 name: "run_blocking.csv".into(),
-                text: b_csv,
+                text: String::from_utf8(b_csv)?,
             },
         ],
         notes: Vec::new(),
@@ -383,17 +392,66 @@ mod tests {
     #[test]
     fn the_y_range_is_the_averaging_window_s() {
         // A start-up spike of 100 in the transient, then values in [1, 2].
-        let rows: Vec<Vec<f64>> = (0..100)
+        let pts: Vec<(f64, f64)> = (0..100)
             .map(|i| {
                 let s = f64::from(i) * 0.1;
-                vec![s, if i < 5 { 100.0 } else { 1.0 + f64::from(i % 2) }]
+                (s, if i < 5 { 100.0 } else { 1.0 + f64::from(i % 2) })
             })
             .collect();
-        let (lo, hi) = window_range(&rows, 0, 1, 1.0).unwrap();
+        let (lo, hi) = window_range(&pts, 1.0).unwrap();
         assert!(
             (lo - 0.9).abs() < 1e-12 && (hi - 2.1).abs() < 1e-12,
             "{lo} {hi}"
         );
-        assert_eq!(window_range(&rows, 0, 1, 1e9), None);
+        assert_eq!(window_range(&pts, 1e9), None);
+    }
+
+    /// The plot's own CSVs read back as they were written.
+    #[test]
+    fn the_plot_s_tables_round_trip() {
+        let rows = [
+            RunSeriesRow {
+                strain: Some(Sci(0.5)),
+                driven: Some(Sci(1e-4)),
+                energy_per_particle: None,
+                contact_number: Some(Sci(4.0)),
+                averaged: false,
+            },
+            RunSeriesRow {
+                strain: Some(Sci(2.0)),
+                driven: None,
+                energy_per_particle: Some(Sci(3e-7)),
+                contact_number: Some(Sci(4.5)),
+                averaged: true,
+            },
+        ];
+        let mut text = run_series_header("p_xy").into_bytes();
+        for r in &rows {
+            text.extend(table::row_bytes(r).unwrap());
+        }
+        let text = String::from_utf8(text).unwrap();
+        assert_eq!(
+            text,
+            "strain,p_xy,energy_per_particle,contact_number,averaged\n\
+             5e-1,1e-4,,4e0,false\n2e0,,3e-7,4.5e0,true\n"
+        );
+        let back: Vec<RunSeriesRow> =
+            table::read_rows(&text.replace("p_xy", "driven"), Path::new("t.csv")).unwrap();
+        assert_eq!(back, rows);
+        let levels = [BlockingRow {
+            level: 3,
+            block_size: 8,
+            n_blocks: 12,
+            error: Some(Sci(2.5e-3)),
+            error_of_error: None,
+            chosen: true,
+        }];
+        let text = String::from_utf8(table::write_rows(&levels).unwrap()).unwrap();
+        assert_eq!(
+            text,
+            "level,block_size,n_blocks,error,error_of_error,chosen\n3,8,12,2.5e-3,,true\n"
+        );
+        let back: Vec<BlockingRow> = table::read_rows(&text, Path::new("b.csv")).unwrap();
+        assert_eq!(back, levels);
     }
 }

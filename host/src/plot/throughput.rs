@@ -2,12 +2,28 @@
 //! second against N, one curve per code, drawn with the chart toolkit.
 
 use super::chart::{
-    csv_text, num, register_font, write_figure, Axis, Csv, Figure, Fill, Mode, Panel, Point,
-    Series, Style, BASE,
+    plain_label, register_font, write_figure, Axis, Csv, Figure, Fill, Mode, Panel, Point, Series,
+    Style, BASE,
 };
+use crate::table::{self, Sci};
 use anyhow::{Context, Result};
-use std::fmt::Write as _;
+use serde::{Deserialize, Serialize};
 use std::path::{Path, PathBuf};
+
+/// One row of `throughput.csv`: a code's timing at one N.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct ThroughputRow {
+    /// The code (the curve's label).
+    pub code: String,
+    /// Particles.
+    pub n: u64,
+    /// The median of the timed runs.
+    pub particle_steps_per_s: Option<Sci>,
+    /// The slowest.
+    pub min: Option<Sci>,
+    /// The fastest.
+    pub max: Option<Sci>,
+}
 
 /// A labelled curve of `(n, median, min, max)` points.
 pub type Curve = (String, Vec<(f64, f64, f64, f64)>);
@@ -45,20 +61,19 @@ pub fn plot_throughput(curves: &[Curve], title: &str, out: &Path) -> Result<Vec<
             join: true,
         });
     }
-    let mut text = String::from("code,n,particle_steps_per_s,min,max\n");
-    for (label, points) in curves {
-        for &(n, m, lo, hi) in points {
-            let _ = writeln!(
-                text,
-                "{},{},{},{},{}",
-                csv_text(label),
-                n,
-                num(m),
-                num(lo),
-                num(hi)
-            );
-        }
-    }
+    let rows: Vec<ThroughputRow> = curves
+        .iter()
+        .flat_map(|(label, points)| {
+            points.iter().map(|&(n, m, lo, hi)| ThroughputRow {
+                code: plain_label(label),
+                n: n as u64,
+                particle_steps_per_s: Sci::finite(m),
+                min: Sci::finite(lo),
+                max: Sci::finite(hi),
+            })
+        })
+        .collect();
+    let text = String::from_utf8(table::write_rows(&rows)?)?;
     let fig = Figure {
         name: "throughput",
         size: (BASE.0 + 260.0, BASE.1),

@@ -16,9 +16,10 @@ mod own;
 pub mod progress_file;
 pub mod start_file;
 mod state;
-mod summary;
+pub mod summary;
 mod timestep;
 
+pub use outputs::TimeseriesRow;
 pub use own::{own_loop, OwnLoop};
 pub use state::{text_hash, RunState};
 pub use summary::{failed_checks, status_in, Summary};

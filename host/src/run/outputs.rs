@@ -10,7 +10,9 @@ use crate::checkpoint;
 use crate::config::GsdPrecision;
 use crate::io::gsd::{FrameExtras, GsdWriter};
 use crate::io::{self, xyz};
+use crate::table::{self, Sci};
 use anyhow::{Context, Result};
+use serde::{Deserialize, Serialize};
 use shearjam_kernel::{Scalar, StepReport};
 use std::fs::{File, OpenOptions};
 use std::io::{BufWriter, Write};
@@ -18,6 +20,33 @@ use std::path::Path;
 
 use super::files::TIMESERIES_HEADER;
 use crate::io::own_files;
+
+/// One row of `timeseries.csv`: the state after a step, every value in
+/// Rust `{:e}` ([`Sci`]). Its fields are the file's columns
+/// ([`files::TIMESERIES_HEADER`] is their header line; a test checks).
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct TimeseriesRow {
+    /// Time at the start of the step (of this run).
+    pub time: Sci,
+    /// Strain at the start of the step (of this run).
+    pub strain: Sci,
+    /// The strain rate of the step.
+    pub gamma_dot: Sci,
+    /// Energy per particle.
+    pub energy_per_particle: Sci,
+    /// Pressure.
+    pub pressure: Sci,
+    /// Interaction shear stress.
+    pub p_xy: Sci,
+    /// Contacts per particle, `2 contacts / N`.
+    pub contact_number: Sci,
+    /// The largest particle speed.
+    pub max_speed: Sci,
+    /// The step's dt.
+    pub dt: Sci,
+    /// The integrator's error estimate of the step.
+    pub step_error: Sci,
+}
 
 /// The open outputs of a running run.
 pub(super) struct Outputs {
@@ -131,22 +160,21 @@ impl Outputs {
         rep: &StepReport<S>,
     ) -> Result<()> {
         let inv_n = 1.0 / st.kin.x.len() as f64;
-        let line = format!(
-            "{:e},{:e},{:e},{:e},{:e},{:e},{:e},{:e},{:e},{:e}\n",
-            time,
-            strain,
-            rep.gamma_dot.to_f64(),
-            rep.energy.to_f64() * inv_n,
-            rep.pressure.to_f64(),
-            rep.p_xy.to_f64(),
-            2.0 * rep.contacts as f64 * inv_n,
-            rep.max_speed.to_f64(),
-            st.kin.dt,
-            rep.heun_error.to_f64()
-        );
-        self.timeseries.write_all(line.as_bytes())?;
+        let line = table::row_bytes(&TimeseriesRow {
+            time: Sci(time),
+            strain: Sci(strain),
+            gamma_dot: Sci(rep.gamma_dot.to_f64()),
+            energy_per_particle: Sci(rep.energy.to_f64() * inv_n),
+            pressure: Sci(rep.pressure.to_f64()),
+            p_xy: Sci(rep.p_xy.to_f64()),
+            contact_number: Sci(2.0 * rep.contacts as f64 * inv_n),
+            max_speed: Sci(rep.max_speed.to_f64()),
+            dt: Sci(st.kin.dt),
+            step_error: Sci(rep.heun_error.to_f64()),
+        })?;
+        self.timeseries.write_all(&line)?;
         let mut crc = crc32fast::Hasher::new_with_initial(st.cursor.timeseries_crc);
-        crc.update(line.as_bytes());
+        crc.update(&line);
         st.cursor.timeseries_crc = crc.finalize();
         st.cursor.timeseries_bytes += line.len() as u64;
         Ok(())
@@ -293,4 +321,45 @@ pub(super) fn log_session(
         OpenOptions::new().create(true).append(true),
     )
     .and_then(|mut f| f.write_all(log.as_bytes()));
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// The header the run writes first is the row type's columns, and a row
+    /// reads back as it was written.
+    #[test]
+    fn timeseries_rows_round_trip() {
+        assert_eq!(table::header::<TimeseriesRow>(), TIMESERIES_HEADER);
+        let row = |k: f64| TimeseriesRow {
+            time: Sci(k),
+            strain: Sci(1e-3 * k),
+            gamma_dot: Sci(-2.5e-7),
+            energy_per_particle: Sci(1.0 / 3.0),
+            pressure: Sci(0.0),
+            p_xy: Sci(f64::NAN),
+            contact_number: Sci(4.25),
+            max_speed: Sci(1e300),
+            dt: Sci(0.1),
+            step_error: Sci(f64::INFINITY),
+        };
+        let rows = [row(0.0), row(7.0)];
+        let text = String::from_utf8(table::write_rows(&rows).unwrap()).unwrap();
+        assert!(
+            text.ends_with(
+                "\n7e0,7e-3,-2.5e-7,3.333333333333333e-1,0e0,NaN,4.25e0,1e300,1e-1,inf\n"
+            ),
+            "{text}"
+        );
+        let back: Vec<TimeseriesRow> =
+            table::read_rows(&text, Path::new("timeseries.csv")).unwrap();
+        assert_eq!(back.len(), 2);
+        assert_eq!(back[1].time, rows[1].time);
+        assert!(back[1].p_xy.0.is_nan() && back[1].step_error.0 == f64::INFINITY);
+        assert_eq!(
+            table::row_bytes(&back[1]).unwrap(),
+            table::row_bytes(&rows[1]).unwrap()
+        );
+    }
 }

@@ -6,142 +6,184 @@ use super::state::RunState;
 use super::Status;
 use crate::config::{EnsembleKind, IntegratorKind, ScalarKind};
 use crate::stats::{stationarity, DRIFT_BATCHES};
+use crate::table::{Column, ColumnType};
 use serde::Serialize;
 
-/// The results of a run: `summary.json`.
-#[derive(Clone, Debug, Serialize)]
-pub struct Summary {
-    /// Particles.
-    pub n: usize,
-    /// The requested packing fraction (the `rho` key, exactly as given; with
-    /// `init`, the realised one): what a sweep groups and fits on.
-    pub rho: f64,
-    /// The realised packing fraction `sum pi r^2 / (Lx Ly)` of the packing
-    /// (equal to `rho` up to rounding for a random start).
-    pub phi: f64,
-    /// "stress" or "rate".
-    pub ensemble: EnsembleKind,
-    /// Applied shear stress (stress ensemble), else null.
-    pub sigma: Option<f64>,
-    /// Strain rate (rate ensemble), else null.
-    pub rate: Option<f64>,
-    /// Time step at the end of the run.
-    pub dt: f64,
-    /// True when dt was chosen automatically (and re-chosen as the run went).
-    pub dt_auto: bool,
-    /// The smallest dt of the averaging window's steps.
-    pub dt_min: Option<f64>,
-    /// The mean dt of the window, its time over its steps.
-    pub dt_mean: Option<f64>,
-    /// The largest dt of the window's steps.
-    pub dt_max: Option<f64>,
-    /// The statistics' clock: the length of the equal-time bins the error
-    /// bars are computed from, and the unit of `sample_every` and
-    /// `gx_every` (the user's dt, or 0.1 with an automatic dt).
-    pub tick: f64,
-    /// The last stability estimate `lambda_max` (Heun needs dt < 2 / lambda_max).
-    pub lambda_max: f64,
-    /// True when a user dt above the stability limit was run (--allow-unstable).
-    pub unstable_dt: bool,
-    /// Steps taken.
-    pub steps: u64,
-    /// Time run.
-    pub time: f64,
-    /// Total strain accumulated in this run.
-    pub strain: f64,
-    /// Strain discarded before averaging.
-    pub transient: f64,
-    /// Strain and time of the averaging window.
-    pub averaged_strain: f64,
-    /// Time of the averaging window.
-    pub averaged_time: f64,
-    /// Steps in the averaging window: 0 when the run ended before its
-    /// transient did (nothing averaged, the averages are null).
-    pub averaged_steps: u64,
-    /// Inverse viscosity: `<gamma-dot>/sigma` (stress) or `rate/<p_xy>` (rate).
-    pub inv_eta: Option<f64>,
-    /// Its error (blocking analysis).
-    pub inv_eta_err: Option<f64>,
-    /// Viscosity, `1/inv_eta`.
-    pub eta: Option<f64>,
-    /// Mean strain rate over the window.
-    pub gamma_dot: Option<f64>,
-    /// Its blocking error.
-    pub gamma_dot_err: Option<f64>,
-    /// Mean interaction shear stress.
-    pub p_xy: Option<f64>,
-    /// Its blocking error.
-    pub p_xy_err: Option<f64>,
-    /// Integrated autocorrelation time of the measured series (gamma-dot under
-    /// stress control, p_xy under rate control), in time.
-    pub tau_int: Option<f64>,
-    /// The same in steps of the window's mean dt.
-    pub tau_int_steps: Option<f64>,
-    /// True when the blocking analysis reached a plateau.
-    pub error_converged: bool,
-    /// Mean pressure.
-    pub pressure: Option<f64>,
-    /// Mean energy per particle.
-    pub energy: Option<f64>,
-    /// Mean contact number per particle, `2 contacts / N`.
-    pub contacts: Option<f64>,
-    /// Power balance over the window: `A sigma <gamma-dot>` ...
-    pub power_in: Option<f64>,
-    /// ... against `D <sum |F|^2> + <gamma-dot^2>/D_gamma + dU/dt`.
-    pub power_dissipated: Option<f64>,
-    /// `(in - dissipated) / in`.
-    pub power_balance_rel: Option<f64>,
-    /// Linear trend of gamma-dot over the window, in units of its standard
-    /// error from 16 batch means (a Student t with 14 degrees of freedom;
-    /// `stats::stationarity`).
-    pub drift_sigma: Option<f64>,
-    /// False when the gamma-dot series drifts (|drift_sigma| >= 3.326, the
-    /// two-sided 0.5% point).
-    pub stationary: Option<bool>,
-    /// The run found a mechanically balanced state.
-    pub jammed: bool,
-    /// Strain (of this run) where it jammed.
-    pub jammed_at_strain: Option<f64>,
-    /// Velocity correlation length (minimum of g(x)).
-    pub xi: Option<f64>,
-    /// Its error (jackknife over blocks).
-    pub xi_err: Option<f64>,
-    /// g(x) samples taken.
-    pub gx_samples: u64,
-    /// Box sides.
-    pub lx: f64,
-    /// Box side along the gradient.
-    pub ly: f64,
-    /// Potential exponent.
-    pub alpha: f64,
-    /// Particle mobility.
-    pub d: f64,
-    /// Strain mobility.
-    pub d_gamma: f64,
-    /// Seed of the random start.
-    pub seed: u64,
-    /// "f64" or "f32".
-    pub scalar: ScalarKind,
-    /// The time integrator: "heun" or "ros2".
-    pub integrator: IntegratorKind,
-    /// How the run ended.
-    pub status: Status,
-    /// shearjam version.
-    pub version: &'static str,
-    /// The git commit the program was built from ("unknown" outside git).
-    pub commit: &'static str,
-    /// Whether the build's tracked files differed from `commit` (null:
-    /// unknown).
-    pub dirty: Option<bool>,
-    /// The build profile: "release" or "debug".
-    pub build_profile: &'static str,
-    /// The instruction set the step ran compiled for: "baseline", "avx2",
-    /// "avx512".
-    pub isa: &'static str,
-    /// The force loop: "half" (the half list) or "rows".
-    pub forces: &'static str,
-    /// Threads of the force evaluations in the session that finished the run.
-    pub threads: usize,
+/// Declares [`Summary`] and [`COLUMNS`] from one list: per field its doc
+/// (the column's meaning), its Rust type, its column type and its unit.
+macro_rules! summary_columns {
+    (
+        $(#[$meta:meta])*
+        pub struct $name:ident {
+            $(
+                $(#[doc = $doc:literal])*
+                $field:ident : $ty:ty => $col:ident, $unit:literal;
+            )*
+        }
+    ) => {
+        $(#[$meta])*
+        pub struct $name {
+            $(
+                $(#[doc = $doc])*
+                pub $field: $ty,
+            )*
+        }
+
+        /// The columns of `summary.json` (its keys) and of `summary.csv`
+        /// after `index,id,dir`, in their order, from [`Summary`]'s
+        /// declaration.
+        pub const COLUMNS: &[Column] = &[
+            $(
+                Column {
+                    name: stringify!($field),
+                    ty: ColumnType::$col,
+                    unit: $unit,
+                    meaning: concat!($($doc),*),
+                },
+            )*
+        ];
+    };
+}
+
+summary_columns! {
+    /// The results of a run: `summary.json`. Each field is a key of the file
+    /// and a column of the sweep's `summary.csv`, in this order, declared
+    /// once here with its column type, unit and meaning (its doc):
+    /// [`COLUMNS`] is this declaration's table, which `sweep collect`
+    /// writes by and a test holds the docs' table to.
+    #[derive(Clone, Debug, Serialize)]
+    pub struct Summary {
+        /// Particles.
+        n: usize => Int, "";
+        /// The requested packing fraction (the `rho` key exactly as given; with `init`, the file's
+        /// realised one): what a sweep groups and fits on.
+        rho: f64 => Float, "1";
+        /// The realised packing fraction `sum pi r^2 / (Lx Ly)`, equal to `rho` up to rounding for
+        /// a random start.
+        phi: f64 => Float, "1";
+        /// `stress` or `rate`: which quantity the run controlled.
+        ensemble: EnsembleKind => Text, "";
+        /// The applied shear stress (stress ensemble), else null.
+        sigma: Option<f64> => Float, "eps/d^2";
+        /// The imposed strain rate (rate ensemble), else null.
+        rate: Option<f64> => Float, "1/time";
+        /// The time step at the end of the run.
+        dt: f64 => Float, "time";
+        /// True when dt was chosen automatically (and re-chosen as the run went).
+        dt_auto: bool => Bool, "";
+        /// The smallest dt of the averaging window's steps.
+        dt_min: Option<f64> => Float, "time";
+        /// The mean dt of the averaging window, its time over its steps.
+        dt_mean: Option<f64> => Float, "time";
+        /// The largest dt of the averaging window's steps.
+        dt_max: Option<f64> => Float, "time";
+        /// The statistics' clock: the length of the equal-time bins of the error bars, and the unit
+        /// of `sample_every` and `gx_every` (the user's dt, or 0.1 with an automatic dt).
+        tick: f64 => Float, "time";
+        /// The last stability estimate lambda_max (Heun needs dt < 2/lambda_max).
+        lambda_max: f64 => Float, "1/time";
+        /// True when a user dt above the stability limit was run (`--allow-unstable`).
+        unstable_dt: bool => Bool, "";
+        /// Steps taken.
+        steps: u64 => Int, "";
+        /// Time run.
+        time: f64 => Float, "time";
+        /// Total strain accumulated in this run.
+        strain: f64 => Float, "1";
+        /// Strain discarded before averaging.
+        transient: f64 => Float, "1";
+        /// Strain of the averaging window.
+        averaged_strain: f64 => Float, "1";
+        /// Time of the averaging window.
+        averaged_time: f64 => Float, "time";
+        /// Steps in the averaging window: 0 when the run ended before its transient did (nothing
+        /// averaged, the averages are null).
+        averaged_steps: u64 => Int, "";
+        /// The inverse viscosity: `<gamma-dot>/sigma` (stress) or `rate/<p_xy>` (rate); 0 for a
+        /// jammed run.
+        inv_eta: Option<f64> => Float, "d^2/(eps time)";
+        /// Its error (blocking analysis).
+        inv_eta_err: Option<f64> => Float, "d^2/(eps time)";
+        /// The viscosity, `1/inv_eta` (null for a jammed run).
+        eta: Option<f64> => Float, "eps time/d^2";
+        /// The mean strain rate over the window.
+        gamma_dot: Option<f64> => Float, "1/time";
+        /// Its blocking error.
+        gamma_dot_err: Option<f64> => Float, "1/time";
+        /// The mean interaction shear stress.
+        p_xy: Option<f64> => Float, "eps/d^2";
+        /// Its blocking error.
+        p_xy_err: Option<f64> => Float, "eps/d^2";
+        /// The integrated autocorrelation time of the measured series (gamma-dot under stress
+        /// control, p_xy under rate control), in time.
+        tau_int: Option<f64> => Float, "time";
+        /// The same in steps of `dt_mean`.
+        tau_int_steps: Option<f64> => Float, "steps";
+        /// True when the blocking analysis reached a plateau (pyblock's criterion).
+        error_converged: bool => Bool, "";
+        /// The mean pressure.
+        pressure: Option<f64> => Float, "eps/d^2";
+        /// The mean energy per particle.
+        energy: Option<f64> => Float, "eps";
+        /// The mean contact number per particle, `2 contacts / N`.
+        contacts: Option<f64> => Float, "1";
+        /// The power put in over the window, `A sigma <gamma-dot>`.
+        power_in: Option<f64> => Float, "eps/time";
+        /// The power dissipated over the window, `D <sum |F|^2> + <gamma-dot^2>/D_gamma + dU/dt`.
+        power_dissipated: Option<f64> => Float, "eps/time";
+        /// `(in - dissipated) / in`; a healthy run is at 1e-4 or better.
+        power_balance_rel: Option<f64> => Float, "1";
+        /// The linear trend of gamma-dot over the window in units of its standard error from 16
+        /// batch means (a Student t with 14 degrees of freedom).
+        drift_sigma: Option<f64> => Float, "1";
+        /// False when the gamma-dot series drifts (`|drift_sigma| >= 3.326`, the two-sided 0.5%
+        /// point); null when too short to test.
+        stationary: Option<bool> => Bool, "";
+        /// The run found a mechanically balanced state.
+        jammed: bool => Bool, "";
+        /// The strain (of this run) where it jammed.
+        jammed_at_strain: Option<f64> => Float, "1";
+        /// The velocity correlation length (the minimum of g(x)); null without a minimum.
+        xi: Option<f64> => Float, "d";
+        /// Its error (bootstrap over time blocks).
+        xi_err: Option<f64> => Float, "d";
+        /// G(x) samples taken.
+        gx_samples: u64 => Int, "";
+        /// The box side along the flow.
+        lx: f64 => Float, "d";
+        /// The box side along the gradient.
+        ly: f64 => Float, "d";
+        /// The potential exponent.
+        alpha: f64 => Float, "1";
+        /// The particle mobility.
+        d: f64 => Float, "d^2/(eps time)";
+        /// The strain mobility.
+        d_gamma: f64 => Float, "1/(eps time)";
+        /// The seed of the random start.
+        seed: u64 => Int, "";
+        /// `f64` or `f32`.
+        scalar: ScalarKind => Text, "";
+        /// The time integrator: `heun` or `ros2`.
+        integrator: IntegratorKind => Text, "";
+        /// How the run ended: `done` or `jammed`.
+        status: Status => Text, "";
+        /// The shearjam version.
+        version: &'static str => Text, "";
+        /// The git commit the program was built from (`unknown` when built outside git, e.g. from a
+        /// tarball).
+        commit: &'static str => Text, "";
+        /// Whether the build's tracked files differed from `commit` (null: unknown).
+        dirty: Option<bool> => Bool, "";
+        /// The build profile: `release` or `debug`.
+        build_profile: &'static str => Text, "";
+        /// The instruction set the step ran compiled for on this CPU (the run-time dispatch):
+        /// `baseline`, `avx2`, `avx512`; `SHEARJAM_ISA` caps it.
+        isa: &'static str => Text, "";
+        /// The force loop: `half` (the half list) or `rows` (from N = 16384).
+        forces: &'static str => Text, "";
+        /// Threads of the force evaluations in the session that finished the run.
+        threads: usize => Int, "";
+    }
 }
 
 /// The keys of `summary.json` that say how it was made, not what the run

@@ -1,8 +1,9 @@
 //! The collected table: `shearjam sweep collect`.
 //!
-//! This module owns `DIR/summary.csv`: `index,id,dir`, then the keys of the
-//! complete points' `summary.json` in the fixed order of [`COLUMNS`] (each
-//! with its type and unit), one row per complete point in index order, each
+//! This module owns `DIR/summary.csv`: `index,id,dir` ([`TABLE_COLUMNS`]),
+//! then the keys of the complete points' `summary.json` in the fixed order
+//! of their one declaration, [`crate::run::summary::COLUMNS`] (each with its
+//! type, unit and meaning), one row per complete point in index order, each
 //! cell of its column's type: integers as integers, floats with Rust `{:e}`,
 //! booleans `true`/`false`, a missing value (JSON null) empty in every type.
 //! [`crate::table`] reads it back.
@@ -10,7 +11,8 @@
 use super::manifest::{names, point_dir, read_manifest};
 use crate::checkpoint::write_atomic;
 use crate::run::files;
-use crate::table;
+use crate::run::summary::COLUMNS as SUMMARY_COLUMNS;
+use crate::table::{self, Column, ColumnType};
 use anyhow::{Context, Result};
 use std::io;
 use std::path::{Path, PathBuf};
@@ -37,122 +39,39 @@ fn json_cell(v: &serde_json::Value) -> String {
     }
 }
 
-/// The type of a `summary.csv` column, as a typed reader (pandas with
-/// `dtype`, polars) should read it; an empty cell is a missing value in every
-/// type.
-#[derive(Clone, Copy, Debug, PartialEq, Eq)]
-pub enum ColumnType {
-    /// A decimal integer (`u64` range; `seed` up to `2^63 - 1`).
-    Int,
-    /// A float in Rust `{:e}` form (`2.5e-1`), never `NaN` or `inf`.
-    Float,
-    /// `true` or `false`.
-    Bool,
-    /// Text (CSV-quoted where needed).
-    Text,
+/// The columns `summary.csv` has before the summary's own
+/// ([`crate::run::summary::COLUMNS`]).
+pub const TABLE_COLUMNS: [Column; 3] = [
+    Column {
+        name: "index",
+        ty: ColumnType::Int,
+        unit: "",
+        meaning: " The point's index in the sweep (its row in `manifest.csv`).",
+    },
+    Column {
+        name: "id",
+        ty: ColumnType::Text,
+        unit: "",
+        meaning: " The point's id: its folder's name under `points/`.",
+    },
+    Column {
+        name: "dir",
+        ty: ColumnType::Text,
+        unit: "",
+        meaning: " The point's folder, relative to the sweep.",
+    },
+];
+
+/// Every column of `summary.csv`, in order: [`TABLE_COLUMNS`], then the
+/// summary's (keys a summary has beyond these, from another shearjam
+/// version, follow them in the table, alphabetically, as text).
+pub fn columns() -> impl Iterator<Item = &'static Column> {
+    TABLE_COLUMNS.iter().chain(SUMMARY_COLUMNS)
 }
 
-impl ColumnType {
-    /// Its name in the README's table.
-    pub fn name(self) -> &'static str {
-        match self {
-            ColumnType::Int => "int",
-            ColumnType::Float => "float",
-            ColumnType::Bool => "bool",
-            ColumnType::Text => "string",
-        }
-    }
-
-    /// Whether `cell` is a value of this type or empty (missing).
-    pub fn accepts(self, cell: &str) -> bool {
-        if cell.is_empty() {
-            return true;
-        }
-        match self {
-            ColumnType::Int => cell.parse::<u64>().is_ok() || cell.parse::<i64>().is_ok(),
-            ColumnType::Float => cell.parse::<f64>().is_ok_and(f64::is_finite),
-            ColumnType::Bool => cell == "true" || cell == "false",
-            ColumnType::Text => true,
-        }
-    }
-}
-
-/// The columns of `summary.csv`, in their order: name, type, unit
-/// (simulation units: lengths in small-particle diameters, energies in eps,
-/// time in d^2/(D eps); "1" dimensionless, "" none). Keys a summary has
-/// beyond these (from another shearjam version) follow, alphabetically.
-pub const COLUMNS: &[(&str, ColumnType, &str)] = {
-    use ColumnType::{Bool, Float, Int, Text};
-    &[
-        ("index", Int, ""),
-        ("id", Text, ""),
-        ("dir", Text, ""),
-        ("n", Int, ""),
-        ("rho", Float, "1"),
-        ("phi", Float, "1"),
-        ("ensemble", Text, ""),
-        ("sigma", Float, "eps/d^2"),
-        ("rate", Float, "1/time"),
-        ("dt", Float, "time"),
-        ("dt_auto", Bool, ""),
-        ("dt_min", Float, "time"),
-        ("dt_mean", Float, "time"),
-        ("dt_max", Float, "time"),
-        ("tick", Float, "time"),
-        ("lambda_max", Float, "1/time"),
-        ("unstable_dt", Bool, ""),
-        ("steps", Int, ""),
-        ("time", Float, "time"),
-        ("strain", Float, "1"),
-        ("transient", Float, "1"),
-        ("averaged_strain", Float, "1"),
-        ("averaged_time", Float, "time"),
-        ("averaged_steps", Int, ""),
-        ("inv_eta", Float, "d^2/(eps time)"),
-        ("inv_eta_err", Float, "d^2/(eps time)"),
-        ("eta", Float, "eps time/d^2"),
-        ("gamma_dot", Float, "1/time"),
-        ("gamma_dot_err", Float, "1/time"),
-        ("p_xy", Float, "eps/d^2"),
-        ("p_xy_err", Float, "eps/d^2"),
-        ("tau_int", Float, "time"),
-        ("tau_int_steps", Float, "steps"),
-        ("error_converged", Bool, ""),
-        ("pressure", Float, "eps/d^2"),
-        ("energy", Float, "eps"),
-        ("contacts", Float, "1"),
-        ("power_in", Float, "eps/time"),
-        ("power_dissipated", Float, "eps/time"),
-        ("power_balance_rel", Float, "1"),
-        ("drift_sigma", Float, "1"),
-        ("stationary", Bool, ""),
-        ("jammed", Bool, ""),
-        ("jammed_at_strain", Float, "1"),
-        ("xi", Float, "d"),
-        ("xi_err", Float, "d"),
-        ("gx_samples", Int, ""),
-        ("lx", Float, "d"),
-        ("ly", Float, "d"),
-        ("alpha", Float, "1"),
-        ("d", Float, "d^2/(eps time)"),
-        ("d_gamma", Float, "1/(eps time)"),
-        ("seed", Int, ""),
-        ("scalar", Text, ""),
-        ("integrator", Text, ""),
-        ("status", Text, ""),
-        ("version", Text, ""),
-        ("commit", Text, ""),
-        ("dirty", Bool, ""),
-        ("build_profile", Text, ""),
-        ("isa", Text, ""),
-        ("forces", Text, ""),
-        ("threads", Int, ""),
-    ]
-};
-
-/// The type of column `name` (`None` for a column not in [`COLUMNS`]).
+/// The type of column `name` (`None` for a column not in [`columns`]).
 pub fn column_type(name: &str) -> Option<ColumnType> {
-    COLUMNS.iter().find(|c| c.0 == name).map(|c| c.1)
+    columns().find(|c| c.name == name).map(|c| c.ty)
 }
 
 /// A JSON value as a cell of a column of type `ty`: null (and anything that
@@ -194,7 +113,7 @@ pub struct CollectReport {
     pub missing: usize,
 }
 
-/// Writes `DIR/summary.csv` atomically: the columns of [`COLUMNS`] in their
+/// Writes `DIR/summary.csv` atomically: the columns of [`columns`] in their
 /// order (then keys of another version's summaries, alphabetically, as
 /// text), one row per complete point in index order.
 pub fn collect(dir: &Path) -> Result<CollectReport> {
@@ -235,15 +154,15 @@ pub fn collect(dir: &Path) -> Result<CollectReport> {
     }
     // The documented columns in their order, then any others alphabetically.
     columns.sort();
-    let columns: Vec<(String, ColumnType)> = COLUMNS[3..]
+    let columns: Vec<(String, ColumnType)> = SUMMARY_COLUMNS
         .iter()
-        .map(|c| (c.0.to_string(), c.1))
+        .map(|c| (c.name.to_string(), c.ty))
         .chain(columns.into_iter().map(|c| (c, ColumnType::Text)))
         .collect();
     let mut w = table::csv_writer(Vec::new());
-    let header = ["index", "id", "dir"]
-        .into_iter()
-        .map(str::to_owned)
+    let header = TABLE_COLUMNS
+        .iter()
+        .map(|c| c.name.to_owned())
         .chain(columns.iter().map(|c| c.0.clone()));
     w.write_record(header)?;
     for (e, fields) in &rows {

@@ -16,6 +16,7 @@
 //! colour-blind-safe set (its yellow left out: too pale on white), combined
 //! with five marker shapes.
 
+use crate::table::{self, Sci};
 use ab_glyph::{Font, FontRef, ScaleFont};
 use anyhow::{anyhow, bail, Context, Result};
 use plotters::coord::ranged1d::{DefaultFormatting, KeyPointHint, Ranged};
@@ -24,7 +25,7 @@ use plotters::element::DashedPathElement;
 use plotters::prelude::*;
 use plotters::style::text_anchor::{HPos, Pos, VPos};
 use plotters::style::{FontStyle, FontTransform};
-use std::fmt::Write as _;
+use serde::{Deserialize, Serialize};
 use std::path::{Path, PathBuf};
 use std::sync::OnceLock;
 
@@ -324,13 +325,13 @@ pub(super) struct Figure<P> {
     pub(super) notes: Vec<String>,
 }
 
-/// A number as a CSV cell: `{:e}`, empty when not finite.
-pub(super) fn num(v: f64) -> String {
-    if v.is_finite() {
-        format!("{v:e}")
-    } else {
-        String::new()
-    }
+/// One row of a `NAME_lines.csv`: an end point of a guide line as drawn.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub(super) struct LineRow {
+    /// The line's label, markup removed.
+    pub(super) line: String,
+    pub(super) x: Option<Sci>,
+    pub(super) y: Option<Sci>,
 }
 
 /// The guide lines as drawn: their end points across the panel's x range,
@@ -340,31 +341,27 @@ pub(super) fn guides_csv<P: Plotted>(panel: &Panel<P>) -> Option<String> {
         return None;
     }
     let (xr, yr) = panel_ranges(panel)?;
-    let mut s = String::from("line,x,y\n");
+    let mut rows = Vec::new();
     for g in &panel.guides {
         if let Some(((x0, y0), (x1, y1))) = guide_segment(panel, g, xr, yr) {
             for (x, y) in [(x0, y0), (x1, y1)] {
-                let _ = writeln!(
-                    s,
-                    "{},{},{}",
-                    csv_text(&g.label),
-                    num(panel.x.to_data(x)),
-                    num(panel.y.to_data(y))
-                );
+                rows.push(LineRow {
+                    line: plain_label(&g.label),
+                    x: Sci::finite(panel.x.to_data(x)),
+                    y: Sci::finite(panel.y.to_data(y)),
+                });
             }
         }
     }
-    Some(s)
+    table::write_rows(&rows)
+        .ok()
+        .and_then(|b| String::from_utf8(b).ok())
 }
 
-/// A label as one CSV field (quoted when needed), markup removed.
-pub(super) fn csv_text(label: &str) -> String {
-    let plain: String = label.chars().filter(|c| !matches!(c, '{' | '}')).collect();
-    if plain.contains([',', '"']) {
-        format!("\"{}\"", plain.replace('"', "\"\""))
-    } else {
-        plain
-    }
+/// A label without its markup (the braces of `^{..}` and `_{..}`), as a
+/// table cell has it.
+pub(super) fn plain_label(label: &str) -> String {
+    label.chars().filter(|c| !matches!(c, '{' | '}')).collect()
 }
 
 // ---------------------------------------------------------------------------
