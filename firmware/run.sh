@@ -5,7 +5,7 @@
 #   microbit.txt     Cortex-M0, fixed point
 #   size.txt         flash and RAM sections of both images (llvm-size / arm-none-eabi-size)
 # tests/firmware.rs compares the printed numbers with the host's f64 run
-# (SHEARJAM_FIRMWARE_OUTPUT=DIR cargo test -p shearjam-tests --test firmware).
+# (SHEARJAM_FIRMWARE_OUTPUT=DIR cargo test -p shearjam-tests --test kernel firmware::).
 # Needs: rustup targets thumbv7m-none-eabi and thumbv6m-none-eabi, and
 # qemu-system-arm (Debian's qemu-system-arm).
 set -euo pipefail
