@@ -38,6 +38,26 @@ pub fn periodic_difference<S: Scalar>(d: S, l: S, inv_l: S) -> S {
     d.periodic(l, inv_l)
 }
 
+/// [`periodic_difference`] in f64 without a branch or a call: `d - L
+/// floor(d / L + 1/2)` with the floor done by a conversion to an integer
+/// (x86-64's baseline has no rounding instruction, and `floor` is a call
+/// into libm there). The same value as [`periodic_difference`] for `|d / L|
+/// < 2^61` (beyond, `d` itself), but within an ulp of `±L/2`, where the
+/// rounding of `d / L` may put `d` on the other side. For loops over data
+/// whose differences need an image shift unpredictably often (g(x)'s pair
+/// loop), where the branch of [`periodic_difference`] mispredicts.
+#[inline(always)]
+pub fn periodic_difference_f64(d: f64, l: f64, inv_l: f64) -> f64 {
+    let t = d * inv_l + 0.5;
+    if !(t.abs() < 2.3e18) {
+        return d;
+    }
+    let c = t as i64 as f64;
+    // Truncation, then one down where it went up (negative t).
+    let floor = c - f64::from(u8::from(c > t));
+    d - l * floor
+}
+
 /// `v` wrapped into `[0, L)`, given `L` and `1/L` (never `L`, never `-0`).
 #[inline(always)]
 pub fn wrap_into_box<S: Scalar>(v: S, l: S, inv_l: S) -> S {

@@ -79,7 +79,8 @@ pub use error::{CapacityError, ConfigError, KernelError, StepError};
 pub use fire::{Fire, FireParams, FireReport, Stop, StopReason, FIRE_WORK_PER_PARTICLE};
 pub use forces::{ForceField, Measurement, LANES, TILE};
 pub use geometry::{
-    box_for_density, min_side, periodic_difference, wrap_into_box, wrap_periodic, LeesEdwards,
+    box_for_density, min_side, periodic_difference, periodic_difference_f64, wrap_into_box,
+    wrap_periodic, LeesEdwards,
 };
 pub use init::{bidisperse_disk_area, bidisperse_radii, random_positions, uniform01};
 pub use integrator::{Integrator, StepReport, ROS2_GAMMA};

@@ -23,7 +23,7 @@
 use rand_core::{Rng, SeedableRng};
 use rand_pcg::Pcg64;
 use serde::{Deserialize, Serialize};
-use shearjam_kernel::{periodic_difference, wrap_into_box};
+use shearjam_kernel::{periodic_difference_f64, wrap_into_box};
 
 // ---------------------------------------------------------------------------
 // Blocking
@@ -581,11 +581,13 @@ impl Gx {
         }
         blk.self_count += n as u64;
 
+        // The differences by the kernel's branch-free form: about half of
+        // the pairs need an image shift in x, unpredictably.
         let pair = |sum: &mut [f64], count: &mut [u64], a: usize, b: usize| {
             let (i, j) = if a < b { (a, b) } else { (b, a) };
-            let dy = periodic_difference(y[j] - y[i], ly, inv_ly);
+            let dy = periodic_difference_f64(y[j] - y[i], ly, inv_ly);
             if dy.abs() < half_slab {
-                let dx = periodic_difference(x[j] - x[i] + gamma * dy, lx, inv_lx);
+                let dx = periodic_difference_f64(x[j] - x[i] + gamma * dy, lx, inv_lx);
                 let bin = ((dx.abs() * inv_h) as usize).min(n_bins - 1);
                 sum[bin] += vy[i] * vy[j];
                 count[bin] += 1;

@@ -2,6 +2,7 @@
 //! the wrap, each against series or packings whose answer is known.
 
 use super::*;
+use shearjam_kernel::periodic_difference;
 
 /// Uniform in [0, 1) from the top 53 bits.
 fn unif(rng: &mut Pcg64) -> f64 {
@@ -587,14 +588,30 @@ fn parabola_vertex() {
 }
 
 /// g(x) takes the kernel's periodic difference, in `[-l/2, l/2)`: a pair
-/// exactly half a box apart is at `-l/2` (its own old wrap said `+l/2`).
+/// exactly half a box apart is at `-l/2` (its own old wrap said `+l/2`). Its
+/// loop uses the branch-free form, which gives the same bits.
 #[test]
 fn gx_differences_are_the_kernel_s() {
-    let d = |v: f64| periodic_difference(v, 10.0, 0.1);
-    assert_eq!(d(5.0), -5.0);
-    assert_eq!(d(-5.0), -5.0);
-    assert_eq!(d(4.0), 4.0);
-    assert!((d(14.0) - 4.0).abs() < 1e-12);
-    assert!((d(-16.0) - 4.0).abs() < 1e-12);
-    assert_eq!(d(0.0), 0.0);
+    for d in [
+        |v: f64| periodic_difference(v, 10.0, 0.1),
+        |v: f64| periodic_difference_f64(v, 10.0, 0.1),
+    ] {
+        assert_eq!(d(5.0), -5.0);
+        assert_eq!(d(-5.0), -5.0);
+        assert_eq!(d(4.0), 4.0);
+        assert!((d(14.0) - 4.0).abs() < 1e-12);
+        assert!((d(-16.0) - 4.0).abs() < 1e-12);
+        assert_eq!(d(0.0), 0.0);
+    }
+    assert_eq!(periodic_difference_f64(1e300, 10.0, 0.1), 1e300);
+    let mut rng = Pcg64::seed_from_u64(3);
+    let l = 26.617737379604325;
+    for _ in 0..100_000 {
+        let v = (rng.next_u64() as f64 / u64::MAX as f64 - 0.5) * 4.0 * l;
+        assert_eq!(
+            periodic_difference_f64(v, l, 1.0 / l).to_bits(),
+            periodic_difference(v, l, 1.0 / l).to_bits(),
+            "{v}"
+        );
+    }
 }
