@@ -11,8 +11,8 @@
 //! the integration and the observables of [`shearjam_kernel::StepReport`]).
 
 use crate::error::RunError;
+use crate::io::table::{self, Plain, Sci};
 use crate::neighbours::{HostList, Layout};
-use crate::table::{self, Plain, Sci};
 use anyhow::{bail, Context, Result};
 use rand_core::SeedableRng;
 use rand_pcg::Pcg64;

@@ -626,7 +626,7 @@ fn flowing_strains(table_path: &Path) -> Result<Vec<f64>> {
         strain: Option<f64>,
         jammed: Option<bool>,
     }
-    let rows: Vec<Row> = table::read_rows(&text, table_path)?;
+    let rows: Vec<Row> = crate::io::table::read_rows(&text, table_path)?;
     let mut strains: Vec<f64> = rows
         .iter()
         .filter(|r| r.jammed == Some(false))

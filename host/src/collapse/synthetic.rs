@@ -3,7 +3,7 @@
 
 use super::bootstrap::gauss;
 use super::types::{PAPER_BETA, PAPER_DELTA, PAPER_NU, PAPER_RHO_C};
-use crate::table::{self, Point};
+use crate::table::Point;
 use rand_core::SeedableRng;
 use rand_pcg::Pcg64;
 
@@ -110,7 +110,7 @@ pub fn points(truth: &Truth, seed: u64) -> Vec<Point> {
 /// `lx = ly = sqrt(area)` where the area is known).
 pub fn to_csv(points: &[Point]) -> String {
     let opt = |v: Option<f64>| v.map(|x| format!("{x:e}")).unwrap_or_default();
-    let mut w = table::csv_writer(Vec::new());
+    let mut w = crate::io::table::csv_writer(Vec::new());
     let header = "index,id,dir,n,rho,sigma,inv_eta,inv_eta_err,xi,xi_err,jammed,stationary,lx,ly";
     w.write_record(header.split(','))
         .expect("writing to memory");

@@ -1,5 +1,6 @@
 //! File formats: GSD trajectories, extended XYZ snapshots, the snapshot type
-//! they share, and the small CSV products of a run.
+//! they share, the small CSV products of a run, and the one CSV dialect of
+//! every table (`table`).
 
 pub mod atomic;
 pub mod bounded;
@@ -7,15 +8,16 @@ pub mod gsd;
 pub mod own_files;
 pub mod snapshot;
 pub mod stdout;
+pub mod table;
 pub mod xyz;
 
 pub use snapshot::Snapshot;
 
 use crate::stats::Gx;
-use crate::table::{self, Sci};
 use atomic::write_atomic;
 use serde::{Deserialize, Serialize};
 use std::path::Path;
+use table::Sci;
 
 /// Writes `gx.csv` ([`gx_csv`]) atomically.
 pub fn write_gx(path: &Path, gx: &Gx) -> std::io::Result<()> {

@@ -7,8 +7,8 @@
 use super::protocol::{Packing, Protocol, State};
 use crate::io::atomic::write_atomic;
 use crate::io::gsd::GsdWriter;
+use crate::io::table::{self, Sci};
 use crate::io::Snapshot;
-use crate::table::{self, Sci};
 use anyhow::{Context, Result};
 use serde::{Deserialize, Serialize};
 use std::path::Path;

@@ -26,8 +26,9 @@ use super::chart::{
     fmt_sci, guides_csv, register_font, sig, write_figure, Axis, Csv, Figure, Fill, Guide,
     LegendAt, Mode, Panel, Plotted, Series, Shape, Style, BASE, PALETTE,
 };
+use crate::io::table::{self, Sci};
 use crate::io::GxRow;
-use crate::table::{self, CollapseFit, Estimate, Point, Sci};
+use crate::table::{CollapseFit, Estimate, Point};
 use anyhow::{bail, Context, Result};
 use serde::{Deserialize, Serialize};
 use std::collections::BTreeMap;

@@ -18,8 +18,8 @@ use super::chart::{
     register_font, write_figure, Axis, Csv, Figure, Fill, Mode, Panel, Point, Series, Style, BASE,
 };
 use crate::error::RunError;
+use crate::io::table::{self, Sci};
 use crate::run::TimeseriesRow;
-use crate::table::{self, Sci};
 use anyhow::Result;
 use serde::{Deserialize, Serialize};
 use std::path::{Path, PathBuf};

@@ -5,7 +5,7 @@ use super::chart::{
     plain_label, register_font, write_figure, Axis, Csv, Figure, Fill, Mode, Panel, Point, Series,
     Style, BASE,
 };
-use crate::table::{self, Sci};
+use crate::io::table::{self, Sci};
 use anyhow::{Context, Result};
 use serde::{Deserialize, Serialize};
 use std::path::{Path, PathBuf};

@@ -5,8 +5,8 @@
 use super::state::RunState;
 use super::Status;
 use crate::config::{EnsembleKind, IntegratorKind, ScalarKind};
+use crate::io::table::{Column, ColumnType};
 use crate::stats::{stationarity, DRIFT_BATCHES};
-use crate::table::{Column, ColumnType};
 use serde::Serialize;
 
 /// Declares [`Summary`] and [`COLUMNS`] from one list: per field its doc

@@ -10,9 +10,9 @@
 
 use super::manifest::{names, point_dir, read_manifest};
 use crate::checkpoint::write_atomic;
+use crate::io::table::{self, Column, ColumnType};
 use crate::run::files;
 use crate::run::summary::COLUMNS as SUMMARY_COLUMNS;
-use crate::table::{self, Column, ColumnType};
 use anyhow::{Context, Result};
 use std::io;
 use std::path::{Path, PathBuf};

@@ -10,8 +10,8 @@
 use super::language::{expand, parse, Plan};
 use crate::checkpoint::write_atomic;
 use crate::error::input;
+use crate::io::table;
 use crate::run::files;
-use crate::table;
 use anyhow::{Context, Result};
 use std::fs;
 use std::path::{Path, PathBuf};

@@ -55,7 +55,7 @@ pub mod manifest;
 pub mod slurm;
 pub mod status;
 
-pub use crate::table::{Column, ColumnType};
+pub use crate::io::table::{Column, ColumnType};
 pub use collect::{collect, column_type, columns, CollectReport, TABLE_COLUMNS};
 pub use executor::{
     parse_shard, point_state, run, status, PointState, RunReport, Selection, StatusCounts,

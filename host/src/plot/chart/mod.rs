@@ -16,7 +16,7 @@
 //! colour-blind-safe set (its yellow left out: too pale on white), combined
 //! with five marker shapes.
 
-use crate::table::{self, Sci};
+use crate::io::table::{self, Sci};
 use ab_glyph::{Font, FontRef, ScaleFont};
 use anyhow::{anyhow, bail, Context, Result};
 use plotters::coord::ranged1d::{DefaultFormatting, KeyPointHint, Ranged};
