@@ -7,6 +7,7 @@
 //! One file's tests: `cargo test -p shearjam-tests --test cli storms::`.
 
 mod analysis;
+mod aqs_cli;
 mod bad_inputs;
 mod disks;
 mod first_hour;

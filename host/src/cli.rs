@@ -74,6 +74,10 @@ enum Command {
     /// Jammed packings by O'Hern et al.'s compression protocol (FIRE, a
     /// bisection on phi): phi_J over seeds and sizes, z, p (docs/jamming.md).
     Jam(JamArgs),
+    /// Athermal quasistatic shear of a packing at fixed phi (strain steps,
+    /// FIRE after each): the stress-strain curve, its drops, the yield
+    /// stress (docs/jamming.md).
+    Aqs(AqsArgs),
 }
 
 /// `shearjam jam` arguments (defaults: `crate::jam::Protocol::default()`).
@@ -151,6 +155,82 @@ impl From<JamArgs> for crate::jam::JamOptions {
             },
             jobs: a.jobs,
             quiet: a.quiet,
+        }
+    }
+}
+
+/// `shearjam aqs` arguments (defaults: `crate::aqs::Protocol::default()`).
+#[derive(Args, Debug)]
+struct AqsArgs {
+    /// The output folder (new or empty).
+    #[arg(long, value_name = "DIR", required_unless_present = "resume")]
+    out: Option<PathBuf>,
+    /// Continue the stopped shear in DIR from its checkpoint (with
+    /// --strain: extend it to that strain).
+    #[arg(long, value_name = "DIR", conflicts_with_all = [
+        "out", "n", "phi", "seed", "dgamma", "transient", "fmax", "frms",
+        "max_steps", "checkpoint_every",
+    ])]
+    resume: Option<PathBuf>,
+    /// Particles.
+    #[arg(long, default_value_t = 256)]
+    n: usize,
+    /// The packing fraction (fixed).
+    #[arg(long, default_value_t = 0.86)]
+    phi: f64,
+    /// The random start's seed.
+    #[arg(long, default_value_t = 1)]
+    seed: u64,
+    /// The strain step.
+    #[arg(long, default_value_t = 1e-4)]
+    dgamma: f64,
+    /// The total strain [default: 1].
+    #[arg(long)]
+    strain: Option<f64>,
+    /// The strain after which p_xy is averaged (the yield stress).
+    #[arg(long, default_value_t = 0.3)]
+    transient: f64,
+    /// FIRE converges when max |F_i| <= this and the rms force <= --frms.
+    #[arg(long, default_value_t = 1e-13)]
+    fmax: f64,
+    /// FIRE's rms-force bound.
+    #[arg(long, default_value_t = 5e-14)]
+    frms: f64,
+    /// FIRE iterations per minimisation.
+    #[arg(long, default_value_t = 2_000_000)]
+    max_steps: u64,
+    /// Strain steps between checkpoints.
+    #[arg(long, default_value_t = 100)]
+    checkpoint_every: u64,
+    /// No progress lines.
+    #[arg(long)]
+    quiet: bool,
+}
+
+impl From<AqsArgs> for crate::aqs::AqsOptions {
+    fn from(a: AqsArgs) -> Self {
+        match a.resume {
+            Some(dir) => crate::aqs::AqsOptions::Resume {
+                dir,
+                strain: a.strain,
+                quiet: a.quiet,
+            },
+            None => crate::aqs::AqsOptions::New {
+                out: a.out.expect("clap requires --out without --resume"),
+                protocol: crate::aqs::Protocol {
+                    n: a.n,
+                    phi: a.phi,
+                    seed: a.seed,
+                    dgamma: a.dgamma,
+                    strain: a.strain.unwrap_or(1.0),
+                    transient: a.transient,
+                    max_force: a.fmax,
+                    rms_force: a.frms,
+                    max_steps: a.max_steps,
+                    checkpoint_every: a.checkpoint_every,
+                },
+                quiet: a.quiet,
+            },
         }
     }
 }
@@ -689,6 +769,11 @@ fn execute(cli: Cli) -> u8 {
         Command::Jam(args) => {
             report(crate::jam::command(&crate::jam::JamOptions::from(args)).map(|()| Status::Done))
         }
+        Command::Aqs(args) => report(
+            signals::install()
+                .map_err(anyhow::Error::from)
+                .and_then(|stop| crate::aqs::command(&crate::aqs::AqsOptions::from(args), &stop)),
+        ),
         Command::Reproduce(args) => report(
             signals::install()
                 .map_err(anyhow::Error::from)

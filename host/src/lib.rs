@@ -18,6 +18,7 @@ macro_rules! eprintln {
     }};
 }
 
+pub mod aqs;
 pub mod bench;
 pub mod checkpoint;
 pub mod cli;
