@@ -8,7 +8,8 @@ use shearjam::bench::sheared_state;
 use shearjam::dispatch::{self, Isa};
 use shearjam::neighbours::{pool, HostList, Layout, ROWS_FROM};
 use shearjam_kernel::{
-    CapacityError, ForceField, Integrator, LeesEdwards, Measurement, Neighbours, Params, Scalar,
+    CapacityError, Configuration, ForceField, Forces, Integrator, LeesEdwards, Measurement,
+    Neighbours, Params, Scalar,
 };
 use shearjam_tests::cli;
 use shearjam_tests::{row_list, VecSystem};
@@ -166,17 +167,11 @@ impl<S: Scalar, N: Neighbours<S>> Neighbours<S> for FinishAfter<N> {
     }
     fn accumulate_forces(
         &mut self,
-        geom: &LeesEdwards<S>,
-        gamma: S,
+        at: Configuration<'_, S>,
         field: &ForceField<S>,
-        x: &[S],
-        y: &[S],
-        radius: &[S],
-        fx: &mut [S],
-        fy: &mut [S],
+        forces: Forces<'_, S>,
     ) -> Option<Measurement<S>> {
-        self.0
-            .accumulate_forces(geom, gamma, field, x, y, radius, fx, fy)
+        self.0.accumulate_forces(at, field, forces)
     }
 }
 

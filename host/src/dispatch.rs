@@ -12,8 +12,8 @@
 //! `SHEARJAM_ISA=baseline|avx2|avx512` caps the choice (for comparisons).
 
 use shearjam_kernel::{
-    CapacityError, Finish, ForceField, Integrator, LeesEdwards, Measurement, Neighbours, Rows,
-    Scalar, StepError, StepReport, Stiffness, System, TileSums, VerletList, TILE,
+    CapacityError, Configuration, Finish, Finishing, ForceField, Forces, Integrator, Measurement,
+    Neighbours, Rows, Scalar, StepError, StepReport, Stiffness, System, TileSums, VerletList, TILE,
 };
 use std::sync::OnceLock;
 
@@ -86,17 +86,14 @@ pub fn isa() -> String {
 macro_rules! dispatched {
     ($(#[$doc:meta])* $name:ident<$($g:ident: $b:path),*>($($arg:ident: $ty:ty),*) -> $ret:ty = $call:expr) => {
         $(#[$doc])*
-        #[allow(clippy::too_many_arguments)]
         pub fn $name<$($g: $b),*>(isa: Isa, $($arg: $ty),*) -> $ret {
             #[cfg(target_arch = "x86_64")]
             {
                 #[target_feature(enable = "avx512f,avx512vl,avx512dq,avx512bw,avx512cd,avx2,fma,bmi1,bmi2")]
-                #[allow(clippy::too_many_arguments)]
                 fn avx512<$($g: $b),*>($($arg: $ty),*) -> $ret {
                     $call
                 }
                 #[target_feature(enable = "avx2,fma,bmi1,bmi2")]
-                #[allow(clippy::too_many_arguments)]
                 fn avx2<$($g: $b),*>($($arg: $ty),*) -> $ret {
                     $call
                 }
@@ -211,17 +208,18 @@ pub fn stiffness<S: Scalar, N: Neighbours<S>>(
 dispatched! {
     /// [`VerletList::pair_forces`] compiled for `isa`: one tile of the pair
     /// pass shared among threads.
-    pair_tile_at<S: Scalar>(list: &VerletList<S, Vec<S>, Vec<u32>>, geom: &LeesEdwards<S>, gamma: S, field: &ForceField<S>, x: &[S], y: &[S], pairs: std::ops::Range<usize>, pfx: &mut [S], pfy: &mut [S])
-        -> TileSums<S> = list.pair_forces(geom, gamma, field, x, y, pairs, pfx, pfy)
+    pair_tile_at<S: Scalar>(list: &VerletList<S, Vec<S>, Vec<u32>>, at: Configuration<'_, S>, field: &ForceField<S>, pairs: std::ops::Range<usize>, pair_forces: Forces<'_, S>)
+        -> TileSums<S> = list.pair_forces(at, field, pairs, pair_forces)
 }
 
 dispatched! {
     /// [`Rows::gather_tile`] (on the tile's forces, zeroed first) then
     /// [`Finish::tile`] compiled for `isa`: one tile of the gather shared
-    /// among threads, and the step's work on the
-    /// forces it made (`fx`, `fy`, `a`, `b`: the tile's stretches).
-    gather_tile_at<S: Scalar, F: Finish<S>>(rows: &Rows<S, Vec<S>, Vec<u32>>, t: usize, fx: &mut [S], fy: &mut [S], a: &mut [S], b: &mut [S], finish: &F)
+    /// among threads, and the step's work on the forces it made (`forces`
+    /// and `then`'s arrays: the tile's stretches).
+    gather_tile_at<S: Scalar, F: Finish<S>>(rows: &Rows<S, Vec<S>, Vec<u32>>, t: usize, forces: Forces<'_, S>, then: Finishing<'_, S, F>)
         -> F::Part = {
+            let (Forces { fx, fy }, Finishing { finish, a, b }) = (forces, then);
             fx.fill(S::zero());
             fy.fill(S::zero());
             rows.gather_tile(t, fx, fy);

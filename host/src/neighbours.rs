@@ -12,8 +12,8 @@
 use crate::dispatch;
 use rayon::prelude::*;
 use shearjam_kernel::{
-    finish_tiles, CapacityError, Finish, ForceField, LeesEdwards, Measurement, Neighbours,
-    NoFinish, Rows, Scalar, TileSums, VerletList, TILE,
+    finish_tiles, CapacityError, Configuration, Finish, Finishing, ForceField, Forces, LeesEdwards,
+    Measurement, Neighbours, Rows, Scalar, TileSums, VerletList, TILE,
 };
 use std::sync::Arc;
 
@@ -256,27 +256,25 @@ impl<S: Scalar> HostList<S> {
     /// The two passes shared among the pool's threads: the pair pass tile
     /// by tile, then the gather tile by tile, each tile on whichever thread
     /// takes it (compiled for this CPU's instructions) and finished there
-    /// (`finish`, with the tile's stretches of `a`, `b`); the tiles' sums
+    /// (`then`, with the tile's stretches of its arrays); the tiles' sums
     /// and parts are combined in tile order afterwards, so the bits are
     /// those of [`shearjam_kernel::two_pass_then`] on one thread.
-    #[allow(clippy::too_many_arguments)]
     fn two_pass_tiles<F: Finish<S>>(
         &mut self,
         pool: Option<&rayon::ThreadPool>,
-        geom: &LeesEdwards<S>,
-        gamma: S,
+        at: Configuration<'_, S>,
         field: &ForceField<S>,
-        (x, y): (&[S], &[S]),
-        (fx, fy): (&mut [S], &mut [S]),
-        (a, b): (&mut [S], &mut [S]),
-        finish: &F,
+        forces: Forces<'_, S>,
+        then: Finishing<'_, S, F>,
     ) -> Option<(Measurement<S>, F::Part)> {
         let isa = self.isa.unwrap_or_else(dispatch::level);
         let (list, rows) = (&self.list, &mut self.rows);
         let n = list.particles();
-        if !rows.can_run(list, geom, gamma, x, y, fx, fy) {
+        if !rows.can_run(list, at, &forces) {
             return None;
         }
+        let Forces { fx, fy } = forces;
+        let Finishing { finish, a, b } = then;
         let tiles = list.tiles(TILE);
         let mut sums = vec![TileSums::default(); tiles];
         let mut parts = vec![finish.empty(); tiles];
@@ -287,25 +285,21 @@ impl<S: Scalar> HostList<S> {
             {
                 let (mut pfx, mut pfy) = rows.pair_force_buffers();
                 let mut jobs = Vec::with_capacity(tiles);
-                let mut at = 0;
+                let mut offset = 0;
                 for (t, s) in sums.iter_mut().enumerate() {
                     let range = list.tile_pairs(t, TILE);
                     let len = range.end - range.start;
-                    debug_assert_eq!(range.start, at);
-                    let (a, rest_x) = std::mem::take(&mut pfx).split_at_mut(len);
-                    let (b, rest_y) = std::mem::take(&mut pfy).split_at_mut(len);
+                    debug_assert_eq!(range.start, offset);
+                    let (tx, rest_x) = std::mem::take(&mut pfx).split_at_mut(len);
+                    let (ty, rest_y) = std::mem::take(&mut pfy).split_at_mut(len);
                     (pfx, pfy) = (rest_x, rest_y);
-                    at += len;
-                    jobs.push((range, a, b, s));
+                    offset += len;
+                    jobs.push((range, Forces { fx: tx, fy: ty }, s));
                 }
-                let job = |(range, a, b, s): (
-                    std::ops::Range<usize>,
-                    &mut [S],
-                    &mut [S],
-                    &mut TileSums<S>,
-                )| {
-                    *s = dispatch::pair_tile_at(isa, list, geom, gamma, field, x, y, range, a, b);
-                };
+                let job =
+                    |(range, out, s): (std::ops::Range<usize>, Forces<S>, &mut TileSums<S>)| {
+                        *s = dispatch::pair_tile_at(isa, list, at, field, range, out);
+                    };
                 if par {
                     jobs.into_par_iter().for_each(job);
                 } else {
@@ -331,7 +325,8 @@ impl<S: Scalar> HostList<S> {
                 }
                 type Stretch<'a, S> = (&'a mut [S], &'a mut [S], &'a mut [S], &'a mut [S]);
                 let job = |(t, (fx, fy, a, b), part): (usize, Stretch<S>, &mut F::Part)| {
-                    *part = dispatch::gather_tile_at(isa, rows, t, fx, fy, a, b, finish);
+                    let then = Finishing { finish, a, b };
+                    *part = dispatch::gather_tile_at(isa, rows, t, Forces { fx, fy }, then);
                 };
                 if par {
                     jobs.into_par_iter().for_each(job);
@@ -393,62 +388,40 @@ impl<S: Scalar> Neighbours<S> for HostList<S> {
     #[inline(always)]
     fn accumulate_forces(
         &mut self,
-        geom: &LeesEdwards<S>,
-        gamma: S,
+        at: Configuration<'_, S>,
         field: &ForceField<S>,
-        x: &[S],
-        y: &[S],
-        radius: &[S],
-        fx: &mut [S],
-        fy: &mut [S],
+        forces: Forces<'_, S>,
     ) -> Option<Measurement<S>> {
         // The caller zeroed the forces: the half list adds into them
         // directly (`accumulate_then` would zero them again).
         if self.layout == Layout::Half {
-            return self
-                .list
-                .accumulate_forces(geom, gamma, field, x, y, radius, fx, fy);
+            return self.list.accumulate_forces(at, field, forces);
         }
-        let none: (&mut [S], &mut [S]) = (&mut [], &mut []);
-        self.accumulate_then(
-            geom, gamma, field, x, y, radius, fx, fy, none.0, none.1, &NoFinish,
-        )
-        .map(|(m, ())| m)
+        self.accumulate_then(at, field, forces, Finishing::none())
+            .map(|(m, ())| m)
     }
 
     #[inline(always)]
     fn accumulate_then<F: Finish<S>>(
         &mut self,
-        geom: &LeesEdwards<S>,
-        gamma: S,
+        at: Configuration<'_, S>,
         field: &ForceField<S>,
-        x: &[S],
-        y: &[S],
-        radius: &[S],
-        fx: &mut [S],
-        fy: &mut [S],
-        a: &mut [S],
-        b: &mut [S],
-        finish: &F,
+        mut forces: Forces<'_, S>,
+        then: Finishing<'_, S, F>,
     ) -> Option<(Measurement<S>, F::Part)> {
         match self.layout {
             Layout::Half => {
-                fx.fill(S::zero());
-                fy.fill(S::zero());
-                let m = self
-                    .list
-                    .accumulate_forces(geom, gamma, field, x, y, radius, fx, fy)?;
-                Some((m, finish_tiles(finish, fx, fy, a, b)))
+                forces.fx.fill(S::zero());
+                forces.fy.fill(S::zero());
+                let m = self.list.accumulate_forces(at, field, forces.reborrow())?;
+                Some((m, finish_tiles(forces, then)))
             }
             Layout::Rows => {
-                if radius.len() < self.list.particles() {
-                    return None;
-                }
                 let pool = self.pool.clone();
                 let pool = pool
                     .as_deref()
                     .filter(|p| self.list.tiles(TILE) > 1 && p.current_num_threads() > 1);
-                self.two_pass_tiles(pool, geom, gamma, field, (x, y), (fx, fy), (a, b), finish)
+                self.two_pass_tiles(pool, at, field, forces, then)
             }
         }
     }

@@ -387,7 +387,7 @@ impl<S: Scalar> Fire<S> {
                 None
             };
             if let Some(reason) = reason {
-                return Ok(self.report(
+                return Ok(Self::report(
                     sys,
                     &m,
                     fq,
@@ -413,7 +413,7 @@ impl<S: Scalar> Fire<S> {
                 restarts += 1;
                 if uphill > p.max_uphill {
                     let r = StopReason::Stuck;
-                    return Ok(self.report(
+                    return Ok(Self::report(
                         sys,
                         &m,
                         fq,
@@ -484,9 +484,9 @@ impl<S: Scalar> Fire<S> {
         }
     }
 
-    #[allow(clippy::too_many_arguments)]
+    /// The report of a minimisation that stops for `reason` at the state
+    /// `sys` just evaluated (`m`, and `fq` on the strain when it is free).
     fn report<B: AsRef<[S]> + AsMut<[S]>>(
-        &self,
         sys: &System<S, B>,
         m: &Measurement<S>,
         fq: S,

@@ -44,8 +44,7 @@
 use crate::error::{CapacityError, StepError};
 use crate::forces::{max_abs, Measurement};
 use crate::model::{strain_rate, Ensemble};
-use crate::neighbours::Finish;
-use crate::neighbours::Neighbours;
+use crate::neighbours::{Configuration, Finish, Finishing, Forces, Neighbours};
 use crate::scalar::Scalar;
 use crate::state::{du_dgamma_at, evaluate_then, stages, System};
 
@@ -233,18 +232,18 @@ impl<S: Scalar, B: AsRef<[S]> + AsMut<[S]>> System<S, B> {
             S::zero()
         } else {
             nb.rebuild(&self.geom, xp, yp, self.radius.as_ref(), self.cutoff)?;
-            let du = du_dgamma_at(
-                &self.geom,
-                gamma0,
-                &self.params,
-                self.cutoff,
-                nb,
-                xp,
-                yp,
-                self.radius.as_ref(),
-                fxp,
-                fyp,
-            );
+            let at = Configuration {
+                geom: &self.geom,
+                gamma: gamma0,
+                x: xp,
+                y: yp,
+                radius: self.radius.as_ref(),
+            };
+            let scratch = Forces {
+                fx: &mut *fxp,
+                fy: &mut *fyp,
+            };
+            let du = du_dgamma_at(at, &self.params, self.cutoff, nb, scratch);
             let moved = strain_rate(&self.params, self.geom.area(), du);
             (moved - gd0) / dt
         };
@@ -275,17 +274,25 @@ impl<S: Scalar, B: AsRef<[S]> + AsMut<[S]>> System<S, B> {
             half_dt,
             coupled: w != S::one(),
         };
+        let at = Configuration {
+            geom: &geom_p,
+            gamma: gamma_p,
+            x: xp,
+            y: yp,
+            radius: self.radius.as_ref(),
+        };
         let (mp, part) = evaluate_then(
-            &geom_p,
-            gamma_p,
+            at,
             &self.params,
             self.cutoff,
             nb,
-            (xp, yp, self.radius.as_ref()),
-            (fxp, fyp),
-            (k1x, k1y),
+            Forces { fx: fxp, fy: fyp },
+            Finishing {
+                finish: &second,
+                a: k1x,
+                b: k1y,
+            },
             false,
-            &second,
         );
         let gdp = strain_rate(&self.params, self.geom.area(), mp.du_dgamma);
         let (k12, k11, fastest) = (part.k12, part.k11, part.fastest);

@@ -86,8 +86,8 @@ pub use init::{bidisperse_disk_area, bidisperse_radii, random_positions, uniform
 pub use integrator::{Integrator, StepReport, ROS2_GAMMA};
 pub use model::{min_radius, Ensemble, Params};
 pub use neighbours::{
-    finish_tiles, tile_of, two_pass, two_pass_then, BruteForce, CellList, Finish, Neighbours,
-    NoFinish, RowList, Rows, TileSums, VerletList, ROW,
+    finish_tiles, tile_of, two_pass, two_pass_then, BruteForce, CellList, Configuration, Finish,
+    Finishing, Forces, Neighbours, NoFinish, RowList, Rows, TileSums, VerletList, ROW,
 };
 pub use potential::{pair_terms, PairTerms, Potential, Species};
 pub use rattlers::{Rattlers, MIN_CONTACTS};

@@ -14,7 +14,7 @@ use crate::error::{CapacityError, ConfigError};
 use crate::forces::{force_norms, max_abs, ForceField, LaneNorms, Measurement};
 use crate::geometry::LeesEdwards;
 use crate::model::{check_scales, min_radius, strain_rate, Params};
-use crate::neighbours::{finish_tiles, Finish, Neighbours, NoFinish};
+use crate::neighbours::{finish_tiles, Configuration, Finish, Finishing, Forces, Neighbours};
 use crate::potential::pair_terms;
 use crate::scalar::{zero, Scalar};
 
@@ -34,24 +34,18 @@ pub struct System<S: Scalar, B> {
     pub(crate) cutoff: S,
 }
 
-/// `dU/dgamma` alone at strain `gamma` (ROS2's coupling): the same bits as
+/// `dU/dgamma` alone at `at` (ROS2's coupling): the same bits as
 /// [`evaluate`]'s, with the force arrays as scratch (their contents
 /// afterwards unspecified) for a structure that has no cheaper pass.
-#[allow(clippy::too_many_arguments)]
 #[inline(always)]
 pub(crate) fn du_dgamma_at<S: Scalar, N: Neighbours<S>>(
-    geom: &LeesEdwards<S>,
-    gamma: S,
+    at: Configuration<'_, S>,
     params: &Params<S>,
     cutoff: S,
     nb: &mut N,
-    x: &[S],
-    y: &[S],
-    radius: &[S],
-    fx: &mut [S],
-    fy: &mut [S],
+    mut forces: Forces<'_, S>,
 ) -> S {
-    for v in fx.iter_mut().chain(fy.iter_mut()) {
+    for v in forces.fx.iter_mut().chain(forces.fy.iter_mut()) {
         *v = S::zero();
     }
     let field = ForceField {
@@ -60,68 +54,53 @@ pub(crate) fn du_dgamma_at<S: Scalar, N: Neighbours<S>>(
         observables: false,
         forces: false,
     };
-    match nb.accumulate_forces(geom, gamma, &field, x, y, radius, fx, fy) {
+    match nb.accumulate_forces(at, &field, forces.reborrow()) {
         Some(m) => m.du_dgamma,
-        None => evaluate(geom, gamma, params, cutoff, nb, x, y, radius, fx, fy, false).du_dgamma,
+        None => evaluate(at, params, cutoff, nb, forces, false).du_dgamma,
     }
 }
 
-/// Evaluates forces (into `fx`, `fy`) and pair sums at strain `gamma`:
-/// all of them if `observables`, else at least the forces and `dU/dgamma`
-/// (what a stage of the step needs).
-#[allow(clippy::too_many_arguments)]
+/// Evaluates forces (into `forces`) and pair sums at `at`: all of them if
+/// `observables`, else at least the forces and `dU/dgamma` (what a stage of
+/// the step needs).
 #[inline(always)]
 pub(crate) fn evaluate<S: Scalar, N: Neighbours<S>>(
-    geom: &LeesEdwards<S>,
-    gamma: S,
+    at: Configuration<'_, S>,
     params: &Params<S>,
     cutoff: S,
     nb: &mut N,
-    x: &[S],
-    y: &[S],
-    radius: &[S],
-    fx: &mut [S],
-    fy: &mut [S],
+    mut forces: Forces<'_, S>,
     observables: bool,
 ) -> Measurement<S> {
-    let none: (&mut [S], &mut [S]) = (&mut [], &mut []);
     let (mut m, ()) = evaluate_then(
-        geom,
-        gamma,
+        at,
         params,
         cutoff,
         nb,
-        (x, y, radius),
-        (fx, fy),
-        none,
+        forces.reborrow(),
+        Finishing::none(),
         observables,
-        &NoFinish,
     );
     if observables {
-        let (sum, max) = force_norms(fx, fy);
+        let (sum, max) = force_norms(forces.fx, forces.fy);
         m.sum_f2 = sum;
         m.max_f2 = max;
     }
     m
 }
 
-/// [`evaluate`] without the particle norms, then `finish` on every
-/// particle's force, with the arrays `a`, `b` ([`Neighbours::accumulate_then`]:
-/// tile by tile, the parts combined in tile order, the same bits on every
-/// path).
-#[allow(clippy::too_many_arguments)]
+/// [`evaluate`] without the particle norms, then `then` on every
+/// particle's force ([`Neighbours::accumulate_then`]: tile by tile, the
+/// parts combined in tile order, the same bits on every path).
 #[inline(always)]
 pub(crate) fn evaluate_then<S: Scalar, N: Neighbours<S>, F: Finish<S>>(
-    geom: &LeesEdwards<S>,
-    gamma: S,
+    at: Configuration<'_, S>,
     params: &Params<S>,
     cutoff: S,
     nb: &mut N,
-    (x, y, radius): (&[S], &[S], &[S]),
-    (fx, fy): (&mut [S], &mut [S]),
-    (a, b): (&mut [S], &mut [S]),
+    mut forces: Forces<'_, S>,
+    mut then: Finishing<'_, S, F>,
     observables: bool,
-    finish: &F,
 ) -> (Measurement<S>, F::Part) {
     let (potential, eps) = (params.potential, params.eps);
     let field = ForceField {
@@ -130,10 +109,17 @@ pub(crate) fn evaluate_then<S: Scalar, N: Neighbours<S>, F: Finish<S>>(
         observables,
         forces: true,
     };
-    if let Some(done) = nb.accumulate_then(geom, gamma, &field, x, y, radius, fx, fy, a, b, finish)
-    {
+    if let Some(done) = nb.accumulate_then(at, &field, forces.reborrow(), then.reborrow()) {
         return done;
     }
+    let Configuration {
+        geom,
+        gamma,
+        x,
+        y,
+        radius,
+    } = at;
+    let Forces { fx, fy } = forces;
     zero(fx);
     zero(fy);
     let mut m = Measurement::default();
@@ -168,7 +154,7 @@ pub(crate) fn evaluate_then<S: Scalar, N: Neighbours<S>, F: Finish<S>>(
         let (uxy_r, uy2) = (ux * ry, uy * uy);
         m.d2u_dgamma2 += t.curvature * uxy_r * uxy_r - t.force * uy2 * uy2 * r;
     });
-    let part = finish_tiles(finish, fx, fy, a, b);
+    let part = finish_tiles(Forces { fx, fy }, then);
     (m, part)
 }
 
@@ -447,17 +433,28 @@ impl<S: Scalar, B: AsRef<[S]> + AsMut<[S]>> System<S, B> {
             y,
             predict: dt.is_some(),
         };
-        let (mut m, part) = evaluate_then(
-            &self.geom,
+        let at = Configuration {
+            geom: &self.geom,
             gamma,
+            x,
+            y,
+            radius,
+        };
+        let (mut m, part) = evaluate_then(
+            at,
             &self.params,
             self.cutoff,
             nb,
-            (x, y, radius),
-            (st.k1x, st.k1y),
-            (st.xp, st.yp),
+            Forces {
+                fx: st.k1x,
+                fy: st.k1y,
+            },
+            Finishing {
+                finish: &finish,
+                a: st.xp,
+                b: st.yp,
+            },
             true,
-            &finish,
         );
         let (sum, max) = part.norms.finish();
         m.sum_f2 = sum;

@@ -10,7 +10,7 @@
 use crate::error::CapacityError;
 use crate::integrator::Integrator;
 use crate::model::{strain_rate, Ensemble};
-use crate::neighbours::Neighbours;
+use crate::neighbours::{Configuration, Forces, Neighbours};
 use crate::scalar::Scalar;
 use crate::state::{evaluate, reduced_velocities, stages, System};
 
@@ -130,19 +130,18 @@ impl<S: Scalar, B: AsRef<[S]> + AsMut<[S]>> System<S, B> {
                 yp[i] = y[i] + s * vy[i];
             }
             let gamma_p = gamma0 + S::from_f64(scale * vg);
-            let mp = evaluate(
-                &self.geom,
-                gamma_p,
-                &self.params,
-                self.cutoff,
-                nb,
-                xp,
-                yp,
+            let at = Configuration {
+                geom: &self.geom,
+                gamma: gamma_p,
+                x: xp,
+                y: yp,
                 radius,
-                fxp,
-                fyp,
-                false,
-            );
+            };
+            let forces = Forces {
+                fx: &mut *fxp,
+                fy: &mut *fyp,
+            };
+            let mp = evaluate(at, &self.params, self.cutoff, nb, forces, false);
             let gdp = strain_rate(&self.params, self.geom.area(), mp.du_dgamma);
             // J v (for the unit vector v / |v|), into vx, vy, vg.
             let inv_h = 1.0 / h;

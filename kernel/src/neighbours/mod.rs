@@ -8,6 +8,11 @@
 //! force evaluation: it sees the positions, the radii and the cut-off, and
 //! decides itself whether it has to do any work (a Verlet list rebuilds only
 //! when a pair outside it could have come into range).
+//!
+//! A force loop's inputs and outputs travel in three small bundles:
+//! [`Configuration`] (the box, the strain and the particles, borrowed),
+//! [`Forces`] (the two force arrays it writes) and [`Finishing`] (the work
+//! on each tile of complete forces, with the two arrays it uses).
 
 mod cells;
 mod rows;
@@ -79,18 +84,114 @@ pub fn tile_of<T>(v: &mut [T], t: usize) -> &mut [T] {
     &mut v[a..b]
 }
 
-/// Runs `finish` on the particles of `fx`, `fy` tile after tile and
+/// A configuration as a force loop reads it: the box, the strain the
+/// separations are taken at, and the particles, all borrowed. It is `Copy`:
+/// pass it by value, and cut or replace a field with struct update syntax
+/// (`Configuration { x: &at.x[..n], ..at }`).
+#[derive(Clone, Copy, Debug)]
+pub struct Configuration<'a, S> {
+    /// The box: its sides `Lx`, `Ly` (the strain it holds is not read; the
+    /// separations are taken at `gamma`).
+    pub geom: &'a LeesEdwards<S>,
+    /// The strain of the minimum image, `(rx, ry) = r_i - r_j` with the
+    /// images shifted by `gamma Ly`: the box's own, or a stage's (a
+    /// predicted strain, a perturbed one).
+    pub gamma: S,
+    /// Reduced x coordinates, one per particle (any real values: positions
+    /// of a predictor stage may sit a little outside `[0, Lx)`).
+    pub x: &'a [S],
+    /// Reduced y coordinates, as `x`.
+    pub y: &'a [S],
+    /// Radii, one per particle (a pair's contact distance is
+    /// `radius[i] + radius[j]`).
+    pub radius: &'a [S],
+}
+
+/// The two force arrays a force loop writes: the lab-frame components
+/// `F_x`, `F_y`, one entry per particle (per pair for
+/// [`VerletList::pair_forces`]). Whether the loop adds to them or
+/// overwrites them is the method's to say.
+#[derive(Debug)]
+pub struct Forces<'a, S> {
+    /// `F_x`, lab frame.
+    pub fx: &'a mut [S],
+    /// `F_y`, lab frame.
+    pub fy: &'a mut [S],
+}
+
+impl<S> Forces<'_, S> {
+    /// The same arrays, borrowed again for a call that takes them by value.
+    #[inline(always)]
+    pub fn reborrow(&mut self) -> Forces<'_, S> {
+        Forces {
+            fx: &mut *self.fx,
+            fy: &mut *self.fy,
+        }
+    }
+
+    /// Entries both arrays have (the shorter length).
+    #[inline(always)]
+    pub fn len(&self) -> usize {
+        self.fx.len().min(self.fy.len())
+    }
+
+    /// True if either array is empty.
+    #[inline(always)]
+    pub fn is_empty(&self) -> bool {
+        self.len() == 0
+    }
+}
+
+/// What to do with each tile of complete forces: a [`Finish`] and the
+/// caller's two arrays it works on alongside the forces (tile `t` gets
+/// their stretch `t * TILE ..`; empty arrays give empty stretches).
+#[derive(Debug)]
+pub struct Finishing<'a, S, F> {
+    /// The work on each tile.
+    pub finish: &'a F,
+    /// The first array of the caller's (for the first stage, the predicted
+    /// x coordinates; for the second, the first stage's x slopes).
+    pub a: &'a mut [S],
+    /// The second array, as `a` (the y counterparts).
+    pub b: &'a mut [S],
+}
+
+impl<S> Finishing<'static, S, NoFinish> {
+    /// No work after the forces, and no arrays: a plain evaluation.
+    #[inline(always)]
+    pub fn none() -> Self {
+        Finishing {
+            finish: &NoFinish,
+            a: &mut [],
+            b: &mut [],
+        }
+    }
+}
+
+impl<S, F> Finishing<'_, S, F> {
+    /// The same work and arrays, borrowed again for a call that takes them
+    /// by value.
+    #[inline(always)]
+    pub fn reborrow(&mut self) -> Finishing<'_, S, F> {
+        Finishing {
+            finish: self.finish,
+            a: &mut *self.a,
+            b: &mut *self.b,
+        }
+    }
+}
+
+/// Runs `then.finish` on the particles of `forces` tile after tile and
 /// combines the parts in order: what a structure that makes every force
 /// before any is complete (a scatter) does after its loop, and the order
 /// every other structure must reproduce.
 #[inline(always)]
 pub fn finish_tiles<S: Scalar, F: Finish<S>>(
-    finish: &F,
-    fx: &mut [S],
-    fy: &mut [S],
-    a: &mut [S],
-    b: &mut [S],
+    forces: Forces<'_, S>,
+    then: Finishing<'_, S, F>,
 ) -> F::Part {
+    let Forces { fx, fy } = forces;
+    let Finishing { finish, a, b } = then;
     let n = fx.len().min(fy.len());
     let mut total = finish.empty();
     for t in 0..n.div_ceil(TILE) {
@@ -150,59 +251,45 @@ pub trait Neighbours<S: Scalar> {
     );
 
     /// A fast path for a whole force evaluation, if the structure has one:
-    /// adds every pair's force to `fx`, `fy` (lab frame, zeroed by the
-    /// caller) and returns the pair sums of [`Measurement`] (all but the
-    /// particle norms and the strain rate; only `du_dgamma` unless
-    /// `field.observables`). The pairs are those [`Self::for_each_pair`]
-    /// offers, with the contact distance `radius[i] + radius[j]`.
+    /// adds every pair's force to `forces` (zeroed by the caller) and
+    /// returns the pair sums of [`Measurement`] (all but the particle norms
+    /// and the strain rate; only `du_dgamma` unless `field.observables`).
+    /// The pairs are those [`Self::for_each_pair`] offers for `at`'s box,
+    /// strain and positions, with the contact distance
+    /// `radius[i] + radius[j]`.
     ///
     /// The default returns `None`, and the caller then loops over
     /// [`Self::for_each_pair`]. [`VerletList`] has a vectorised loop whose
     /// results agree with that path to rounding.
-    #[allow(clippy::too_many_arguments)]
     #[inline(always)]
     fn accumulate_forces(
         &mut self,
-        _geom: &LeesEdwards<S>,
-        _gamma: S,
+        _at: Configuration<'_, S>,
         _field: &ForceField<S>,
-        _x: &[S],
-        _y: &[S],
-        _radius: &[S],
-        _fx: &mut [S],
-        _fy: &mut [S],
+        _forces: Forces<'_, S>,
     ) -> Option<Measurement<S>> {
         None
     }
 
-    /// [`Self::accumulate_forces`] into `fx`, `fy` (which it overwrites:
-    /// they need not be zeroed), then `finish` on every particle's force,
-    /// with the caller's arrays `a`, `b` (see [`Finish`]); `None` (and
-    /// nothing finished, the forces unspecified) where there is no fast
-    /// path. The default zeroes the forces, runs the loop and finishes
-    /// after it, in tile order ([`finish_tiles`]); a structure that
-    /// completes the forces tile by tile may zero, make and finish each
-    /// tile in one go, with the same bits.
-    #[allow(clippy::too_many_arguments)]
+    /// [`Self::accumulate_forces`] into `forces` (which it overwrites: they
+    /// need not be zeroed), then `then` on every particle's force (see
+    /// [`Finish`]); `None` (and nothing finished, the forces unspecified)
+    /// where there is no fast path. The default zeroes the forces, runs the
+    /// loop and finishes after it, in tile order ([`finish_tiles`]); a
+    /// structure that completes the forces tile by tile may zero, make and
+    /// finish each tile in one go, with the same bits.
     #[inline(always)]
     fn accumulate_then<F: Finish<S>>(
         &mut self,
-        geom: &LeesEdwards<S>,
-        gamma: S,
+        at: Configuration<'_, S>,
         field: &ForceField<S>,
-        x: &[S],
-        y: &[S],
-        radius: &[S],
-        fx: &mut [S],
-        fy: &mut [S],
-        a: &mut [S],
-        b: &mut [S],
-        finish: &F,
+        mut forces: Forces<'_, S>,
+        then: Finishing<'_, S, F>,
     ) -> Option<(Measurement<S>, F::Part)> {
-        crate::scalar::zero(fx);
-        crate::scalar::zero(fy);
-        let m = self.accumulate_forces(geom, gamma, field, x, y, radius, fx, fy)?;
-        Some((m, finish_tiles(finish, fx, fy, a, b)))
+        crate::scalar::zero(forces.fx);
+        crate::scalar::zero(forces.fy);
+        let m = self.accumulate_forces(at, field, forces.reborrow())?;
+        Some((m, finish_tiles(forces, then)))
     }
 }
 

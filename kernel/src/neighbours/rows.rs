@@ -36,7 +36,7 @@
 //! tiles may run on any threads in any order and be combined afterwards.
 
 pub use super::verlet::TileSums;
-use super::{tile_of, Finish, Neighbours, NoFinish, VerletList};
+use super::{tile_of, Configuration, Finish, Finishing, Forces, Neighbours, VerletList};
 use crate::error::CapacityError;
 use crate::forces::{ForceField, Measurement, TILE};
 use crate::geometry::LeesEdwards;
@@ -264,29 +264,24 @@ impl<S: Scalar, R: AsRef<[S]> + AsMut<[S]>, U: AsRef<[u32]> + AsMut<[u32]>> Rows
             && self.ints.as_ref().len() >= self.off_slots + self.slots
     }
 
-    /// True if the two passes may run on `list` and these rows for these
-    /// arguments: the rows made from `list` as it is, the list's pass
-    /// ready at strain `gamma` ([`VerletList::pass_ready`]), the force
+    /// True if the two passes may run on `list` and these rows for `at`
+    /// into `forces`: the rows made from `list` as it is, the list's pass
+    /// ready for `at` ([`VerletList::pass_ready`]), the radii and the force
     /// arrays long enough, the rows' storage whole ([`Self::ready`]). What
     /// [`two_pass`] and a caller that splits the tiles over threads check
     /// first.
     #[inline(always)]
-    #[allow(clippy::too_many_arguments)]
     pub fn can_run<R2: AsRef<[S]> + AsMut<[S]>, U2: AsRef<[u32]> + AsMut<[u32]>>(
         &self,
         list: &VerletList<S, R2, U2>,
-        geom: &LeesEdwards<S>,
-        gamma: S,
-        x: &[S],
-        y: &[S],
-        fx: &[S],
-        fy: &[S],
+        at: Configuration<'_, S>,
+        forces: &Forces<'_, S>,
     ) -> bool {
         let n = list.particles();
         self.is_from(list)
-            && list.pass_ready(geom, gamma, x, y)
-            && fx.len() >= n
-            && fy.len() >= n
+            && list.pass_ready(at)
+            && at.radius.len() >= n
+            && forces.len() >= n
             && self.ready()
     }
 
@@ -499,22 +494,18 @@ impl<S: Scalar, R: AsRef<[S]> + AsMut<[S]>, U: AsRef<[u32]> + AsMut<[u32]>> RowL
 }
 
 /// The whole two-pass evaluation on this thread: the pair pass tile by
-/// tile, the tiles' sums combined in order, then the gather (the bits of
-/// any split of the tiles over threads). `None` if `list` and `rows` cannot
-/// run it (not built from each other, short arrays, a strain past the
-/// rounding's range): the caller then takes the simple path.
+/// tile, the tiles' sums combined in order, then the gather into `forces`
+/// (which it overwrites), the bits of any split of the tiles over threads.
+/// `None` if `list` and `rows` cannot run it ([`Rows::can_run`]: not built
+/// from each other, short arrays, a strain past the rounding's range): the
+/// caller then takes the simple path.
 #[inline(always)]
-#[allow(clippy::too_many_arguments)]
 pub fn two_pass<S, R, U, R2, U2>(
     list: &VerletList<S, R, U>,
     rows: &mut Rows<S, R2, U2>,
-    geom: &LeesEdwards<S>,
-    gamma: S,
+    at: Configuration<'_, S>,
     field: &ForceField<S>,
-    x: &[S],
-    y: &[S],
-    fx: &mut [S],
-    fy: &mut [S],
+    forces: Forces<'_, S>,
 ) -> Option<Measurement<S>>
 where
     S: Scalar,
@@ -523,33 +514,22 @@ where
     R2: AsRef<[S]> + AsMut<[S]>,
     U2: AsRef<[u32]> + AsMut<[u32]>,
 {
-    let none: (&mut [S], &mut [S]) = (&mut [], &mut []);
-    two_pass_then(
-        list, rows, geom, gamma, field, x, y, fx, fy, none.0, none.1, &NoFinish,
-    )
-    .map(|(m, ())| m)
+    two_pass_then(list, rows, at, field, forces, Finishing::none()).map(|(m, ())| m)
 }
 
-/// [`two_pass`], then `finish` on each tile of particles as soon as the
-/// gather has made its forces (each tile zeroed first: `fx`, `fy` need not
-/// be) (see [`Finish`]; without a gather, that is
-/// when neither forces nor observables are asked for, nothing is
-/// finished and the part is [`Finish::empty`]).
+/// [`two_pass`], then `then` on each tile of particles as soon as the
+/// gather has made its forces (each tile zeroed first: `forces` need not
+/// be) (see [`Finish`]; without a gather, that is when neither forces nor
+/// observables are asked for, nothing is finished and the part is
+/// [`Finish::empty`]).
 #[inline(always)]
-#[allow(clippy::too_many_arguments)]
 pub fn two_pass_then<S, R, U, R2, U2, F>(
     list: &VerletList<S, R, U>,
     rows: &mut Rows<S, R2, U2>,
-    geom: &LeesEdwards<S>,
-    gamma: S,
+    at: Configuration<'_, S>,
     field: &ForceField<S>,
-    x: &[S],
-    y: &[S],
-    fx: &mut [S],
-    fy: &mut [S],
-    a: &mut [S],
-    b: &mut [S],
-    finish: &F,
+    forces: Forces<'_, S>,
+    then: Finishing<'_, S, F>,
 ) -> Option<(Measurement<S>, F::Part)>
 where
     S: Scalar,
@@ -559,25 +539,21 @@ where
     U2: AsRef<[u32]> + AsMut<[u32]>,
     F: Finish<S>,
 {
-    if !rows.can_run(list, geom, gamma, x, y, fx, fy) {
+    if !rows.can_run(list, at, &forces) {
         return None;
     }
+    let Forces { fx, fy } = forces;
+    let Finishing { finish, a, b } = then;
     let mut total = TileSums::default();
     {
         let (pfx, pfy) = rows.pair_force_buffers();
         for t in 0..list.tiles(TILE) {
             let range = list.tile_pairs(t, TILE);
-            let (a, b) = (range.start, range.end);
-            let sums = list.pair_forces(
-                geom,
-                gamma,
-                field,
-                x,
-                y,
-                range,
-                &mut pfx[a..b],
-                &mut pfy[a..b],
-            );
+            let out = Forces {
+                fx: &mut pfx[range.clone()],
+                fy: &mut pfy[range.clone()],
+            };
+            let sums = list.pair_forces(at, field, range, out);
             total.add(&sums);
         }
     }
@@ -631,52 +607,21 @@ impl<S: Scalar, R: AsRef<[S]> + AsMut<[S]>, U: AsRef<[u32]> + AsMut<[u32]>> Neig
     #[inline(always)]
     fn accumulate_forces(
         &mut self,
-        geom: &LeesEdwards<S>,
-        gamma: S,
+        at: Configuration<'_, S>,
         field: &ForceField<S>,
-        x: &[S],
-        y: &[S],
-        radius: &[S],
-        fx: &mut [S],
-        fy: &mut [S],
+        forces: Forces<'_, S>,
     ) -> Option<Measurement<S>> {
-        if radius.len() < self.list.particles() {
-            return None;
-        }
-        two_pass(&self.list, &mut self.rows, geom, gamma, field, x, y, fx, fy)
+        two_pass(&self.list, &mut self.rows, at, field, forces)
     }
 
     #[inline(always)]
     fn accumulate_then<F: Finish<S>>(
         &mut self,
-        geom: &LeesEdwards<S>,
-        gamma: S,
+        at: Configuration<'_, S>,
         field: &ForceField<S>,
-        x: &[S],
-        y: &[S],
-        radius: &[S],
-        fx: &mut [S],
-        fy: &mut [S],
-        a: &mut [S],
-        b: &mut [S],
-        finish: &F,
+        forces: Forces<'_, S>,
+        then: Finishing<'_, S, F>,
     ) -> Option<(Measurement<S>, F::Part)> {
-        if radius.len() < self.list.particles() {
-            return None;
-        }
-        two_pass_then(
-            &self.list,
-            &mut self.rows,
-            geom,
-            gamma,
-            field,
-            x,
-            y,
-            fx,
-            fy,
-            a,
-            b,
-            finish,
-        )
+        two_pass_then(&self.list, &mut self.rows, at, field, forces, then)
     }
 }

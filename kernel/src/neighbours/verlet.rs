@@ -38,7 +38,7 @@
 //! holds: a run's bits do not depend on when its list was rebuilt (bit-exact
 //! restarts), nor on the vector width (no sum is split into lanes).
 
-use super::{cell_index, cells_along, Neighbours, Stencil};
+use super::{cell_index, cells_along, Configuration, Forces, Neighbours, Stencil};
 use crate::error::CapacityError;
 use crate::forces::{ForceField, Measurement, LANES};
 use crate::geometry::LeesEdwards;
@@ -417,19 +417,20 @@ impl<S: Scalar> Block<S> {
 /// `dU/dgamma` terms into `b.du` and, if `FULL`, the other pair sums'
 /// terms. `HERTZ` selects the potential.
 ///
-/// `x` and `y` have one entry per particle of the build (at least one).
+/// `at.x` and `at.y` have one entry per particle of the build (at least
+/// one); the radii are not read (the block's contact distances are `dist`).
 #[inline(always)]
-#[allow(clippy::too_many_arguments, clippy::needless_range_loop)]
+#[allow(clippy::needless_range_loop)]
 fn pair_block<S: Scalar, I: Indices, const FULL: bool, const HERTZ: bool>(
-    geom: &LeesEdwards<S>,
-    gamma: S,
+    at: Configuration<'_, S>,
     eps: S,
     ix: &I,
     dist: &[S],
-    x: &[S],
-    y: &[S],
     b: &mut Block<S>,
 ) {
+    let Configuration {
+        geom, gamma, x, y, ..
+    } = at;
     let (lx, ly) = (geom.lx(), geom.ly());
     let (ilx, ily) = (S::one() / lx, S::one() / ly);
     let len = ix.len().min(dist.len()).min(BLOCK);
@@ -486,30 +487,26 @@ fn last_index(n: usize) -> u32 {
 
 /// [`pair_block`] over the block of pairs `(pi, pj)` (contact distances
 /// `dist`), its indices read [`Verified`] when one pass shows them all below
-/// the particle count `x.len()`, else [`Clamped`]: the passes that do not
-/// scatter (`dU/dgamma` alone, and the two-pass loop's pair pass).
+/// the particle count `at.x.len()`, else [`Clamped`]: the passes that do
+/// not scatter (`dU/dgamma` alone, and the two-pass loop's pair pass).
 #[inline(always)]
-#[allow(clippy::too_many_arguments)]
 fn block<S: Scalar, const FULL: bool, const HERTZ: bool>(
-    geom: &LeesEdwards<S>,
-    gamma: S,
+    at: Configuration<'_, S>,
     eps: S,
     (pi, pj): (&[u32], &[u32]),
     dist: &[S],
-    x: &[S],
-    y: &[S],
     b: &mut Block<S>,
 ) {
-    let n = x.len().min(y.len());
+    let n = at.x.len().min(at.y.len());
     match Verified::new(pi, pj, n) {
-        Some(ix) => pair_block::<S, _, FULL, HERTZ>(geom, gamma, eps, &ix, dist, x, y, b),
+        Some(ix) => pair_block::<S, _, FULL, HERTZ>(at, eps, &ix, dist, b),
         None => {
             let ix = Clamped {
                 pi,
                 pj,
                 last: last_index(n),
             };
-            pair_block::<S, _, FULL, HERTZ>(geom, gamma, eps, &ix, dist, x, y, b);
+            pair_block::<S, _, FULL, HERTZ>(at, eps, &ix, dist, b);
         }
     }
 }
@@ -566,9 +563,9 @@ impl Indices for Verified<'_> {
         // SAFETY: `i` comes from `pair`, so it is an entry of `pi` or `pj`,
         // which `new` checked to be below `n` (the slices are shared
         // borrows: they cannot change after the check); `run_pairs` passes
-        // only arrays it has cut to exactly `n` entries, and `block` takes
-        // `n` as the shorter of the two arrays it loads from. So
-        // `i < v.len()`.
+        // only positions and force arrays it has cut to exactly `n`
+        // entries, and `block` takes `n` as the shorter of the two position
+        // arrays it loads from. So `i < v.len()`.
         unsafe { *v.get_unchecked(i) }
     }
     #[inline(always)]
@@ -648,23 +645,25 @@ fn scatter<S: Scalar, I: Indices, const FULL: bool>(
 }
 
 impl<S: Scalar, R: AsRef<[S]> + AsMut<[S]>, U: AsRef<[u32]> + AsMut<[u32]>> VerletList<S, R, U> {
+    /// The half list's force loop: forces added to `forces`, the pair sums
+    /// in list order (see the module docs).
     #[inline(always)]
-    #[allow(clippy::too_many_arguments)]
     fn run_pairs<const FULL: bool, const HERTZ: bool>(
         &self,
-        geom: &LeesEdwards<S>,
-        gamma: S,
+        at: Configuration<'_, S>,
         eps: S,
-        x: &[S],
-        y: &[S],
-        fx: &mut [S],
-        fy: &mut [S],
+        forces: Forces<'_, S>,
     ) -> Measurement<S> {
         let (pi, pj) = self.pair_indices();
         let dist = &self.reals.as_ref()[2 * self.n..2 * self.n + self.npairs];
         let n = self.n;
-        let (x, y) = (&x[..n], &y[..n]);
-        let (fx, fy) = (&mut fx[..n], &mut fy[..n]);
+        // Cut to exactly `n`: what `Verified`'s unchecked loads rely on.
+        let at = Configuration {
+            x: &at.x[..n],
+            y: &at.y[..n],
+            ..at
+        };
+        let (fx, fy) = (&mut forces.fx[..n], &mut forces.fy[..n]);
         let last = last_index(n);
         let z = S::zero();
         let mut b = Block::zeroed();
@@ -689,7 +688,7 @@ impl<S: Scalar, R: AsRef<[S]> + AsMut<[S]>, U: AsRef<[u32]> + AsMut<[u32]>> Verl
             };
             match Verified::new(bi, bj, n) {
                 Some(ix) => {
-                    pair_block::<S, _, FULL, HERTZ>(geom, gamma, eps, &ix, bd, x, y, &mut b);
+                    pair_block::<S, _, FULL, HERTZ>(at, eps, &ix, bd, &mut b);
                     scatter::<S, _, FULL>(&ix, &b, len, fx, fy, &mut sums);
                 }
                 None => {
@@ -698,7 +697,7 @@ impl<S: Scalar, R: AsRef<[S]> + AsMut<[S]>, U: AsRef<[u32]> + AsMut<[u32]>> Verl
                         pj: bj,
                         last,
                     };
-                    pair_block::<S, _, FULL, HERTZ>(geom, gamma, eps, &ix, bd, x, y, &mut b);
+                    pair_block::<S, _, FULL, HERTZ>(at, eps, &ix, bd, &mut b);
                     scatter::<S, _, FULL>(&ix, &b, len, fx, fy, &mut sums);
                 }
             }
@@ -737,18 +736,15 @@ impl<S: Scalar, R: AsRef<[S]> + AsMut<[S]>, U: AsRef<[u32]> + AsMut<[u32]>> Verl
     /// without the force scatter, summed in the same list order (the same
     /// bits as its `dU/dgamma`).
     #[inline(always)]
-    fn run_du<const HERTZ: bool>(
-        &self,
-        geom: &LeesEdwards<S>,
-        gamma: S,
-        eps: S,
-        x: &[S],
-        y: &[S],
-    ) -> Measurement<S> {
+    fn run_du<const HERTZ: bool>(&self, at: Configuration<'_, S>, eps: S) -> Measurement<S> {
         let (pi, pj) = self.pair_indices();
         let dist = &self.reals.as_ref()[2 * self.n..2 * self.n + self.npairs];
         let n = self.n;
-        let (x, y) = (&x[..n], &y[..n]);
+        let at = Configuration {
+            x: &at.x[..n],
+            y: &at.y[..n],
+            ..at
+        };
         let z = S::zero();
         let mut b = Block::zeroed();
         let mut du = z;
@@ -756,13 +752,10 @@ impl<S: Scalar, R: AsRef<[S]> + AsMut<[S]>, U: AsRef<[u32]> + AsMut<[u32]>> Verl
         while start < pi.len() {
             let end = (start + BLOCK).min(pi.len());
             block::<S, false, HERTZ>(
-                geom,
-                gamma,
+                at,
                 eps,
                 (&pi[start..end], &pj[start..end]),
                 &dist[start..end],
-                x,
-                y,
                 &mut b,
             );
             for &t in &b.du[..end - start] {
@@ -831,97 +824,81 @@ impl<S: Scalar, R: AsRef<[S]> + AsMut<[S]>, U: AsRef<[u32]> + AsMut<[u32]>> Verl
         pi.partition_point(|&i| i < lo)..pi.partition_point(|&i| i < hi)
     }
 
-    /// True if [`Self::pair_forces`] may run at strain `gamma` on these
-    /// positions (built, and the rounding minimum image exact).
+    /// True if [`Self::pair_forces`] may run on `at` (built, the positions
+    /// long enough, and the rounding minimum image exact at its strain; the
+    /// radii are not read: the list holds the contact distances).
     #[inline(always)]
-    pub fn pass_ready(&self, geom: &LeesEdwards<S>, gamma: S, x: &[S], y: &[S]) -> bool {
+    pub fn pass_ready(&self, at: Configuration<'_, S>) -> bool {
         self.valid
             && self.n > 0
-            && x.len() >= self.n
-            && y.len() >= self.n
-            && rint_is_exact(geom, gamma)
+            && at.x.len() >= self.n
+            && at.y.len() >= self.n
+            && rint_is_exact(at.geom, at.gamma)
     }
 
-    /// The pair pass over the pairs `pairs` (a [`Self::tile_pairs`] range):
-    /// each pair's force on its first particle into `pfx[k]`, `pfy[k]`
-    /// (`k` counted from the range's start; not written if neither forces
-    /// nor observables are asked for), and the range's pair sums in list
-    /// order. The same branch-free arithmetic as the half list's loop; a
-    /// pair that does not touch gives `+-0` and adds `+0`.
+    /// The pair pass over the pairs `pairs` (a [`Self::tile_pairs`] range)
+    /// at `at` (its radii are not read: the list holds the contact
+    /// distances): each pair's force on its first particle into
+    /// `pair_forces.fx[k]`, `pair_forces.fy[k]` (`k` counted from the
+    /// range's start; not written if neither forces nor observables are
+    /// asked for), and the range's pair sums in list order. The same
+    /// branch-free arithmetic as the half list's loop; a pair that does not
+    /// touch gives `+-0` and adds `+0`.
     #[inline(always)]
-    #[allow(clippy::too_many_arguments)]
     pub fn pair_forces(
         &self,
-        geom: &LeesEdwards<S>,
-        gamma: S,
+        at: Configuration<'_, S>,
         field: &ForceField<S>,
-        x: &[S],
-        y: &[S],
         pairs: core::ops::Range<usize>,
-        pfx: &mut [S],
-        pfy: &mut [S],
+        pair_forces: Forces<'_, S>,
     ) -> TileSums<S> {
         let eps = field.eps;
         let hertz = field.potential == Potential::Hertzian;
         let forces = field.forces || field.observables;
+        let out = pair_forces;
         match (field.observables, forces, hertz) {
-            (true, _, false) => {
-                self.pass::<true, true, false>(geom, gamma, eps, x, y, pairs, pfx, pfy)
-            }
-            (true, _, true) => {
-                self.pass::<true, true, true>(geom, gamma, eps, x, y, pairs, pfx, pfy)
-            }
-            (false, true, false) => {
-                self.pass::<false, true, false>(geom, gamma, eps, x, y, pairs, pfx, pfy)
-            }
-            (false, true, true) => {
-                self.pass::<false, true, true>(geom, gamma, eps, x, y, pairs, pfx, pfy)
-            }
-            (false, false, false) => {
-                self.pass::<false, false, false>(geom, gamma, eps, x, y, pairs, pfx, pfy)
-            }
-            (false, false, true) => {
-                self.pass::<false, false, true>(geom, gamma, eps, x, y, pairs, pfx, pfy)
-            }
+            (true, _, false) => self.pass::<true, true, false>(at, eps, pairs, out),
+            (true, _, true) => self.pass::<true, true, true>(at, eps, pairs, out),
+            (false, true, false) => self.pass::<false, true, false>(at, eps, pairs, out),
+            (false, true, true) => self.pass::<false, true, true>(at, eps, pairs, out),
+            (false, false, false) => self.pass::<false, false, false>(at, eps, pairs, out),
+            (false, false, true) => self.pass::<false, false, true>(at, eps, pairs, out),
         }
     }
 
     #[inline(always)]
-    #[allow(clippy::too_many_arguments)]
     fn pass<const FULL: bool, const FORCES: bool, const HERTZ: bool>(
         &self,
-        geom: &LeesEdwards<S>,
-        gamma: S,
+        at: Configuration<'_, S>,
         eps: S,
-        x: &[S],
-        y: &[S],
         pairs: core::ops::Range<usize>,
-        pfx: &mut [S],
-        pfy: &mut [S],
+        pair_forces: Forces<'_, S>,
     ) -> TileSums<S> {
         let mut sums = TileSums::default();
         let n = self.n;
-        if x.len() < n || y.len() < n {
+        if at.x.len() < n || at.y.len() < n {
             return sums;
         }
+        let Forces { fx: pfx, fy: pfy } = pair_forces;
         let (pi, pj) = self.pair_indices();
         let dist = &self.reals.as_ref()[2 * n..2 * n + self.npairs];
         let end = pairs.end.min(pi.len());
         let begin = pairs.start.min(end);
-        let (x, y) = (&x[..n], &y[..n]);
+        let at = Configuration {
+            x: &at.x[..n],
+            y: &at.y[..n],
+            ..at
+        };
         let mut b = Block::zeroed();
         let mut start = begin;
         while start < end {
             let stop = (start + BLOCK).min(end);
             let len = stop - start;
             block::<S, FULL, HERTZ>(
-                geom,
-                gamma,
+                at,
                 eps,
                 (&pi[start..stop], &pj[start..stop]),
                 &dist[start..stop],
-                x,
-                y,
                 &mut b,
             );
             let at = start - begin;
@@ -1000,47 +977,34 @@ impl<S: Scalar, R: AsRef<[S]> + AsMut<[S]>, U: AsRef<[u32]> + AsMut<[u32]>> Neig
     #[inline(always)]
     fn accumulate_forces(
         &mut self,
-        geom: &LeesEdwards<S>,
-        gamma: S,
+        at: Configuration<'_, S>,
         field: &ForceField<S>,
-        x: &[S],
-        y: &[S],
-        radius: &[S],
-        fx: &mut [S],
-        fy: &mut [S],
+        forces: Forces<'_, S>,
     ) -> Option<Measurement<S>> {
         let n = self.n;
         if !self.valid
             || n == 0
-            || !rint_is_exact(geom, gamma)
-            || x.len() < n
-            || y.len() < n
-            || radius.len() < n
-            || fx.len() < n
-            || fy.len() < n
+            || !rint_is_exact(at.geom, at.gamma)
+            || at.x.len() < n
+            || at.y.len() < n
+            || at.radius.len() < n
+            || forces.fx.len() < n
+            || forces.fy.len() < n
         {
             return None;
         }
         let eps = field.eps;
         if !field.forces && !field.observables {
             return Some(match field.potential {
-                Potential::Harmonic => self.run_du::<false>(geom, gamma, eps, x, y),
-                Potential::Hertzian => self.run_du::<true>(geom, gamma, eps, x, y),
+                Potential::Harmonic => self.run_du::<false>(at, eps),
+                Potential::Hertzian => self.run_du::<true>(at, eps),
             });
         }
         Some(match (field.observables, field.potential) {
-            (true, Potential::Harmonic) => {
-                self.run_pairs::<true, false>(geom, gamma, eps, x, y, fx, fy)
-            }
-            (false, Potential::Harmonic) => {
-                self.run_pairs::<false, false>(geom, gamma, eps, x, y, fx, fy)
-            }
-            (true, Potential::Hertzian) => {
-                self.run_pairs::<true, true>(geom, gamma, eps, x, y, fx, fy)
-            }
-            (false, Potential::Hertzian) => {
-                self.run_pairs::<false, true>(geom, gamma, eps, x, y, fx, fy)
-            }
+            (true, Potential::Harmonic) => self.run_pairs::<true, false>(at, eps, forces),
+            (false, Potential::Harmonic) => self.run_pairs::<false, false>(at, eps, forces),
+            (true, Potential::Hertzian) => self.run_pairs::<true, true>(at, eps, forces),
+            (false, Potential::Hertzian) => self.run_pairs::<false, true>(at, eps, forces),
         })
     }
 }
