@@ -116,6 +116,16 @@ pub enum StepError {
     },
     /// The neighbour structure could not hold the configuration.
     Capacity(CapacityError),
+    /// An error-controlled step found no step length whose error estimate
+    /// met its tolerance (within its smallest step or its number of tries).
+    NotConverged {
+        /// The last step length tried.
+        dt: f64,
+        /// Its error estimate (infinite where the linear solver failed).
+        error: f64,
+        /// The tolerance.
+        tolerance: f64,
+    },
 }
 
 /// Any of the kernel's errors.
@@ -227,6 +237,14 @@ impl fmt::Display for StepError {
                 "dt = {dt:e} moves by {displacement:e} in one step (more than a quarter box, or not finite): the step is far too large"
             ),
             StepError::Capacity(e) => e.fmt(f),
+            StepError::NotConverged {
+                dt,
+                error,
+                tolerance,
+            } => write!(
+                f,
+                "no step met the tolerance {tolerance:e}: the last try, dt = {dt:e}, had an error estimate of {error:e}"
+            ),
         }
     }
 }

@@ -17,6 +17,9 @@
 //!   Heun, or the ROS2 W-method with the strain implicit, see
 //!   [`Integrator`]) and the [`System::stiffness_for`] estimate that bounds
 //!   a stable time step.
+//! - [`Implicit`]: a fully linearly implicit ROS2 step (the whole Jacobian,
+//!   its stages solved by conjugate gradients) with embedded-error step
+//!   control, for small stress ([`System::step_implicit`]).
 //! - [`Fire`]: FIRE 2.0 energy minimisation on the same forces, the strain
 //!   optionally free, with stopping rules that work at jamming energies
 //!   ([`Stop`]); [`System::rattlers`] finds the particles that carry no load.
@@ -65,6 +68,7 @@ mod error;
 mod fire;
 mod forces;
 mod geometry;
+mod implicit;
 mod init;
 mod integrator;
 mod model;
@@ -81,6 +85,10 @@ pub use forces::{ForceField, Measurement, LANES, TILE};
 pub use geometry::{
     box_for_density, min_side, periodic_difference, periodic_difference_f64, wrap_into_box,
     wrap_periodic, LeesEdwards,
+};
+pub use implicit::{
+    Implicit, ImplicitParams, ImplicitReport, IMPLICIT_COEFFS_PER_CONTACT,
+    IMPLICIT_INDICES_PER_CONTACT, IMPLICIT_WORK_EXTRA, IMPLICIT_WORK_PER_PARTICLE,
 };
 pub use init::{bidisperse_disk_area, bidisperse_radii, random_positions, uniform01};
 pub use integrator::{Integrator, StepReport, ROS2_GAMMA};
