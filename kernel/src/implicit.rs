@@ -43,10 +43,9 @@
 //! accepted step settles at a few time units at sigma = 1e-5, not the
 //! thousands the particle speeds would allow.
 //!
-//! The forces at the stage are made by the generic pair loop
-//! ([`Neighbours::for_each_pair`]), not a structure's vectorised fast path:
-//! at the steps this method takes, the CG iterations cost more than the two
-//! force evaluations.
+//! The forces are those of the explicit steps (a structure's vectorised
+//! loop where it has one); the contact list is made by the generic pair
+//! loop ([`Neighbours::for_each_pair`]).
 
 use crate::error::{CapacityError, ConfigError, StepError};
 use crate::forces::Measurement;
@@ -333,6 +332,7 @@ impl<S: Scalar> Operator<'_, S> {
     /// The block-Jacobi preconditioner into `pre` (`3n + 1`: per particle
     /// the inverse 2x2 block `xx`, `xy`, `yy`, then the strain's inverse).
     /// A block that is not positive definite is replaced by `Mob^-1`'s.
+    #[inline(always)]
     fn precondition(&self, pre: &mut [S]) {
         let n = self.n;
         let (g, inv_d, c) = (self.gamma, self.inv_d, self.c);
@@ -399,11 +399,28 @@ fn apply_pre<S: Scalar>(n: usize, pre: &[S], r: &[S], z: &mut [S]) {
     zg[0] = pg[0] * rg[0];
 }
 
+/// Lanes of the dot products: fixed, so every instruction set sums in the
+/// same order and gives the same bits.
+const DOT_LANES: usize = 8;
+
+/// `a . b` in `f64`, summed in [`DOT_LANES`] lanes (then the lanes in
+/// order).
 #[inline(always)]
 fn dot<S: Scalar>(a: &[S], b: &[S]) -> f64 {
-    a.iter()
-        .zip(b)
-        .fold(0.0, |s, (x, y)| s + x.to_f64() * y.to_f64())
+    let len = a.len().min(b.len());
+    let (a, b) = (&a[..len], &b[..len]);
+    let mut lanes = [0.0f64; DOT_LANES];
+    let mut ca = a.chunks_exact(DOT_LANES);
+    let mut cb = b.chunks_exact(DOT_LANES);
+    for (x, y) in (&mut ca).zip(&mut cb) {
+        for k in 0..DOT_LANES {
+            lanes[k] += x[k].to_f64() * y[k].to_f64();
+        }
+    }
+    for (k, (x, y)) in ca.remainder().iter().zip(cb.remainder()).enumerate() {
+        lanes[k] += x.to_f64() * y.to_f64();
+    }
+    lanes.iter().fold(0.0, |s, &l| s + l)
 }
 
 /// CG's scratch vectors, each `2n + 1` long.
@@ -418,6 +435,7 @@ struct Scratch<'a, S> {
 /// 2-norm is at most `atol`. Returns the iterations and whether it got
 /// there (false: out of iterations, a non-positive curvature `p.Ap`, or a
 /// non-finite value).
+#[inline(always)]
 fn cg<S: Scalar>(
     op: &Operator<'_, S>,
     pre: &[S],
@@ -480,6 +498,7 @@ fn cg<S: Scalar>(
 /// gx, gy]` of `H` in reduced coordinates into `coeffs`. Returns the number
 /// of contacts and `d2U/dgamma2`.
 #[allow(clippy::too_many_arguments)]
+#[inline(always)]
 fn fill_contacts<S: Scalar, N: Neighbours<S>>(
     geom: &LeesEdwards<S>,
     params: &Params<S>,
@@ -541,6 +560,7 @@ fn fill_contacts<S: Scalar, N: Neighbours<S>>(
 /// The lab forces at positions `x`, `y` and strain `gamma` (into `fx`,
 /// `fy`; `nb` rebuilt for them) by the generic pair loop; returns
 /// `dU/dgamma`.
+#[cfg(test)]
 #[allow(clippy::too_many_arguments)]
 fn forces_at<S: Scalar, N: Neighbours<S>>(
     geom: &LeesEdwards<S>,
@@ -589,6 +609,7 @@ struct Vectors<'a, S> {
     pre: &'a mut [S],
 }
 
+#[inline(always)]
 fn vectors<S>(w: &mut [S], n: usize) -> Vectors<'_, S> {
     let m = 2 * n + 1;
     let (k1, w) = w.split_at_mut(m);
@@ -640,6 +661,7 @@ impl<S: Scalar, B: AsRef<[S]> + AsMut<[S]>> System<S, B> {
     /// when even a stage of the shortest try moves by a quarter box. The
     /// state is unchanged on error (the controller's next length is the
     /// last one tried).
+    #[inline(always)]
     pub fn step_implicit<N: Neighbours<S>, BI, P>(
         &mut self,
         nb: &mut N,
@@ -658,6 +680,7 @@ impl<S: Scalar, B: AsRef<[S]> + AsMut<[S]>> System<S, B> {
     /// # Errors
     /// As [`Self::step_implicit`], and [`CapacityError::TooManyParticles`]
     /// when either counter slice is shorter than the number of particles.
+    #[inline(always)]
     pub fn step_implicit_tracking<N: Neighbours<S>, BI, P>(
         &mut self,
         nb: &mut N,
@@ -679,6 +702,7 @@ impl<S: Scalar, B: AsRef<[S]> + AsMut<[S]>> System<S, B> {
         self.implicit_inner(nb, ctl, Some((image_x, image_y)))
     }
 
+    #[inline(always)]
     fn implicit_inner<N: Neighbours<S>, BI, P>(
         &mut self,
         nb: &mut N,
@@ -824,7 +848,18 @@ impl<S: Scalar, B: AsRef<[S]> + AsMut<[S]>> System<S, B> {
                 geom1.advance(dts * new1[2 * n]);
                 let gamma1 = geom1.gamma();
                 nb.rebuild(&geom1, xp, yp, radius, self.cutoff)?;
-                let du1 = forces_at(&geom1, &params, self.cutoff, nb, (xp, yp, radius), fxp, fyp);
+                // The structure's own force loop (its vectorised fast path,
+                // where it has one).
+                let at = crate::neighbours::Configuration {
+                    geom: &geom1,
+                    gamma: gamma1,
+                    x: xp,
+                    y: yp,
+                    radius,
+                };
+                let forces = crate::neighbours::Forces { fx: fxp, fy: fyp };
+                let du1 =
+                    crate::state::evaluate(at, &params, self.cutoff, nb, forces, false).du_dgamma;
                 // rhs = Mob(q0)^-1 (f(q1) - 2 k1).
                 let d = params.mobility;
                 for i in 0..n {
@@ -942,6 +977,7 @@ impl<S: Scalar, B: AsRef<[S]> + AsMut<[S]>> System<S, B> {
     /// work buffers and the strain by `dt gamma_dot`, then wraps, counts
     /// images and remaps as [`Self::step_tracking`] does. Returns the
     /// remaps.
+    #[inline(always)]
     fn commit_velocities(
         &mut self,
         dt: S,
