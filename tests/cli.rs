@@ -14,6 +14,7 @@ mod first_hour;
 mod folders_trusted;
 mod hostile;
 mod hostile_pass;
+mod implicit;
 mod jam_cli;
 mod outputs_fail;
 mod plot_cli;

@@ -12,9 +12,13 @@
 //! `SHEARJAM_ISA=baseline|avx2|avx512` caps the choice (for comparisons).
 
 use shearjam_kernel::{
-    CapacityError, Configuration, Finish, Finishing, ForceField, Forces, Integrator, Measurement,
-    Neighbours, Rows, Scalar, StepError, StepReport, Stiffness, System, TileSums, VerletList, TILE,
+    CapacityError, Configuration, Finish, Finishing, ForceField, Forces, Implicit, ImplicitReport,
+    Integrator, Measurement, Neighbours, Rows, Scalar, StepError, StepReport, Stiffness, System,
+    TileSums, VerletList, TILE,
 };
+
+/// The implicit step's controller and storage as the host keeps them.
+pub type HostImplicit<S> = Implicit<S, Vec<S>, Vec<u32>>;
 use std::sync::OnceLock;
 
 /// An instruction-set level the step is compiled for.
@@ -129,6 +133,31 @@ dispatched! {
     /// As [`System::step_tracking`].
     step_tracking_at<S: Scalar, N: Neighbours<S>>(sys: &mut System<S, Vec<S>>, nb: &mut N, dt: S, method: Integrator, image_x: &mut [i32], image_y: &mut [i32])
         -> Result<StepReport<S>, StepError> = sys.step_tracking(nb, dt, method, image_x, image_y)
+}
+
+dispatched! {
+    /// [`System::step_implicit_tracking`] compiled for `isa`.
+    ///
+    /// # Errors
+    /// As [`System::step_implicit_tracking`].
+    step_implicit_at<S: Scalar, N: Neighbours<S>>(sys: &mut System<S, Vec<S>>, nb: &mut N, ctl: &mut HostImplicit<S>, image_x: &mut [i32], image_y: &mut [i32])
+        -> Result<ImplicitReport<S>, StepError> = sys.step_implicit_tracking(nb, ctl, image_x, image_y)
+}
+
+/// [`System::step_implicit_tracking`] (one accepted error-controlled
+/// implicit step, counting periodic images) at [`level`].
+///
+/// # Errors
+/// As [`System::step_implicit_tracking`].
+#[inline]
+pub fn step_implicit<S: Scalar, N: Neighbours<S>>(
+    sys: &mut System<S, Vec<S>>,
+    nb: &mut N,
+    ctl: &mut HostImplicit<S>,
+    image_x: &mut [i32],
+    image_y: &mut [i32],
+) -> Result<ImplicitReport<S>, StepError> {
+    step_implicit_at(level(), sys, nb, ctl, image_x, image_y)
 }
 
 dispatched! {

@@ -138,6 +138,19 @@ pub enum ConfigError {
         /// The ensemble the key belongs to (its spelling).
         needs: &'static str,
     },
+    /// `tolerance` with an integrator that does not use it, or `dt` with
+    /// one that chooses its own.
+    #[error("{key} = {} is set, but integrator = {}: {why}", one_line(.value), toml_string(.integrator))]
+    WrongIntegrator {
+        /// `tolerance` or `dt`.
+        key: &'static str,
+        /// Its value.
+        value: String,
+        /// The integrator in force (its spelling).
+        integrator: &'static str,
+        /// What to do.
+        why: &'static str,
+    },
     /// `n` or `rho` set together with `init`, which supplies them.
     #[error("{key} = {} conflicts with init = {}: {key} is taken from init; remove one", one_line(.value), toml_string(.init))]
     TakenFromInit {
@@ -160,6 +173,7 @@ impl ConfigError {
             | Self::OutOfRange { key, .. }
             | Self::NotAccepted { key, .. }
             | Self::WrongEnsemble { key, .. }
+            | Self::WrongIntegrator { key, .. }
             | Self::TakenFromInit { key, .. } => Some(key),
             Self::InitNotFound { .. } | Self::InitNotAFile { .. } | Self::InitExtension { .. } => {
                 Some("init")

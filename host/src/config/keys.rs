@@ -51,8 +51,11 @@ key_table! {
     aspect: f64 = 1.0, where 0.25 <= x <= 4;
     /// floating-point type of the simulation state
     scalar: ScalarKind = ScalarKind::F64;
-    /// time integrator: ros2 (strain implicit; dt set by the particles, not N; Heun's method exactly under rate control) or heun (explicit, the reference)
+    /// time integrator: ros2 (strain implicit; dt set by the particles, not N; Heun's method exactly under rate control), ros2-implicit (all of the state implicit, dt by error control to tolerance; for sigma <= 1e-5) or heun (explicit, the reference)
     integrator: IntegratorKind = IntegratorKind::Ros2;
+    /// error tolerance of integrator = ros2-implicit: the largest change of a coordinate (or the strain) between a step's second- and first-order solutions; 1e-5 if unset; only with ros2-implicit
+    #[serde(skip)]
+    tolerance: Option<f64> = None, unset "1e-5", where 0 < x <= 0.1;
     /// strain discarded before averaging
     transient: f64 = 1.0, where 0 <= x <= 1e7 as "[0, strain)";
     /// time between time-series rows, in ticks (the fixed dt, or 0.1 with an automatic dt; summary.json's tick)
@@ -96,16 +99,39 @@ choice_enum! {
         /// set by the particle modes, independent of N (the default).
         #[default]
         Ros2 = "ros2",
+        /// ROS2 with the whole Jacobian (the kernel's
+        /// [`shearjam_kernel::Implicit`]): dt chosen by its embedded error
+        /// estimate against `tolerance`, not by the stiffest contact.
+        Ros2Implicit = "ros2-implicit",
     }
 }
 
+/// The `tolerance` of `integrator = "ros2-implicit"` when it is not set:
+/// the study's (`docs/studies/implicit_step.md`), which reproduced ROS2's
+/// statistics to 0.1%.
+pub const DEFAULT_TOLERANCE: f64 = 1e-5;
+
 impl IntegratorKind {
-    /// The kernel's integrator.
+    /// The kernel's integrator of the explicit steps: for ros2-implicit,
+    /// ROS2 (whose stiffness estimate and automatic dt start it).
     pub fn kernel(self) -> shearjam_kernel::Integrator {
         match self {
             IntegratorKind::Heun => shearjam_kernel::Integrator::Heun,
-            IntegratorKind::Ros2 => shearjam_kernel::Integrator::Ros2,
+            IntegratorKind::Ros2 | IntegratorKind::Ros2Implicit => {
+                shearjam_kernel::Integrator::Ros2
+            }
         }
+    }
+
+    /// Whether the run steps with the kernel's error-controlled implicit
+    /// step ([`shearjam_kernel::System::step_implicit`]).
+    pub fn implicit(self) -> bool {
+        self == IntegratorKind::Ros2Implicit
+    }
+
+    /// Its name, as a configuration spells it.
+    pub fn name(self) -> &'static str {
+        self.as_str()
     }
 }
 

@@ -60,7 +60,9 @@ use std::fmt::Write as _;
 use std::path::Path;
 
 pub use error::ConfigError;
-pub use keys::{EnsembleKind, GsdPrecision, InitFile, IntegratorKind, RunConfig, ScalarKind};
+pub use keys::{
+    EnsembleKind, GsdPrecision, InitFile, IntegratorKind, RunConfig, ScalarKind, DEFAULT_TOLERANCE,
+};
 pub use shearjam_kernel::Potential;
 
 use keys::Given;
@@ -178,12 +180,16 @@ impl RunConfig {
                 Some(v) => {
                     let _ = writeln!(out, "{key} = {v}");
                 }
+                // Not written when unset: the configurations of every
+                // other integrator read (and hash) as they did before the key.
+                None if key == "tolerance" && !self.integrator.implicit() => {}
                 None => {
                     let why = match key {
                         "strain" if self.time.is_none() => {
                             "not set (runs to strain 10, then on until the error bar converges, at most 60)"
                         }
                         "dt" => "not set (automatic)",
+                        "tolerance" => "not set (1e-5)",
                         _ => "not set",
                     };
                     let _ = writeln!(out, "# {key}: {why}");
@@ -252,6 +258,24 @@ impl RunConfig {
 /// The rules that depend on which keys were given: `rate` in the stress
 /// ensemble or `sigma` in the rate ensemble, `n` or `rho` with `init`.
 fn check_given(given: &Given) -> Result<(), ConfigError> {
+    let integrator = given.integrator.unwrap_or(RunConfig::default().integrator);
+    if !integrator.implicit() {
+        if let Some(value) = given.tolerance {
+            return Err(ConfigError::WrongIntegrator {
+                key: "tolerance",
+                value: num(value),
+                integrator: integrator.as_str(),
+                why: "it applies only to integrator = \"ros2-implicit\"; remove it or set that integrator",
+            });
+        }
+    } else if let Some(value) = given.dt {
+        return Err(ConfigError::WrongIntegrator {
+            key: "dt",
+            value: num(value),
+            integrator: integrator.as_str(),
+            why: "that integrator chooses every step by its error estimate (set tolerance instead); remove dt",
+        });
+    }
     let ensemble = given.ensemble.unwrap_or(RunConfig::default().ensemble);
     let (key, value, needs) = match ensemble {
         EnsembleKind::Stress => ("rate", given.rate, EnsembleKind::Rate),

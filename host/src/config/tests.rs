@@ -142,7 +142,7 @@ fn good_fixtures_mean_what_they_say() {
     assert_eq!(init_str(&all.config), Some(INIT_FIXTURE));
     // every key but those that all_keys.toml cannot set (see the file)
     let missing: Vec<_> = key_names().filter(|k| !all.is_explicit(k)).collect();
-    assert_eq!(missing, ["n", "rho", "sigma"]);
+    assert_eq!(missing, ["n", "rho", "sigma", "tolerance"]);
     // and stress_full.toml sets those three
     assert!(["n", "rho", "sigma"].iter().all(|k| stress.is_explicit(k)));
 
@@ -499,6 +499,8 @@ fn unusual(ensemble: EnsembleKind, init: Option<String>) -> RunConfig {
         aspect: 0.25,
         scalar: ScalarKind::F32,
         integrator: IntegratorKind::Heun,
+        // Only with ros2-implicit, which refuses dt.
+        tolerance: None,
         transient: 9_999_999.999_999_998,
         sample_every: 1_000_000_000,
         frame_every: 0.0,
@@ -585,7 +587,18 @@ fn to_toml_lists_keys_in_order_and_comments_inapplicable_ones() {
         .filter_map(|l| l.split(" = ").next())
         .collect();
     let expected: Vec<&str> = key_names()
-        .filter(|k| !["rate", "strain", "time", "max_strain", "dt", "init"].contains(k))
+        .filter(|k| {
+            ![
+                "rate",
+                "strain",
+                "time",
+                "max_strain",
+                "dt",
+                "init",
+                "tolerance",
+            ]
+            .contains(k)
+        })
         .collect();
     assert_eq!(keys, expected);
     assert!(text.contains("# rate: not used when ensemble = \"stress\"\n"));
@@ -709,9 +722,12 @@ fn key_table_matches_struct_and_serde() {
     assert_eq!(names, doc_names);
     // no key twice
     assert_eq!(names.iter().collect::<BTreeSet<_>>().len(), names.len());
-    // serde field names (every option set, so none is skipped)
+    // serde field names (every option set, so none is skipped), but
+    // `tolerance`, which serde skips (the checkpoint keeps its layout and
+    // holds the value with the implicit integrator's state)
     let mut c = unusual(EnsembleKind::Stress, None);
     c.init = Some(InitFile("x.xyz".into()));
+    c.tolerance = Some(3e-5);
     let v = toml::Value::try_from(&c).expect("serialize");
     let serde_names: BTreeSet<&str> = v
         .as_table()
@@ -719,10 +735,18 @@ fn key_table_matches_struct_and_serde() {
         .keys()
         .map(String::as_str)
         .collect();
-    assert_eq!(serde_names, names.iter().copied().collect::<BTreeSet<_>>());
+    let serialised: BTreeSet<&str> = names
+        .iter()
+        .copied()
+        .filter(|k| *k != "tolerance")
+        .collect();
+    assert_eq!(serde_names, serialised);
     // and serde writes what to_toml writes, value for value
     for (key, literal) in c.literals() {
         let literal = literal.expect("every option set");
+        if key == "tolerance" {
+            continue;
+        }
         let back: toml::Table = format!("{key} = {literal}").parse().expect("a literal");
         assert_eq!(back[key], v[key], "{key}");
     }
@@ -734,6 +758,7 @@ fn setting(key: &str, literal: &str) -> String {
     let extra = match key {
         "rate" => "ensemble = \"rate\"\n",
         "strain" => "transient = 0\n",
+        "tolerance" => "integrator = \"ros2-implicit\"\n",
         _ => "",
     };
     format!("{extra}{key} = {literal}")
@@ -834,7 +859,7 @@ fn printed_ranges_are_what_is_checked() {
         }
         ranges += 1;
     }
-    assert_eq!(ranges, 21);
+    assert_eq!(ranges, 22);
 }
 
 #[test]
@@ -876,9 +901,15 @@ fn every_key_set_in_a_file_round_trips() {
     let tmp = tempfile::tempdir().expect("tempdir");
     let init = write_tmp(&tmp, "start.xyz", "");
     let mut covered = BTreeSet::new();
+    // The third: tolerance, which only ros2-implicit takes (without dt).
+    let mut implicit = unusual(EnsembleKind::Stress, None);
+    implicit.integrator = IntegratorKind::Ros2Implicit;
+    implicit.dt = None;
+    implicit.tolerance = Some(0.1 - 1e-17);
     for c in [
         unusual(EnsembleKind::Stress, None),
         unusual(EnsembleKind::Rate, Some(init.display().to_string())),
+        implicit,
     ] {
         let text = c.to_toml();
         let written: BTreeSet<String> = text

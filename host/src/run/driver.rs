@@ -58,7 +58,9 @@ pub(super) fn run_loop<S: Scalar, N: Neighbours<S>>(
         crate::dispatch::measure(&mut sys, cells).map_err(|e| RunError::Input(e.to_string()))?;
         let v0 = force_velocities(&sys, st.config.d);
         let m = timestep::choose(&mut st, &mut sys, cells, opts)?;
-        let step = if st.kin.dt_auto {
+        let step = if st.config.integrator.implicit() {
+            super::feasible::Step::Auto(IMPLICIT_DT_MAX)
+        } else if st.kin.dt_auto {
             let stress = st.config.ensemble == EnsembleKind::Stress;
             super::feasible::Step::Auto(timestep::dt_cap(st.config.integrator.kernel(), stress))
         } else {
@@ -93,26 +95,32 @@ pub(super) fn run_loop<S: Scalar, N: Neighbours<S>>(
     };
     let mut dt = S::from_f64(st.kin.dt);
     let cutoff = sys.cutoff().to_f64();
+    // integrator = "ros2-implicit": its controller, as the state left it.
+    let mut implicit = implicit_controller::<S>(&mut st)?;
 
     let status = loop {
         if let Some(end) = ended(&st, &sys, stop) {
             break end;
         }
-        if st.kin.step > 0 && st.kin.step % RECHECK_STEPS == 0 {
+        if implicit.is_none() && st.kin.step > 0 && st.kin.step % RECHECK_STEPS == 0 {
             dt = timestep::recheck(&mut st, &mut sys, cells, opts, out)?;
         }
         // The step's start: absolute time, strain of this run.
         let (time0, strain0) = (st.kin.time, strain_of_run(&st, &sys));
         let gamma0 = sys.geometry().gamma().to_f64();
-        let rep = crate::dispatch::step_tracking(
-            &mut sys,
-            cells,
-            dt,
-            st.config.integrator.kernel(),
-            &mut st.kin.image_x,
-            &mut st.kin.image_y,
-        )
-        .with_context(|| format!("{} step", st.config.integrator.kernel().name()))?;
+        let rep = match implicit.as_mut() {
+            // The error control chooses the step's length: it is the run's dt.
+            Some(ctl) => implicit_step(&mut st, &mut sys, cells, ctl)?,
+            None => crate::dispatch::step_tracking(
+                &mut sys,
+                cells,
+                dt,
+                st.config.integrator.kernel(),
+                &mut st.kin.image_x,
+                &mut st.kin.image_y,
+            )
+            .with_context(|| format!("{} step", st.config.integrator.kernel().name()))?,
+        };
         st.kin.step += 1;
         st.kin.time += st.kin.dt;
         st.avg.last_energy = rep.energy.to_f64();
@@ -121,7 +129,12 @@ pub(super) fn run_loop<S: Scalar, N: Neighbours<S>>(
         }
         record(&mut st, &sys, &rep, time0, strain0, pool);
         write(&mut st, &sys, &mut outputs, &rep, time0, strain0, gamma0)?;
-        match timestep::follow(&mut st, &rep, cutoff) {
+        let follow = if implicit.is_some() {
+            Follow::Keep
+        } else {
+            timestep::follow(&mut st, &rep, cutoff)
+        };
+        match follow {
             Follow::Keep => {}
             Follow::Set(next) => dt = next,
             Follow::Recheck => dt = timestep::recheck(&mut st, &mut sys, cells, opts, out)?,
@@ -178,6 +191,112 @@ pub(super) fn run_loop<S: Scalar, N: Neighbours<S>>(
         started,
         progress,
     )
+}
+
+/// Longest step of `integrator = "ros2-implicit"` in a run (its accepted
+/// steps at sigma = 1e-6 were 6-130 in the study): also the step the
+/// feasibility check assumes.
+pub(super) const IMPLICIT_DT_MAX: f64 = 1000.0;
+
+/// Contacts per particle the implicit step's contact list first holds (it
+/// grows when a step needs more).
+const IMPLICIT_CONTACTS_PER_PARTICLE: usize = 4;
+
+/// The implicit integrator's controller of a run, restored from its state
+/// (`None` for the other integrators). A new run's first step tries the
+/// automatic dt that [`timestep::choose`] found for ROS2.
+fn implicit_controller<S: Scalar>(
+    st: &mut RunState,
+) -> Result<Option<crate::dispatch::HostImplicit<S>>> {
+    let first_dt = st.kin.dt.min(IMPLICIT_DT_MAX);
+    let Some(run) = st.implicit.as_mut() else {
+        return Ok(None);
+    };
+    if run.dt_next.is_nan() || run.dt_next <= 0.0 {
+        run.dt_next = first_dt;
+    }
+    let cap = IMPLICIT_CONTACTS_PER_PARTICLE * st.kin.x.len() + 16;
+    build_controller(st, cap).map(Some)
+}
+
+/// The controller of the run state's implicit integrator with room for
+/// `contacts` contacts: its next step and stages as the state holds them.
+fn build_controller<S: Scalar>(
+    st: &RunState,
+    contacts: usize,
+) -> Result<crate::dispatch::HostImplicit<S>> {
+    let n = st.kin.x.len();
+    let run = st.implicit.clone().unwrap_or_default();
+    let params = shearjam_kernel::ImplicitParams {
+        tolerance: st
+            .config
+            .tolerance
+            .unwrap_or(crate::config::DEFAULT_TOLERANCE),
+        dt_initial: run.dt_next,
+        dt_max: IMPLICIT_DT_MAX,
+        ..shearjam_kernel::ImplicitParams::default()
+    };
+    let mut ctl = shearjam_kernel::Implicit::new(
+        params,
+        n,
+        vec![S::zero(); crate::dispatch::HostImplicit::<S>::work_len(n)],
+        vec![S::zero(); shearjam_kernel::IMPLICIT_COEFFS_PER_CONTACT * contacts],
+        vec![0u32; shearjam_kernel::IMPLICIT_INDICES_PER_CONTACT * contacts],
+    )
+    .map_err(|e| kernel_input(shearjam_kernel::KernelError::Config(e)))?;
+    let conv = |v: &[f64]| v.iter().map(|&a| S::from_f64(a)).collect::<Vec<S>>();
+    let (k1, k2) = (conv(&run.k1), conv(&run.k2));
+    let stages = (!k1.is_empty()).then_some((&k1[..], &k2[..]));
+    ctl.restore(run.dt_next, stages);
+    Ok(ctl)
+}
+
+/// One accepted step of the implicit integrator (its contact list grown
+/// and the step retried when it was too short: the state is unchanged
+/// then), its length made the run's dt, its counts and the controller
+/// copied into the run state (exact: what a checkpoint resumes from).
+fn implicit_step<S: Scalar, N: Neighbours<S>>(
+    st: &mut RunState,
+    sys: &mut System<S, Vec<S>>,
+    cells: &mut N,
+    ctl: &mut crate::dispatch::HostImplicit<S>,
+) -> Result<StepReport<S>> {
+    let rep = loop {
+        match crate::dispatch::step_implicit(
+            sys,
+            cells,
+            ctl,
+            &mut st.kin.image_x,
+            &mut st.kin.image_y,
+        ) {
+            Err(shearjam_kernel::StepError::Capacity(
+                shearjam_kernel::CapacityError::TooManyPairs { capacity },
+            )) if capacity == ctl.contact_capacity() => {
+                // Refused before any try: the state holds the controller.
+                *ctl = build_controller(st, 2 * capacity + 16)?;
+            }
+            other => break other.context("ros2-implicit step")?,
+        }
+    };
+    st.kin.dt = rep.dt;
+    let run = st.implicit.get_or_insert_with(Default::default);
+    run.dt_next = ctl.dt();
+    run.accepted += 1;
+    run.rejected += rep.rejected as u64;
+    run.cg_iterations += rep.cg_iterations as u64;
+    run.last_rejected = rep.rejected;
+    run.last_cg_iterations = rep.cg_iterations;
+    if let Some((k1, k2)) = ctl.stages() {
+        run.k1.resize(k1.len(), 0.0);
+        run.k2.resize(k2.len(), 0.0);
+        for (d, s) in run.k1.iter_mut().zip(k1) {
+            *d = s.to_f64();
+        }
+        for (d, s) in run.k2.iter_mut().zip(k2) {
+            *d = s.to_f64();
+        }
+    }
+    Ok(rep.step)
 }
 
 /// The kernel system of a run state.

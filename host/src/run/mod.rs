@@ -109,6 +109,19 @@ pub mod files {
     /// The first line of `timeseries.csv`.
     pub const TIMESERIES_HEADER: &str =
         "time,strain,gamma_dot,energy_per_particle,pressure,p_xy,contact_number,max_speed,dt,step_error\n";
+    /// The time series' header with `integrator = "ros2-implicit"`: two more
+    /// columns, the step's CG iterations and the tries it rejected.
+    pub const TIMESERIES_HEADER_IMPLICIT: &str =
+        "time,strain,gamma_dot,energy_per_particle,pressure,p_xy,contact_number,max_speed,dt,step_error,cg_iterations,rejected_steps\n";
+
+    /// The time series' header of a run, implicit or not.
+    pub fn timeseries_header(implicit: bool) -> &'static str {
+        if implicit {
+            TIMESERIES_HEADER_IMPLICIT
+        } else {
+            TIMESERIES_HEADER
+        }
+    }
 }
 
 /// The checkpoint kind of a run of scalar type `name`: the scalar type is in
@@ -203,7 +216,8 @@ pub fn resume(dir: &Path, opts: &RunOptions, stop: &StopFlag) -> Result<Status> 
     if let Some(w) = &loaded.warning {
         eprintln!("warning: {w}");
     }
-    let state = loaded.payload;
+    let mut state = loaded.payload;
+    state.restore_skipped_keys();
     check_identity(dir, &state)?;
     if state.cursor.done {
         return refinish(dir, &state, threads_for(state.kin.x.len(), opts.threads));

@@ -18,7 +18,6 @@ use std::fs::{File, OpenOptions};
 use std::io::{BufWriter, Write};
 use std::path::Path;
 
-use super::files::TIMESERIES_HEADER;
 use crate::io::own_files;
 
 /// One row of `timeseries.csv`: the state after a step, every value in
@@ -68,8 +67,9 @@ impl Outputs {
             OpenOptions::new().write(true).create(true).truncate(true),
         )
         .with_context(|| format!("cannot create {}", ts_path.display()))?;
-        f.write_all(TIMESERIES_HEADER.as_bytes())?;
-        debug_assert_eq!(st.cursor.timeseries_bytes, TIMESERIES_HEADER.len() as u64);
+        let header = st.timeseries_header();
+        f.write_all(header.as_bytes())?;
+        debug_assert_eq!(st.cursor.timeseries_bytes, header.len() as u64);
         let mut gsd =
             GsdWriter::create(&gsd_path, concat!("shearjam ", env!("CARGO_PKG_VERSION")))?;
         gsd.set_f64(st.config.gsd_precision == GsdPrecision::F64);
@@ -172,6 +172,20 @@ impl Outputs {
             dt: Sci(st.kin.dt),
             step_error: Sci(rep.heun_error.to_f64()),
         })?;
+        // The implicit integrator's two more columns (the header's).
+        let line = match &st.implicit {
+            Some(i) => {
+                let mut line = line;
+                if line.last() == Some(&b'\n') {
+                    line.pop();
+                }
+                line.extend_from_slice(
+                    format!(",{},{}\n", i.last_cg_iterations, i.last_rejected).as_bytes(),
+                );
+                line
+            }
+            None => line,
+        };
         self.timeseries.write_all(&line)?;
         let mut crc = crc32fast::Hasher::new_with_initial(st.cursor.timeseries_crc);
         crc.update(&line);
@@ -316,6 +330,20 @@ pub(super) fn log_session(
         crate::provenance::forces(st.kin.x.len()),
         status
     );
+    // The implicit integrator's cost (the other integrators' logs as they were).
+    let log = match &st.implicit {
+        Some(i) => format!(
+            "{log}integrator {} tolerance {:e} accepted_steps {} rejected_steps {} cg_iterations {}\n",
+            st.config.integrator.name(),
+            st.config
+                .tolerance
+                .unwrap_or(crate::config::DEFAULT_TOLERANCE),
+            i.accepted,
+            i.rejected,
+            i.cg_iterations
+        ),
+        None => log,
+    };
     let _ = own_files::open(
         &out.join(files::LOG),
         OpenOptions::new().create(true).append(true),
@@ -331,7 +359,16 @@ mod tests {
     /// reads back as it was written.
     #[test]
     fn timeseries_rows_round_trip() {
+        use super::files::{TIMESERIES_HEADER, TIMESERIES_HEADER_IMPLICIT};
         assert_eq!(table::header::<TimeseriesRow>(), TIMESERIES_HEADER);
+        // The implicit integrator's rows: the same, then its two columns.
+        assert_eq!(
+            TIMESERIES_HEADER_IMPLICIT,
+            format!(
+                "{},cg_iterations,rejected_steps\n",
+                TIMESERIES_HEADER.trim_end()
+            )
+        );
         let row = |k: f64| TimeseriesRow {
             time: Sci(k),
             strain: Sci(1e-3 * k),

@@ -40,6 +40,13 @@ pub fn own_loop(cfg: &RunConfig, opts: &RunOptions) -> Result<OwnLoop> {
         )
         .into());
     }
+    if cfg.integrator.implicit() {
+        return Err(RunError::Input(
+            "integrator = \"ros2-implicit\": a System of your own loop steps with heun or ros2 (shearjam.run takes ros2-implicit)"
+                .to_owned(),
+        )
+        .into());
+    }
     let mut st = state::initial_state(cfg)?;
     let n = st.kin.x.len();
     let cutoff = 2.0 * st.kin.radius.iter().fold(0.0f64, |m, &r| m.max(r));

@@ -42,6 +42,60 @@ pub struct RunState {
     /// Which run this is: a resume refuses a folder whose `config.toml`
     /// says otherwise.
     pub(super) identity: Identity,
+    /// The error-controlled integrator's state (`integrator =
+    /// "ros2-implicit"` only). Last, and read as `None` from a payload that
+    /// ends before it: the checkpoints of the other integrators keep format
+    /// 5's bytes, and those written before it load.
+    #[serde(default, deserialize_with = "absent_is_none")]
+    pub(super) implicit: Option<ImplicitRun>,
+}
+
+/// What a run with `integrator = "ros2-implicit"` carries beyond the other
+/// integrators': the controller (the next step's length, the last accepted
+/// step's stages, CG's starting guesses) so that a resume takes the same
+/// steps, the counts the summary reports, and the configuration's
+/// `tolerance` (which the configuration's checkpointed form skips, so that
+/// it keeps format 5's layout).
+#[derive(Clone, Debug, Default, Serialize, Deserialize, PartialEq)]
+pub(super) struct ImplicitRun {
+    /// The configuration's `tolerance` key, as given (`None`: unset).
+    pub tolerance_key: Option<f64>,
+    /// The next step's first try.
+    pub dt_next: f64,
+    /// The last accepted step's stages (`2n + 1` each), or empty.
+    pub k1: Vec<f64>,
+    pub k2: Vec<f64>,
+    /// Accepted steps, rejected tries and CG iterations of this run.
+    pub accepted: u64,
+    pub rejected: u64,
+    pub cg_iterations: u64,
+    /// The last step's rejected tries and CG iterations (its time-series
+    /// row).
+    pub last_rejected: u32,
+    pub last_cg_iterations: u32,
+}
+
+/// `Option<T>` that is `None` when the payload has ended before it (a
+/// checkpoint written without the field, which comes last).
+fn absent_is_none<'de, D, T>(d: D) -> std::result::Result<Option<T>, D::Error>
+where
+    D: serde::Deserializer<'de>,
+    T: Deserialize<'de>,
+{
+    Ok(Option::<T>::deserialize(d).unwrap_or(None))
+}
+
+impl RunState {
+    /// After a checkpoint is read: the configuration's `tolerance`, which
+    /// its checkpointed form skips, from the implicit integrator's state.
+    pub(super) fn restore_skipped_keys(&mut self) {
+        self.config.tolerance = self.implicit.as_ref().and_then(|i| i.tolerance_key);
+    }
+
+    /// The time series' header of this run.
+    pub(super) fn timeseries_header(&self) -> &'static str {
+        super::files::timeseries_header(self.config.integrator.implicit())
+    }
 }
 
 /// The identity of a run: the SHA-256 of its resolved configuration (as
@@ -350,6 +404,7 @@ pub(super) fn initial_state_from(cfg: &RunConfig, init_at: Option<&Path>) -> Res
     let remaps = if remaps.is_finite() { remaps as i64 } else { 0 };
     let lx = snap.lx;
     let n_particles = snap.x.len();
+    let header = super::files::timeseries_header(cfg.integrator.implicit());
     Ok(RunState {
         config: cfg.clone(),
         kin: Kinematics {
@@ -388,9 +443,13 @@ pub(super) fn initial_state_from(cfg: &RunConfig, init_at: Option<&Path>) -> Res
             last_energy: 0.0,
         },
         identity: Identity::of(cfg),
+        implicit: cfg.integrator.implicit().then(|| ImplicitRun {
+            tolerance_key: cfg.tolerance,
+            ..ImplicitRun::default()
+        }),
         cursor: Cursor {
-            timeseries_bytes: super::files::TIMESERIES_HEADER.len() as u64,
-            timeseries_crc: crc32fast::hash(super::files::TIMESERIES_HEADER.as_bytes()),
+            timeseries_bytes: header.len() as u64,
+            timeseries_crc: crc32fast::hash(header.as_bytes()),
             gsd: None,
             frames: 0,
             last_frame_step: None,
