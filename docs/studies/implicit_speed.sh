@@ -8,7 +8,9 @@
 #
 #   cargo build --release && docs/studies/implicit_speed.sh [WORKDIR] [N...]
 #
-# WORKDIR defaults to /tmp/implicit_speed. The prepared states are short
+# WORKDIR defaults to /tmp/implicit_speed. GX_EVERY=K samples g(x) every K
+# ticks in the stretches (default: the key's default, 200 ticks = 20 time
+# units), whose cost per unit time is the same for both integrators. The prepared states are short
 # (relaxation after each change of stress is part of them), so the stretches
 # compare the integrators on the same flow, not steady states.
 set -euo pipefail
@@ -35,7 +37,7 @@ stretch() { # n sigma time prep integrator
     local out="$W/run_n$1_s$2_$5"
     rm -rf "$out"
     /usr/bin/time -f "%U %S" -o "$out.cpu" "$B" run -q --allow-long --out "$out" --set "init=$W/prep_$4/final.xyz" --set "sigma=$2" \
-        --set "time=$3" --set transient=0 --set frame_every=0 --set "integrator=\"$5\"" 2>/dev/null || true
+        --set "time=$3" --set transient=0 --set frame_every=0 --set "gx_every=${GX_EVERY:-200}" --set "integrator=\"$5\"" 2>/dev/null || true
     python3 - "$out" "$1" "$2" "$5" <<'PY'
 import json, sys
 out, n, sigma, integ = sys.argv[1:]
@@ -44,8 +46,11 @@ cpu = sum(float(v) for v in open(out + ".cpu").read().split()[-2:])
 s = json.load(open(out + "/summary.json"))
 wall = [float(l.split()[1]) for l in open(out + "/run.log") if l.startswith("wall_seconds")][-1]
 strain = s["strain"]
-cg = s.get("cg_iterations")
-rej = s.get("rejected_steps")
+log = open(out + "/run.log").read().split()
+def logged(key):  # the implicit integrator's counts, from run.log
+    return int(log[len(log) - 1 - log[::-1].index(key) + 1]) if key in log else None
+cg = logged("cg_iterations")
+rej = logged("rejected_steps")
 steps = s["steps"]
 print("\t".join(str(v) for v in [
     n, sigma, integ, "%.0f" % s["time"], "%.4g" % strain, steps, "%.3g" % (s["time"] / steps),
