@@ -142,8 +142,12 @@ impl ImplicitParams {
     }
 }
 
-/// The controller and the storage of the implicit step for a system of `n`
-/// particles: the next step length, the last accepted step's stages (CG's
+/// The controller and the storage of the fully linearly implicit ROS2 step
+/// ([`System::step_implicit`]: `W = I - g dt J` with `J = -Mob H` on the
+/// whole state, the strain included, each stage solved by block-Jacobi CG
+/// over the step's contact list, each step accepted when its embedded error
+/// estimate meets [`ImplicitParams::tolerance`]; the method and its
+/// measurements: `docs/integrators.md`) for a system of `n` particles: the next step length, the last accepted step's stages (CG's
 /// starting guesses) and the work vectors, all in caller-owned buffers:
 /// `work` (at least [`Implicit::work_len`] scalars), `coeffs` and `pairs`
 /// (the contact list: [`IMPLICIT_COEFFS_PER_CONTACT`] scalars and
@@ -647,7 +651,7 @@ fn mob_inv<S: Scalar>(inv_d: S, g: S, a: S, b: S) -> (S, S) {
 
 impl<S: Scalar, B: AsRef<[S]> + AsMut<[S]>> System<S, B> {
     /// One accepted step of the fully linearly implicit ROS2 method with
-    /// error control (module [`crate::implicit`]): tries the controller's
+    /// error control (the method: [`Implicit`]): tries the controller's
     /// step length, shortens it until the error estimate meets the
     /// tolerance, commits that step and sets the next one's length.
     /// Coordinates are wrapped and the strain remapped as by
