@@ -5,10 +5,8 @@
 //! belong to it refused elsewhere.
 
 use serde_json::Value;
-use shearjam::io::gsd::Snapshot;
-use shearjam::io::xyz;
-use shearjam_tests::cli;
-use std::path::{Path, PathBuf};
+use shearjam_tests::{cli, dilute_rows};
+use std::path::Path;
 use std::process::{Child, Command, ExitStatus, Output};
 use std::time::{Duration, Instant};
 
@@ -161,36 +159,6 @@ fn its_statistics_agree_with_ros2_within_the_error_bars() {
             );
         }
     }
-}
-
-/// A start with no possible contact under shear: rows 1.6 apart in y and
-/// disks 1.6 apart along each row (as in `run_cli.rs`).
-fn dilute_rows(dir: &Path) -> (PathBuf, f64) {
-    let (k, a) = (8usize, 1.6f64);
-    let l = k as f64 * a;
-    let (mut x, mut y, mut radius) = (Vec::new(), Vec::new(), Vec::new());
-    for i in 0..k {
-        for j in 0..k {
-            x.push((i as f64 + 0.5) * a);
-            y.push((j as f64 + 0.5) * a);
-            radius.push(if (i + j) % 2 == 0 { 0.5 } else { 0.7 });
-        }
-    }
-    let snap = Snapshot {
-        lx: l,
-        ly: l,
-        gamma: 0.0,
-        strain: 0.0,
-        time: 0.0,
-        step: 0,
-        x,
-        y,
-        radius,
-        log: Vec::new(),
-    };
-    let path = dir.join("rows.xyz");
-    xyz::save_xyz(&path, &snap).unwrap();
-    (path, l * l)
 }
 
 /// No contacts: inv_eta = D_gamma A exactly, no step rejected, no error.

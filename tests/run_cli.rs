@@ -6,7 +6,7 @@
 use serde_json::Value;
 use shearjam::io::gsd::{GsdReader, Snapshot};
 use shearjam::io::xyz;
-use shearjam_tests::cli;
+use shearjam_tests::{cli, dilute_rows};
 use std::path::{Path, PathBuf};
 use std::process::{Child, Command, ExitStatus, Output, Stdio};
 use std::time::{Duration, Instant};
@@ -39,36 +39,6 @@ fn num(v: &Value, key: &str) -> f64 {
     v[key]
         .as_f64()
         .unwrap_or_else(|| panic!("summary has no number {key}: {v}"))
-}
-
-/// A start with no possible contact under shear: rows 1.6 apart in y (so
-/// rows slide past each other) and disks 1.6 apart along each row.
-fn dilute_rows(dir: &Path) -> (PathBuf, f64) {
-    let (k, a) = (8usize, 1.6f64);
-    let l = k as f64 * a;
-    let (mut x, mut y, mut radius) = (Vec::new(), Vec::new(), Vec::new());
-    for i in 0..k {
-        for j in 0..k {
-            x.push((i as f64 + 0.5) * a);
-            y.push((j as f64 + 0.5) * a);
-            radius.push(if (i + j) % 2 == 0 { 0.5 } else { 0.7 });
-        }
-    }
-    let snap = Snapshot {
-        lx: l,
-        ly: l,
-        gamma: 0.0,
-        strain: 0.0,
-        time: 0.0,
-        step: 0,
-        x,
-        y,
-        radius,
-        log: Vec::new(),
-    };
-    let path = dir.join("rows.xyz");
-    xyz::save_xyz(&path, &snap).unwrap();
-    (path, l * l)
 }
 
 #[test]

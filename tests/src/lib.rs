@@ -337,6 +337,38 @@ macro_rules! cli {
     };
 }
 
+/// A start file with no possible contact under shear: 64 disks (bidisperse,
+/// alternating) in 8 rows 1.6 apart in y (so that rows slide past each
+/// other) and 1.6 apart along each row, written as `dir/rows.xyz`; its path
+/// and the box area (for the dilute limit `inv_eta = D_gamma A`).
+pub fn dilute_rows(dir: &std::path::Path) -> (std::path::PathBuf, f64) {
+    let (k, a) = (8usize, 1.6f64);
+    let l = k as f64 * a;
+    let (mut x, mut y, mut radius) = (Vec::new(), Vec::new(), Vec::new());
+    for i in 0..k {
+        for j in 0..k {
+            x.push((i as f64 + 0.5) * a);
+            y.push((j as f64 + 0.5) * a);
+            radius.push(if (i + j) % 2 == 0 { 0.5 } else { 0.7 });
+        }
+    }
+    let snap = shearjam::io::gsd::Snapshot {
+        lx: l,
+        ly: l,
+        gamma: 0.0,
+        strain: 0.0,
+        time: 0.0,
+        step: 0,
+        x,
+        y,
+        radius,
+        log: Vec::new(),
+    };
+    let path = dir.join("rows.xyz");
+    shearjam::io::xyz::save_xyz(&path, &snap).unwrap();
+    (path, l * l)
+}
+
 /// [`cli!`]'s command for the binary at `bin`.
 pub fn command_at(bin: &str) -> std::process::Command {
     let mut c = std::process::Command::new(bin);
