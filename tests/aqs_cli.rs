@@ -7,7 +7,7 @@
 use serde_json::Value;
 use shearjam::io::xyz;
 use shearjam_kernel::{BruteForce, LeesEdwards, Params, System, WORK_PER_PARTICLE};
-use shearjam_tests::{assert_refused, cli};
+use shearjam_tests::{assert_refused, cli, summary};
 use std::path::Path;
 use std::process::Output;
 
@@ -36,10 +36,6 @@ fn table(dir: &Path) -> (Vec<String>, Vec<Vec<f64>>) {
         })
         .collect();
     (header, rows)
-}
-
-fn summary(dir: &Path) -> Value {
-    serde_json::from_str(&std::fs::read_to_string(dir.join("summary.json")).unwrap()).unwrap()
 }
 
 fn shear(dir: &Path, phi: &str, strain: &str, extra: &[&str]) -> Output {

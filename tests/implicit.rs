@@ -5,7 +5,7 @@
 //! belong to it refused elsewhere.
 
 use serde_json::Value;
-use shearjam_tests::{cli, dilute_rows};
+use shearjam_tests::{cli, dilute_rows, num, summary};
 use std::path::Path;
 use std::process::{Child, Command, ExitStatus, Output};
 use std::time::{Duration, Instant};
@@ -27,17 +27,6 @@ fn run_ok(out: &Path, sets: &[String]) -> Value {
         String::from_utf8_lossy(&o.stderr)
     );
     summary(out)
-}
-
-fn summary(dir: &Path) -> Value {
-    let text = std::fs::read_to_string(dir.join("summary.json")).expect("summary.json");
-    serde_json::from_str(&text).expect("summary.json is JSON")
-}
-
-fn num(v: &Value, key: &str) -> f64 {
-    v[key]
-        .as_f64()
-        .unwrap_or_else(|| panic!("summary has no number {key}: {v}"))
 }
 
 fn sets(list: &[&str]) -> Vec<String> {

@@ -6,7 +6,7 @@
 use serde_json::Value;
 use shearjam::io::gsd::{GsdReader, Snapshot};
 use shearjam::io::xyz;
-use shearjam_tests::{cli, dilute_rows};
+use shearjam_tests::{cli, dilute_rows, num, summary};
 use std::path::{Path, PathBuf};
 use std::process::{Child, Command, ExitStatus, Output, Stdio};
 use std::time::{Duration, Instant};
@@ -28,17 +28,6 @@ fn run_ok(out: &Path, sets: &[&str]) -> Value {
         String::from_utf8_lossy(&o.stderr)
     );
     summary(out)
-}
-
-fn summary(dir: &Path) -> Value {
-    let text = std::fs::read_to_string(dir.join("summary.json")).expect("summary.json");
-    serde_json::from_str(&text).expect("summary.json is JSON")
-}
-
-fn num(v: &Value, key: &str) -> f64 {
-    v[key]
-        .as_f64()
-        .unwrap_or_else(|| panic!("summary has no number {key}: {v}"))
 }
 
 #[test]

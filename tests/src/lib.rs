@@ -402,6 +402,19 @@ pub fn plan_sweep(
     dir
 }
 
+/// A run folder's `summary.json`, parsed.
+pub fn summary(dir: &std::path::Path) -> serde_json::Value {
+    let text = std::fs::read_to_string(dir.join("summary.json")).expect("summary.json");
+    serde_json::from_str(&text).expect("summary.json is JSON")
+}
+
+/// The number `key` of a summary; a missing or non-numeric key fails the test.
+pub fn num(v: &serde_json::Value, key: &str) -> f64 {
+    v[key]
+        .as_f64()
+        .unwrap_or_else(|| panic!("summary has no number {key}: {v}"))
+}
+
 /// A finished command's standard error as text.
 pub fn stderr(o: &std::process::Output) -> String {
     String::from_utf8_lossy(&o.stderr).into_owned()
